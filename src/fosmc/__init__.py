@@ -1,0 +1,10 @@
+"""fosmc: robust position tracking of nonholonomic wheeled mobile robots.
+
+Implements N. Kumar and K. S. Chaudhary, "Position tracking control of nonholonomic
+mobile robots via H-infinity-based adaptive fractional-order sliding mode controller",
+Mathematical Modelling and Control 5(1):121-130, 2025, doi:10.3934/mmc.2025009.
+"""
+
+from fosmc._version import __version__
+
+__all__ = ["__version__"]

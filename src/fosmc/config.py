@@ -1,0 +1,541 @@
+"""Scenarios: the TOML schema, validated by pydantic, immutable once built.
+
+A scenario says everything a run needs: the robot the controllers know (``[robot]``) and
+how the true plant differs from it (``[mismatch]``, ``[friction]``), the reference, the
+initial errors, the disturbance, sensor noise, the actuator limit, the time grid and the
+gains of every controller. Unknown keys and out-of-range values are errors whose message
+names the field by its dotted path and shows the bad value::
+
+    `controller.alpha` must lie in (0, 1), got 1.2
+
+Shipped scenarios live in ``fosmc/scenarios/*.toml`` and are reachable by name
+(``load_scenario("paper")``).
+"""
+
+from __future__ import annotations
+
+import copy
+import difflib
+import math
+import tomllib
+from importlib import resources
+from pathlib import Path
+from typing import Annotated, Any, Literal, Union
+
+from pydantic import AfterValidator, BaseModel, ConfigDict, Field, ValidationError, model_validator
+
+__all__ = [
+    "Scenario",
+    "ScenarioError",
+    "load_scenario",
+    "parse_scenario",
+    "shipped_scenarios",
+    "apply_overrides",
+    "get_path",
+]
+
+
+class ScenarioError(ValueError):
+    """A scenario that cannot be used, with one line per problem naming the field and value."""
+
+
+# ---------------------------------------------------------------------------- value rules
+def _rule(test, text):
+    def check(value):
+        values = value if isinstance(value, (tuple, list)) else (value,)
+        for v in values:
+            if v is None or not test(v):
+                raise ValueError(text)
+        return value
+
+    return AfterValidator(check)
+
+
+def _finite(v) -> bool:
+    return math.isfinite(v)
+
+
+Finite = Annotated[float, _rule(_finite, "must be finite")]
+Positive = Annotated[float, _rule(lambda v: _finite(v) and v > 0, "must be > 0")]
+NonNegative = Annotated[float, _rule(lambda v: _finite(v) and v >= 0, "must be >= 0")]
+Fraction = Annotated[float, _rule(lambda v: 0 < v < 1, "must lie in (0, 1)")]
+RelativeError = Annotated[float, _rule(lambda v: _finite(v) and v > -1, "must be > -1 (true = nominal × (1 + δ))")]
+PositivePair = Annotated[tuple[float, float], _rule(lambda v: _finite(v) and v > 0, "must be > 0 in both channels")]
+NonNegativePair = Annotated[tuple[float, float], _rule(lambda v: _finite(v) and v >= 0, "must be >= 0 in both channels")]
+FinitePair = Annotated[tuple[float, float], _rule(_finite, "must be finite")]
+FiniteTriple = Annotated[tuple[float, float, float], _rule(_finite, "must be finite")]
+NonNegativeTriple = Annotated[tuple[float, float, float], _rule(lambda v: _finite(v) and v >= 0, "must be >= 0")]
+
+
+class _Settings(BaseModel):
+    model_config = ConfigDict(extra="forbid", frozen=True, validate_default=True)
+
+
+# ---------------------------------------------------------------------------- sections
+class TimeSettings(_Settings):
+    """The time grid and the plant integrator."""
+
+    step: Annotated[float, _rule(lambda v: 0 < v <= 0.1, "must lie in (0, 0.1] s")] = Field(
+        1e-3, description="control period h in s; the Grünwald–Letnikov derivative needs this uniform grid"
+    )
+    final: Positive = Field(20.0, description="final time in s")
+    integrator: Literal["rk4", "rk45"] = Field("rk4", description="fixed-step RK4, or scipy's RK45 (the paper's ODE45)")
+    substeps: Annotated[int, Field(ge=1, le=1000)] = Field(1, description="RK4 steps per control period")
+    rtol: Annotated[float, _rule(lambda v: 0 < v < 1, "must lie in (0, 1)")] = Field(1e-9, description="RK45 relative tolerance")
+    atol: Positive = Field(1e-11, description="RK45 absolute tolerance")
+
+    @model_validator(mode="after")
+    def _whole_steps(self):
+        n = round(self.final / self.step)
+        if n < 2 or abs(n * self.step - self.final) > 1e-9 * self.final:
+            raise ValueError(f"`time.final` must be a whole number (>= 2) of control periods `time.step`, got {self.final} / {self.step}")
+        return self
+
+    @property
+    def n_steps(self) -> int:
+        """Number of control periods."""
+        return round(self.final / self.step)
+
+
+class RobotSettings(_Settings):
+    """The nominal robot: what the controllers know (Fierro & Lewis 1997 by default)."""
+
+    mass: Positive = Field(10.0, description="kg")
+    inertia: Positive = Field(5.0, description="kg·m² about the axle midpoint")
+    wheel_radius: Positive = Field(0.05, description="m")
+    half_axle: Positive = Field(0.5, description="half the wheel separation, m")
+    com_offset: Finite = Field(0.0, description="centre of mass ahead of the axle, m")
+
+
+class FrictionSettings(_Settings):
+    """Friction of the true plant (unknown to the controllers)."""
+
+    viscous_v: NonNegative = Field(0.0, description="N·s/m")
+    viscous_omega: NonNegative = Field(0.0, description="N·m·s/rad")
+    coulomb_v: NonNegative = Field(0.0, description="N")
+    coulomb_omega: NonNegative = Field(0.0, description="N·m")
+    smoothing: Positive = Field(0.01, description="velocity scale of the tanh-smoothed Coulomb law")
+
+
+class MismatchSettings(_Settings):
+    """Relative parameter errors of the true plant: true = nominal × (1 + δ)."""
+
+    mass: RelativeError = 0.0
+    inertia: RelativeError = 0.0
+    wheel_radius: RelativeError = 0.0
+
+
+class HarmonicsSettings(_Settings):
+    """offset + Σ amplitude_k sin(2π frequency_k t + phase_k)."""
+
+    offset: Finite = 0.0
+    amplitude: list[Finite] = Field(default_factory=list)
+    frequency: list[NonNegative] = Field(default_factory=list, description="Hz")
+    phase: list[Finite] | None = Field(None, description="rad; zeros when omitted")
+
+    @model_validator(mode="after")
+    def _lengths(self):
+        n = len(self.amplitude)
+        if len(self.frequency) != n or (self.phase is not None and len(self.phase) != n):
+            raise ValueError(
+                f"`amplitude`, `frequency` and `phase` must have one entry per harmonic, got lengths "
+                f"{n}, {len(self.frequency)}, {len(self.phase) if self.phase is not None else n}"
+            )
+        return self
+
+
+class ReferenceSettings(_Settings):
+    """The desired trajectory χ_d(t) = [y_d, Θ_d]."""
+
+    kind: Literal["paper", "aggressive", "sinusoid", "constant"] = "paper"
+    y: HarmonicsSettings | None = Field(None, description="for kind = 'sinusoid' / 'constant'")
+    theta: HarmonicsSettings | None = Field(None, description="for kind = 'sinusoid' / 'constant'")
+    min_abs_sin: Annotated[float, _rule(lambda v: 0 < v < 1, "must lie in (0, 1)")] = Field(
+        0.2, description="reject a reference whose |sin Θ_d| comes below this (the chart is singular at 0)"
+    )
+
+    @model_validator(mode="after")
+    def _needs_harmonics(self):
+        if self.kind in ("sinusoid", "constant") and (self.y is None or self.theta is None):
+            raise ValueError(f"`reference.y` and `reference.theta` are required for kind = {self.kind!r}")
+        if self.kind in ("paper", "aggressive") and (self.y is not None or self.theta is not None):
+            raise ValueError(f"`reference.y` / `reference.theta` must not be given for the preset kind {self.kind!r}")
+        return self
+
+
+class InitialSettings(_Settings):
+    """Initial tracking errors χ̄(0) = χ_d(0) − χ(0) and χ̄̇(0)."""
+
+    error: FinitePair = Field((0.2, 0.2), description="[m, rad]")
+    error_rate: FinitePair = Field((0.0, 0.0), description="[m/s, rad/s]")
+    x: Finite = Field(0.0, description="initial x position, m (the chart does not hold x)")
+
+
+class SinusoidTerm(_Settings):
+    kind: Literal["sinusoid"]
+    amplitude: FiniteTriple = Field(description="[N, N, N·m]")
+    frequency: NonNegativeTriple = Field(description="Hz")
+    phase: FiniteTriple = (0.0, 0.0, 0.0)
+
+
+class StepTerm(_Settings):
+    kind: Literal["step"]
+    amplitude: FiniteTriple
+    start: NonNegative = 0.0
+    stop: NonNegative | None = None
+
+
+class NoiseTerm(_Settings):
+    kind: Literal["noise"]
+    std: NonNegativeTriple = Field(description="RMS per channel [N, N, N·m]")
+    cutoff: Positive = Field(description="band limit, Hz")
+    components: Annotated[int, Field(ge=1, le=1024)] = 32
+
+
+class DecayingTerm(_Settings):
+    kind: Literal["decaying"]
+    amplitude: FiniteTriple
+    rate: Positive = Field(description="1/s; e^(−rate t) keeps τ_d in L²[0, ∞) (Property 2)")
+    frequency: NonNegativeTriple = (0.0, 0.0, 0.0)
+    phase: FiniteTriple = Field((math.pi / 2,) * 3, description="rad; π/2 with frequency 0 is a plain exponential")
+
+
+DisturbanceTerm = Annotated[Union[SinusoidTerm, StepTerm, NoiseTerm, DecayingTerm], Field(discriminator="kind")]
+
+
+class DisturbanceSettings(_Settings):
+    """τ_d(t) in q-coordinates, a sum of terms (``[[disturbance.terms]]`` in TOML)."""
+
+    terms: list[DisturbanceTerm] = Field(default_factory=list)
+
+
+class SensorSettings(_Settings):
+    """Additive Gaussian measurement noise (standard deviations)."""
+
+    noise_chi: NonNegativePair = Field((0.0, 0.0), description="[m, rad]")
+    noise_chi_dot: NonNegativePair = Field((0.0, 0.0), description="[m/s, rad/s]")
+
+
+class ActuatorSettings(_Settings):
+    """Symmetric wheel-torque limit, the same for every controller."""
+
+    torque_limit: Positive | None = Field(None, description="N·m per wheel; none = unlimited")
+
+
+class StopSettings(_Settings):
+    """When a run is declared diverged and stopped."""
+
+    max_error: PositivePair = Field((5.0, 3.0), description="|χ̄| bound [m, rad]")
+    min_abs_sin: Annotated[float, _rule(lambda v: 0 < v < 1, "must lie in (0, 1)")] = Field(
+        0.05, description="stop when the heading's |sin Θ| falls below this (the chart's singular band)"
+    )
+
+
+class DerivativeSettings(_Settings):
+    """How D^{α+1} χ̄ is computed (Grünwald–Letnikov on the control grid)."""
+
+    method: Literal["full", "short", "fast"] = "fast"
+    initial: Literal["none", "caputo"] = Field(
+        "none", description="'none' = raw GL as the paper states; 'caputo' = initial-condition corrected"
+    )
+    tol: Positive | None = Field(None, description="error bound for 'short'/'fast' (units of h^-γ max|f|)")
+
+
+class NetworkSettings(_Settings):
+    """The RBF network (3.6)–(3.7) and its update law (4.1)."""
+
+    nodes: Annotated[int, Field(ge=1, le=4096)] = 9
+    layout: Literal["diagonal", "random", "grid"] = "diagonal"
+    width: Positive | None = Field(None, description="Gaussian width in normalised input units; default from spacing")
+    learning_rate: Positive = Field(5.0, description="Λ_H = λ I")
+    leakage: NonNegative = Field(0.0, description="σ-modification; 0 = the paper's law")
+    error_range: PositivePair = Field((0.5, 0.5), description="expected |χ̄| [m, rad] for input normalisation")
+    error_rate_range: PositivePair = Field((1.0, 1.0), description="expected |χ̄̇| [m/s, rad/s]")
+
+
+class SwitchingSettings(_Settings):
+    """The switching function of the sliding-mode term."""
+
+    kind: Literal["sign", "sat", "tanh"] = "sign"
+    boundary: Positive = Field(0.05, description="boundary-layer width φ for 'sat' and 'tanh'")
+
+
+class ProposedSettings(_Settings):
+    """Gains of the proposed H∞-based adaptive FOSMC (3.1), (3.10), (4.1) and its ablations."""
+
+    alpha: Fraction = Field(0.5, description="fractional order α of (3.1): r = D^{α+1}χ̄ + χ̄̇ + Aχ̄")
+    A: PositivePair = Field((2.0, 2.0), description="A = diag(A₁, A₂) of (3.1)")
+    P1: PositivePair = Field((20.0, 10.0), description="P₁ of (3.10)")
+    P2: NonNegativePair = Field((1.0, 1.0), description="P₂ of (3.10), switching gain")
+    Q: PositivePair = Field((10.0, 10.0), description="Q of Δ = Qχ̄ + r/(2π²)")
+    attenuation: Positive = Field(0.5, description="attenuation level π of Δ")
+    network: NetworkSettings = Field(default_factory=NetworkSettings)
+    derivative: DerivativeSettings = Field(default_factory=DerivativeSettings)
+    switching: SwitchingSettings = Field(default_factory=SwitchingSettings)
+
+
+class NTSMCSettings(_Settings):
+    """Gains of the nonsingular terminal sliding mode baseline (Feng, Yu, Man 2002)."""
+
+    beta: PositivePair = Field((1.0, 1.0), description="β of s = χ̄ + β⁻¹ sig(χ̄̇)^{p/q}")
+    p: Annotated[int, Field(ge=1)] = 5
+    q: Annotated[int, Field(ge=1)] = 3
+    gain: PositivePair = Field((1.0, 1.0), description="switching gain η + ℓ per channel")
+    switching: SwitchingSettings = Field(default_factory=SwitchingSettings)
+
+    @model_validator(mode="after")
+    def _exponent(self):
+        if self.p % 2 == 0 or self.q % 2 == 0:
+            raise ValueError(f"`ntsmc.p` and `ntsmc.q` must be odd (Feng et al. 2002), got p = {self.p}, q = {self.q}")
+        if not 1 < self.p / self.q < 2:
+            raise ValueError(f"`ntsmc.p / ntsmc.q` must lie in (1, 2) (nonsingular condition), got {self.p}/{self.q}")
+        return self
+
+
+class Scenario(_Settings):
+    """A complete, validated simulation scenario (see the module docstring)."""
+
+    name: str = "custom"
+    description: str = ""
+    seed: Annotated[int, Field(ge=0)] = 0
+    controllers: list[str] = Field(default_factory=lambda: ["ntsmc", "proposed_delta0", "proposed"])
+    time: TimeSettings = Field(default_factory=TimeSettings)
+    robot: RobotSettings = Field(default_factory=RobotSettings)
+    friction: FrictionSettings = Field(default_factory=FrictionSettings)
+    mismatch: MismatchSettings = Field(default_factory=MismatchSettings)
+    reference: ReferenceSettings = Field(default_factory=ReferenceSettings)
+    initial: InitialSettings = Field(default_factory=InitialSettings)
+    disturbance: DisturbanceSettings = Field(default_factory=DisturbanceSettings)
+    sensor: SensorSettings = Field(default_factory=SensorSettings)
+    actuator: ActuatorSettings = Field(default_factory=ActuatorSettings)
+    stop: StopSettings = Field(default_factory=StopSettings)
+    controller: ProposedSettings = Field(default_factory=ProposedSettings)
+    ntsmc: NTSMCSettings = Field(default_factory=NTSMCSettings)
+
+    @model_validator(mode="after")
+    def _known_controllers(self):
+        from fosmc.controllers import CONTROLLERS
+
+        for name in self.controllers:
+            if name not in CONTROLLERS:
+                raise ValueError(f"`controllers` names an unknown controller {name!r}; known: {', '.join(CONTROLLERS)}")
+        if not self.controllers:
+            raise ValueError("`controllers` must name at least one controller")
+        return self
+
+    def replace(self, overrides: dict[str, Any]) -> "Scenario":
+        """A copy with dotted-path fields changed, validated again (see :func:`apply_overrides`)."""
+        return apply_overrides(self, overrides)
+
+    def to_dict(self) -> dict:
+        """JSON-compatible dict of every field (the form stored in result metadata)."""
+        return self.model_dump(mode="json")
+
+    def to_toml(self) -> str:
+        """The scenario as TOML text that :func:`parse_scenario` reads back to an equal scenario."""
+        return _to_toml(self.to_dict())
+
+
+# ---------------------------------------------------------------------------- errors
+def _path(loc) -> str:
+    parts = []
+    for item in loc:
+        if isinstance(item, int):
+            parts.append(str(item))
+        elif item in ("sinusoid", "step", "noise", "decaying") and parts and parts[-1].isdigit():
+            continue  # the discriminated-union tag pydantic inserts into the location
+        else:
+            parts.append(str(item))
+    return ".".join(parts)
+
+
+def _known_keys(model: type[BaseModel], loc: tuple) -> list[str]:
+    """Field names valid at the parent of ``loc`` (for 'did you mean' hints)."""
+    current: Any = model
+    for item in loc[:-1]:
+        if isinstance(item, int) or current is None:
+            continue
+        fields = getattr(current, "model_fields", None)
+        if fields is None or item not in fields:
+            return []
+        annotation = fields[item].annotation
+        current = _first_model(annotation)
+    return list(getattr(current, "model_fields", {}) or [])
+
+
+def _first_model(annotation):
+    if isinstance(annotation, type) and issubclass(annotation, BaseModel):
+        return annotation
+    for arg in getattr(annotation, "__args__", ()) or ():
+        found = _first_model(arg)
+        if found is not None:
+            return found
+    return None
+
+
+def _describe(error: dict, model: type[BaseModel]) -> str:
+    path = _path(error["loc"]) or "scenario"
+    kind = error["type"]
+    value = error.get("input")
+    if kind == "extra_forbidden":
+        known = _known_keys(model, tuple(x for x in error["loc"]))
+        hint = difflib.get_close_matches(str(error["loc"][-1]), known, n=1)
+        tip = f"; did you mean `{hint[0]}`?" if hint else (f"; known keys: {', '.join(known)}" if known else "")
+        return f"`{path}` is not a known key{tip}"
+    if kind == "missing":
+        return f"`{path}` is required"
+    message = error["msg"]
+    for prefix in ("Value error, ", "Assertion failed, "):
+        if message.startswith(prefix):
+            message = message[len(prefix):]
+    if message.startswith("`"):
+        return message  # a model-level rule that names its fields itself
+    if kind == "literal_error":
+        message = message.replace("Input should be", "must be")
+    elif message.startswith("Input should be"):
+        message = "must be" + message[len("Input should be"):]
+    return f"`{path}` {message}, got {value!r}"
+
+
+def _raise(exc: ValidationError, model: type[BaseModel], source: str) -> None:
+    lines = [_describe(err, model) for err in exc.errors()]
+    head = f"invalid scenario{f' {source}' if source else ''}:"
+    raise ScenarioError(head + "\n  " + "\n  ".join(lines) if len(lines) > 1 else f"{head} {lines[0]}") from None
+
+
+# ---------------------------------------------------------------------------- loading
+def parse_scenario(data: dict, *, source: str = "") -> Scenario:
+    """Validate a dict (parsed TOML) into a :class:`Scenario`; raise :class:`ScenarioError`."""
+    try:
+        return Scenario.model_validate(data)
+    except ValidationError as exc:
+        _raise(exc, Scenario, source)
+        raise  # unreachable
+
+
+def shipped_scenarios() -> list[str]:
+    """Names of the scenarios shipped with the package."""
+    folder = resources.files("fosmc") / "scenarios"
+    return sorted(p.name[:-5] for p in folder.iterdir() if p.name.endswith(".toml"))
+
+
+def load_scenario(source: str | Path) -> Scenario:
+    """Load a scenario from a TOML file, or a shipped scenario by name (``"paper"``).
+
+    Raises
+    ------
+    ScenarioError
+        If the file is missing or malformed, or a value is invalid; the message names the
+        field (dotted path) and the bad value.
+    """
+    path = Path(source)
+    if path.suffix != ".toml" and not path.exists():
+        folder = resources.files("fosmc") / "scenarios"
+        candidate = folder / f"{source}.toml"
+        if not candidate.is_file():
+            raise ScenarioError(
+                f"`scenario` {str(source)!r} is neither a file nor a shipped scenario ({', '.join(shipped_scenarios())})"
+            )
+        text, label = candidate.read_text(encoding="utf-8"), f"{source!r} (shipped)"
+    else:
+        if not path.is_file():
+            raise ScenarioError(f"`scenario` file {str(path)!r} does not exist")
+        text, label = path.read_text(encoding="utf-8"), str(path)
+    try:
+        data = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as exc:
+        raise ScenarioError(f"`scenario` {label} is not valid TOML: {exc}") from None
+    return parse_scenario(data, source=label)
+
+
+# ---------------------------------------------------------------------------- dotted paths
+def get_path(scenario: Scenario, path: str) -> Any:
+    """The value at a dotted path such as ``controller.alpha`` or ``controller.A.0``."""
+    node: Any = scenario.to_dict()
+    for part in path.split("."):
+        if isinstance(node, list):
+            if not part.isdigit() or int(part) >= len(node):
+                raise ScenarioError(f"`{path}`: {part!r} is not an index of a list of length {len(node)}")
+            node = node[int(part)]
+        elif isinstance(node, dict) and part in node:
+            node = node[part]
+        else:
+            known = list(node) if isinstance(node, dict) else []
+            hint = difflib.get_close_matches(part, known, n=1)
+            tip = f"; did you mean `{hint[0]}`?" if hint else ""
+            raise ScenarioError(f"`{path}` is not a field of the scenario{tip}")
+    return node
+
+
+def apply_overrides(scenario: Scenario, overrides: dict[str, Any]) -> Scenario:
+    """A new scenario with the dotted-path fields in ``overrides`` replaced, validated again.
+
+    Paths reach into tables and lists: ``controller.alpha``, ``controller.A.0``,
+    ``disturbance.terms.1.amplitude``. A path that does not exist is an error (no new keys).
+    """
+    data = copy.deepcopy(scenario.to_dict())
+    for path, value in overrides.items():
+        parts = path.split(".")
+        node: Any = data
+        for i, part in enumerate(parts):
+            last = i == len(parts) - 1
+            if isinstance(node, list):
+                if not part.isdigit() or int(part) >= len(node):
+                    raise ScenarioError(f"`{path}`: {part!r} is not an index of a list of length {len(node)}")
+                key: Any = int(part)
+            elif isinstance(node, dict):
+                if part not in node:
+                    hint = difflib.get_close_matches(part, list(node), n=1)
+                    tip = f"; did you mean `{'.'.join(parts[:i] + [hint[0]])}`?" if hint else ""
+                    raise ScenarioError(f"`{path}` is not a field of the scenario{tip}")
+                key = part
+            else:
+                raise ScenarioError(f"`{path}`: `{'.'.join(parts[:i])}` is a value, not a table")
+            if last:
+                node[key] = value
+            else:
+                if node[key] is None:
+                    raise ScenarioError(f"`{path}`: `{'.'.join(parts[:i + 1])}` is not set in this scenario")
+                node = node[key]
+    return parse_scenario(data, source="(with overrides)")
+
+
+# ---------------------------------------------------------------------------- TOML out
+def _toml_value(value) -> str:
+    if isinstance(value, bool):
+        return "true" if value else "false"
+    if isinstance(value, (int, float)):
+        return repr(value)
+    if isinstance(value, str):
+        return '"' + value.replace("\\", "\\\\").replace('"', '\\"').replace("\n", "\\n") + '"'
+    if isinstance(value, (list, tuple)):
+        return "[" + ", ".join(_toml_value(v) for v in value) + "]"
+    raise TypeError(f"cannot write {type(value).__name__} as a TOML value")
+
+
+def _to_toml(data: dict, prefix: str = "") -> str:
+    scalars, tables, arrays = [], [], []
+    for key, value in data.items():
+        if value is None:
+            continue
+        if isinstance(value, dict):
+            tables.append((key, value))
+        elif isinstance(value, list) and value and all(isinstance(v, dict) for v in value):
+            arrays.append((key, value))
+        else:
+            scalars.append(f"{key} = {_toml_value(value)}")
+    out = []
+    if scalars:
+        if prefix:
+            out.append(f"[{prefix}]")
+        out.extend(scalars)
+        out.append("")
+    for key, value in tables:
+        out.append(_to_toml(value, f"{prefix}.{key}" if prefix else key))
+    for key, items in arrays:
+        name = f"{prefix}.{key}" if prefix else key
+        for item in items:
+            out.append(f"[[{name}]]")
+            out.extend(f"{k} = {_toml_value(v)}" for k, v in item.items() if v is not None)
+            out.append("")
+    return "\n".join(out)

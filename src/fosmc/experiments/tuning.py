@@ -1,0 +1,177 @@
+"""One gain-tuning procedure, applied alike to every controller of a comparison.
+
+The paper gives no gains. To compare controllers fairly, each one's gains come from the
+same procedure with the same budget, scored by the paper's own figure of merit:
+
+1. **Objective.** J = L²[χ̄₁]/(1 m) + L²[χ̄₂]/(1 rad), the sum of Table 1's two columns (5.1),
+   on a *tuning* scenario: the comparison scenario with a different random seed (a different
+   disturbance-noise realisation), so gains are not fitted to the noise they are scored on.
+   A run that stops early scores +∞. All controllers face the same torque limit.
+2. **Search.** For each structural option of the controller (the fractional order α of the
+   proposed family; the exponent p/q of NTSMC), ``rounds`` rounds of ``budget`` candidates
+   drawn by a scrambled Sobol sequence in log-space inside a box around the starting gains
+   (±``span`` decades), each round re-centred on the best candidate so far with the box
+   shrunk by ``shrink``. Every round is one batched simulation: the candidates run side by
+   side along the batch axis.
+3. **Ablations** (``proposed_delta0``, ``proposed_integer``, ``proposed_no_nn``) are not
+   tuned: they reuse the proposed controller's gains with one piece removed, as the paper's
+   "Δ = 0" case does.
+
+References
+----------
+.. [1] Kumar & Chaudhary 2025, eq. (5.1) and Table 1.
+.. [2] J. Bergstra, Y. Bengio, "Random search for hyper-parameter optimization", JMLR 13,
+   2012 (random/quasi-random search over a log-scaled box).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Callable, Sequence
+
+import numpy as np
+
+from fosmc.config import Scenario, apply_overrides, get_path
+from fosmc.metrics import l2_norm
+from fosmc.simulate import simulate
+
+__all__ = ["SEARCH_SPACES", "STRUCTURAL_OPTIONS", "TuningResult", "objective", "tune"]
+
+#: Gains searched for each tunable controller: dotted paths of per-channel pairs or scalars.
+SEARCH_SPACES: dict[str, tuple[str, ...]] = {
+    "proposed": (
+        "controller.A.0", "controller.A.1", "controller.P1.0", "controller.P1.1", "controller.P2.0",
+        "controller.P2.1", "controller.Q.0", "controller.Q.1", "controller.attenuation",
+        "controller.network.learning_rate",
+    ),
+    "ntsmc": ("ntsmc.beta.0", "ntsmc.beta.1", "ntsmc.gain.0", "ntsmc.gain.1"),
+}
+
+#: Structural options tried for each tunable controller (each gets the full budget).
+STRUCTURAL_OPTIONS: dict[str, tuple[dict, ...]] = {
+    "proposed": ({"controller.alpha": 0.25}, {"controller.alpha": 0.5}, {"controller.alpha": 0.75}),
+    "ntsmc": ({"ntsmc.p": 7, "ntsmc.q": 5}, {"ntsmc.p": 5, "ntsmc.q": 3}, {"ntsmc.p": 9, "ntsmc.q": 5}),
+}
+
+
+def objective(result) -> np.ndarray:
+    """J = L²[χ̄₁] + L²[χ̄₂] per run (SI units; +∞ for a run that stopped early)."""
+    l2 = l2_norm(result)
+    score = l2.sum(axis=1)
+    return np.where(result.success & np.isfinite(score), score, np.inf)
+
+
+@dataclass
+class TuningResult:
+    """The outcome of :func:`tune` for one controller.
+
+    Attributes
+    ----------
+    controller : str
+    best : dict
+        Dotted path → value of the chosen gains and structural options.
+    score : float
+        J of the best candidate on the tuning scenario.
+    initial_score : float
+        J of the starting gains (for reference).
+    history : list of dict
+        One entry per round: structural option, box, best score of the round.
+    evaluations : int
+        Simulated candidates in total.
+    """
+
+    controller: str
+    best: dict
+    score: float
+    initial_score: float
+    history: list = field(default_factory=list)
+    evaluations: int = 0
+
+
+def _sobol(n: int, dims: int, seed: int) -> np.ndarray:
+    from scipy.stats import qmc
+
+    return qmc.Sobol(d=dims, scramble=True, rng=np.random.default_rng(seed)).random(n)
+
+
+def tune(
+    scenario: Scenario,
+    controller: str,
+    *,
+    budget: int = 64,
+    rounds: int = 2,
+    span: float = 1.0,
+    shrink: float = 0.35,
+    seed: int = 0,
+    tuning_seed_offset: int = 1000,
+    progress: Callable[[str], None] | None = None,
+) -> TuningResult:
+    """Tune ``controller``'s gains on ``scenario`` by the procedure of the module docstring.
+
+    Parameters
+    ----------
+    scenario : Scenario
+        The comparison scenario; tuning runs on a copy with ``seed + tuning_seed_offset``.
+    controller : str
+        A key of :data:`SEARCH_SPACES` ("proposed" or "ntsmc").
+    budget : int
+        Candidates per round (a power of two keeps the Sobol sequence balanced).
+    rounds : int
+        Rounds per structural option.
+    span : float
+        Half-width of the first box in decades around the starting gains.
+    shrink : float
+        Factor applied to the box width after each round.
+    seed : int
+        Seed of the Sobol scrambling.
+    tuning_seed_offset : int
+        Added to the scenario's seed for the tuning runs.
+    progress : callable, optional
+        Called with a one-line status after each round.
+
+    Returns
+    -------
+    TuningResult
+    """
+    if controller not in SEARCH_SPACES:
+        raise ValueError(f"`controller` must be one of {', '.join(SEARCH_SPACES)} (the ablations reuse the "
+                         f"proposed gains), got {controller!r}")
+    if budget < 2 or rounds < 1:
+        raise ValueError(f"`budget` must be >= 2 and `rounds` >= 1, got {budget} and {rounds}")
+    paths = SEARCH_SPACES[controller]
+    base = apply_overrides(scenario, {"seed": scenario.seed + tuning_seed_offset})
+    start = np.array([float(get_path(base, p)) for p in paths])
+    if np.any(start <= 0):
+        raise ValueError(f"starting gains must be > 0 to search in log-space, got {dict(zip(paths, start))}")
+
+    def evaluate(candidates: Sequence[Scenario]) -> np.ndarray:
+        return objective(simulate(list(candidates), controller, record=("error",)))
+
+    initial = float(evaluate([base])[0])
+    best_score, best = initial, {p: float(v) for p, v in zip(paths, start)}
+    history, evaluations = [], 1
+    for option_index, option in enumerate(STRUCTURAL_OPTIONS[controller]):
+        centre = np.log10(start)
+        half = np.full(len(paths), span)
+        option_base = apply_overrides(base, option)
+        for round_index in range(rounds):
+            unit = _sobol(budget, len(paths), seed + 97 * option_index + round_index)
+            logs = centre + (2.0 * unit - 1.0) * half
+            logs[0] = centre  # the centre itself is always a candidate
+            values = 10.0 ** logs
+            candidates = [apply_overrides(option_base, dict(zip(paths, row.tolist()))) for row in values]
+            scores = evaluate(candidates)
+            evaluations += budget
+            k = int(np.argmin(scores))
+            history.append({"option": option, "round": round_index, "centre": dict(zip(paths, (10.0 ** centre).tolist())),
+                            "half_width_decades": half.tolist(), "best_score": float(scores[k])})
+            if np.isfinite(scores[k]):
+                centre = logs[k]
+                if scores[k] < best_score:
+                    best_score = float(scores[k])
+                    best = {**option, **{p: float(v) for p, v in zip(paths, values[k])}}
+            half = half * shrink
+            if progress is not None:
+                progress(f"{controller} {option} round {round_index + 1}/{rounds}: best J = {scores[k]:.5g} "
+                         f"(overall {best_score:.5g})")
+    return TuningResult(controller, best, best_score, initial, history, evaluations)

@@ -1,0 +1,1453 @@
+r"""Grünwald–Letnikov fractional derivatives: weights, offline and streaming evaluation.
+
+The sliding variable of the controller, ``r = D^{alpha+1} e + e_dot + A e`` (3.1) with
+``0 < alpha < 1``, needs a fractional derivative of order ``gamma = alpha + 1`` in ``(1, 2)``
+of the tracking error, sampled on the control grid ``t_n = n h``. The paper evaluates it with
+the Grünwald–Letnikov (GL) sum (Section 5, ref. [25] = Podlubny 1999)
+
+.. math::
+
+    D^\gamma f(t_n) \approx h^{-\gamma} \sum_{k=0}^{n} w_k f(t_{n-k}),
+    \qquad w_0 = 1,\ w_k = w_{k-1}\Bigl(1 - \frac{\gamma + 1}{k}\Bigr),
+
+i.e. ``w_k = (-1)^k binom(gamma, k)``, the coefficients of ``(1 - z)^gamma``. Orders in
+``(0, 1)`` are supported as well, and order exactly 1 (the backward difference) is accepted.
+
+This module offers
+
+* :func:`gl_weights`, :func:`lubich_weights` -- first-order GL and second-order (BDF2)
+  convolution-quadrature weights;
+* :func:`gl_derivative` -- offline derivative of a whole sampled signal by zero-padded FFT
+  convolution (correct on every grid point, unlike a circular convolution);
+* :class:`StreamingDerivative` -- causal, one-sample-at-a-time, batch-shaped evaluation with
+  three memory strategies: ``"full"`` (exact, O(n) per step), ``"short"`` (Podlubny's
+  short-memory principle, O(window) per step) and ``"fast"`` (exact local window plus a
+  compressed sum-of-exponentials tail, O(p) per step with bounded memory);
+* :func:`podlubny_window`, :func:`short_memory_bound` and :func:`soe_tail` -- the error
+  bookkeeping behind the approximate methods, public so that tests and benchmarks can
+  inspect it.
+
+Error unit of the approximate streaming methods
+-----------------------------------------------
+For ``"short"`` and ``"fast"`` the stated bound (attribute ``error_bound``, dimensionless) means
+
+.. math::
+
+    |D^\gamma_{\mathrm{approx}} f(t_n) - D^\gamma_{\mathrm{GL}} f(t_n)|
+    \le \mathtt{error\_bound} \cdot h^{-\gamma} \max_{k \le n} |g_k|
+
+for every step ``n`` (up to ``horizon`` for ``"fast"``) and every channel, where ``g`` is the
+signal the GL sum is applied to (``f`` itself for ``initial="none"``, ``f - f(0) - t f'(0)``
+for ``initial="caputo"``). Both methods are linear in ``g``; the bound is the l1 norm of the
+difference between the approximate and the exact weight sequences, so it is attained (up to
+the sign pattern) by the worst-case bounded signal and is not a loose estimate.
+
+Initial-condition handling
+--------------------------
+``initial="none"`` is the raw GL sum, the discrete Riemann–Liouville derivative with lower
+terminal ``t = 0`` that the paper states. For a signal with ``f(0) != 0`` it carries the term
+``f(0) t^{-gamma} / Gamma(1 - gamma)`` and its first output is exactly ``h^{-gamma} f(0)``
+(a torque spike in the controller). ``initial="caputo"`` applies the same sum to
+``f - f(0) - t f'(0)`` (the rate term only for order > 1), which is the Caputo derivative
+and stays bounded at ``t = 0``.
+
+References
+----------
+.. [1] N. Kumar, K. S. Chaudhary, "Position tracking control of nonholonomic mobile robots
+   via H-infinity-based adaptive fractional-order sliding mode controller", Mathematical
+   Modelling and Control 5(1):121-130, 2025, doi:10.3934/mmc.2025009, eq. (3.1), Section 5.
+.. [2] I. Podlubny, *Fractional Differential Equations*, Academic Press, 1999, Sections 2.2
+   (GL definition) and 7.3 (short-memory principle).
+.. [3] C. Lubich, "Discretized fractional calculus", SIAM J. Math. Anal. 17(3):704-719, 1986
+   (BDF2 convolution quadrature and its convergence for ``t^beta``).
+.. [4] J. C. P. Miller, in D. E. Knuth, *The Art of Computer Programming* vol. 2, 3rd ed.,
+   Section 4.7 (power of a power series by the recursion ``a_0 n b_n = sum ((g+1)k - n) a_k
+   b_{n-k}``).
+.. [5] W. McLean, "Exponential sum approximations for t^{-beta}", in *Contemporary
+   Computational Mathematics*, Springer 2018, pp. 911-930 (trapezoidal rule after ``u = e^s``).
+.. [6] S. Jiang, J. Zhang, Q. Zhang, Z. Zhang, "Fast evaluation of the Caputo fractional
+   derivative and its applications to fractional diffusion equations", Commun. Comput. Phys.
+   21(3):650-678, 2017 (sum-of-exponentials history with an exact local window).
+.. [7] A. C. Antoulas, *Approximation of Large-Scale Dynamical Systems*, SIAM 2005, Ch. 7
+   (balanced truncation; for state-space-symmetric systems it is an orthogonal projection).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from functools import lru_cache
+from numbers import Integral, Real
+
+import numpy as np
+from scipy import fft as _sfft
+from scipy.special import gamma as _gamma
+from scipy.special import poch as _poch
+
+__all__ = [
+    "SOETail",
+    "StreamingDerivative",
+    "gl_derivative",
+    "gl_weights",
+    "lubich_weights",
+    "podlubny_window",
+    "short_memory_bound",
+    "soe_tail",
+]
+
+_METHODS = ("full", "short", "fast")
+_INITIALS = ("none", "caputo")
+_WEIGHT_KINDS = ("gl", "lubich2")
+_EPS = np.finfo(np.float64).eps
+_isfinite = math.isfinite
+
+#: Largest window :func:`podlubny_window` will return (2**20 samples = 17.5 min at 1 kHz).
+DEFAULT_MAX_WINDOW = 2**20
+
+
+# --------------------------------------------------------------------------------------------
+# validation helpers
+# --------------------------------------------------------------------------------------------
+def _real(value, name: str) -> float:
+    if isinstance(value, bool) or not isinstance(value, Real):
+        raise ValueError(f"`{name}` must be a real number, got {value!r}")
+    value = float(value)
+    if not math.isfinite(value):
+        raise ValueError(f"`{name}` must be finite, got {value!r}")
+    return value
+
+
+def _check_order(order) -> float:
+    if isinstance(order, bool) or not isinstance(order, Real) or not 0.0 < float(order) < 2.0:
+        raise ValueError(f"`order` must lie in (0, 2), got {order!r}")
+    return float(order)
+
+
+def _check_h(h) -> float:
+    if isinstance(h, bool) or not isinstance(h, Real) or not (math.isfinite(h) and h > 0):
+        raise ValueError(f"`h` must be a positive finite number, got {h!r}")
+    return float(h)
+
+
+def _check_int(value, name: str, minimum: int) -> int:
+    if isinstance(value, bool) or not isinstance(value, Integral) or value < minimum:
+        raise ValueError(f"`{name}` must be an integer >= {minimum}, got {value!r}")
+    return int(value)
+
+
+def _check_choice(value, name: str, choices) -> str:
+    if value not in choices:
+        options = ", ".join(repr(c) for c in choices)
+        raise ValueError(f"`{name}` must be one of {options}, got {value!r}")
+    return value
+
+
+def _check_tol(tol, default: float) -> float:
+    if tol is None:
+        return default
+    if isinstance(tol, bool) or not isinstance(tol, Real) or not (0.0 < float(tol) < 1.0):
+        raise ValueError(f"`tol` must lie in (0, 1), got {tol!r}")
+    return float(tol)
+
+
+# --------------------------------------------------------------------------------------------
+# weights
+# --------------------------------------------------------------------------------------------
+def gl_weights(order: float, n: int) -> np.ndarray:
+    r"""Grünwald–Letnikov weights ``w_0, ..., w_{n-1}``.
+
+    ``w_0 = 1`` and ``w_k = w_{k-1} (1 - (order + 1)/k)``, i.e. ``w_k = (-1)^k binom(order, k)``,
+    the Taylor coefficients of ``(1 - z)^order``.
+
+    Parameters
+    ----------
+    order : float
+        Any finite real order (negative orders give fractional-integral weights). The
+        partial sums of the weights of order ``g`` are the weights of order ``g - 1``.
+    n : int
+        Number of weights, ``n >= 0``.
+
+    Returns
+    -------
+    ndarray, shape (n,)
+
+    Notes
+    -----
+    The product recursion is evaluated with :func:`numpy.cumprod`, which performs exactly the
+    sequential recursion (no Gamma-function ratios, so no overflow or cancellation).
+
+    References
+    ----------
+    Podlubny (1999), eq. (2.54) and Section 7.3.
+    """
+    order = _real(order, "order")
+    n = _check_int(n, "n", 0)
+    w = np.empty(n)
+    if n:
+        w[0] = 1.0
+        if n > 1:
+            np.cumprod(1.0 - (order + 1.0) / np.arange(1.0, n), out=w[1:])
+    return w
+
+
+@lru_cache(maxsize=32)
+def _lubich_weights_cached(order: float, n: int) -> np.ndarray:
+    # Miller's recursion for b = a^g with a(z) = 3/2 - 2 z + z^2/2 (only a_0, a_1, a_2 != 0):
+    #   a_0 j b_j = ((g+1) - j) a_1 b_{j-1} + (2(g+1) - j) a_2 b_{j-2}.
+    # Forward-stable: the characteristic roots of the limiting recurrence are 1 (the wanted,
+    # algebraically decaying solution) and 1/3 (parasitic, decays geometrically).
+    b = [0.0] * n
+    if n:
+        b[0] = 1.5**order
+    if n > 1:
+        b[1] = -2.0 * order * b[0] / 1.5
+    g1 = order + 1.0
+    for j in range(2, n):
+        b[j] = (-2.0 * (g1 - j) * b[j - 1] + 0.5 * (2.0 * g1 - j) * b[j - 2]) / (1.5 * j)
+    out = np.array(b, dtype=np.float64)
+    out.flags.writeable = False
+    return out
+
+
+def lubich_weights(order: float, n: int) -> np.ndarray:
+    r"""Second-order (BDF2) convolution-quadrature weights of Lubich (1986).
+
+    The weights are the Taylor coefficients of ``(3/2 - 2 z + z^2/2)^order``, the BDF2
+    generating function raised to ``order``; ``h^{-order} sum_k b_k f_{n-k}`` is a
+    second-order approximation of ``D^order f(t_n)`` for functions vanishing smoothly enough
+    at ``t = 0`` (e.g. ``t^3``), without starting corrections.
+
+    Parameters
+    ----------
+    order : float
+        Any finite real order.
+    n : int
+        Number of weights, ``n >= 0``.
+
+    Returns
+    -------
+    ndarray, shape (n,)
+        A fresh (writeable) array.
+
+    Notes
+    -----
+    Computed with J. C. P. Miller's power-series recursion (not by an FFT of the sampled
+    generating function), which here is a three-term recurrence and forward stable. It costs a
+    Python loop of ``n`` iterations (about 0.3 us each); results are cached per ``(order, n)``.
+
+    References
+    ----------
+    C. Lubich, SIAM J. Math. Anal. 17(3):704-719, 1986; Knuth, TAOCP vol. 2, Section 4.7.
+    """
+    order = _real(order, "order")
+    n = _check_int(n, "n", 0)
+    return _lubich_weights_cached(order, n).copy()
+
+
+def _weights(kind: str, order: float, n: int) -> np.ndarray:
+    if kind == "gl":
+        return gl_weights(order, n)
+    return _lubich_weights_cached(order, n)
+
+
+def _gl_weight_at(order: float, k: np.ndarray) -> np.ndarray:
+    """GL weights at (large) indices ``k > order`` in closed form.
+
+    ``w_k = Gamma(k - g) / (Gamma(-g) Gamma(k + 1)) = 1 / (Gamma(-g) poch(k - g, g + 1))``;
+    for ``k >= 3e4`` :func:`scipy.special.poch` keeps full relative accuracy (checked against
+    mpmath in the tests), where differences of log-Gamma values would lose ~8 digits.
+    """
+    k = np.asarray(k, dtype=np.float64)
+    if order == 1.0:
+        return np.zeros_like(k)
+    return 1.0 / (_gamma(-order) * _poch(k - order, order + 1.0))
+
+
+# --------------------------------------------------------------------------------------------
+# offline derivative
+# --------------------------------------------------------------------------------------------
+def _causal_convolve(w: np.ndarray, x: np.ndarray) -> np.ndarray:
+    """``y_n = sum_{k<=n} w_k x_{n-k}`` along axis 0 for ``n < len(x)``.
+
+    Zero-padded to at least ``2n - 1`` points so that the FFT product is a linear, not a
+    circular, convolution (the defect of differint's ``GL``).
+    """
+    n = x.shape[0]
+    if n <= 64:
+        # tiny grids: a direct sum is exact to rounding and cheaper than an FFT
+        y = np.zeros_like(x)
+        for k in range(n):
+            y[k:] += w[k] * x[: n - k]
+        return y
+    nfft = _sfft.next_fast_len(2 * n - 1, real=True)
+    wf = _sfft.rfft(w[:n], nfft)
+    xf = _sfft.rfft(x, nfft, axis=0)
+    xf *= wf.reshape((-1,) + (1,) * (x.ndim - 1))
+    return _sfft.irfft(xf, nfft, axis=0)[:n]
+
+
+def gl_derivative(
+    f,
+    order: float,
+    h: float,
+    *,
+    axis: int = 0,
+    initial: str = "none",
+    initial_rate=None,
+    weights: str = "gl",
+) -> np.ndarray:
+    r"""Fractional derivative of a whole uniformly sampled signal.
+
+    Computes ``y_n = h^{-order} sum_{k=0}^{n} w_k g_{n-k}`` for every ``n`` at once by a
+    zero-padded FFT convolution, where ``g = f`` (``initial="none"``) or
+    ``g = f - f(0) - t f'(0)`` (``initial="caputo"``, the rate term only for order > 1).
+
+    Parameters
+    ----------
+    f : array_like, shape (..., n, ...)
+        Samples ``f(t_0), ..., f(t_{n-1})`` with ``t_k = k h`` along ``axis``; every other axis
+        is an independent channel. Must be finite.
+    order : float
+        Derivative order in ``(0, 2)``; order 1 is accepted (backward difference for
+        ``weights="gl"``, BDF2 for ``"lubich2"``).
+    h : float
+        Sample spacing, positive.
+    axis : int, optional
+        Time axis of ``f``.
+    initial : {"none", "caputo"}, optional
+        ``"none"``: raw GL sum, the discrete Riemann–Liouville derivative of the paper.
+        ``"caputo"``: the sum applied to ``f - f(0) - t f'(0)``, i.e. the Caputo derivative.
+    initial_rate : array_like, optional
+        ``f'(0)``, broadcastable to the channel shape (``f`` without ``axis``). Used only for
+        ``initial="caputo"`` and order > 1. If omitted it is estimated from the samples by the
+        second-order one-sided difference ``(-3 f_0 + 4 f_1 - f_2) / (2 h)`` (first-order
+        difference when only two samples exist); its O(h^2) error contributes
+        ``O(h^2 t^{1-order})`` to the result.
+    weights : {"gl", "lubich2"}, optional
+        First-order GL weights (:func:`gl_weights`) or second-order BDF2 convolution
+        quadrature weights (:func:`lubich_weights`).
+
+    Returns
+    -------
+    ndarray
+        Same shape as ``f``.
+
+    Notes
+    -----
+    Accuracy: for ``g(t) = t^beta`` the GL error at ``t_n`` is ``-(order h / 2) D^{order+1}
+    g(t_n) + O(h^2)`` for ``t_n >> h``, and the scale-invariant bound ``|error_n| <= C h
+    t_n^{beta - order - 1}`` holds on the whole grid ``n >= 1``; so first-order GL is
+    uniformly O(h) only when ``beta >= order + 1`` (after the Caputo correction, ``beta`` is
+    the leading power of the corrected signal). The FFT adds a rounding error of about
+    ``1e-16 h^{-order} max|g|``.
+
+    Raises
+    ------
+    ValueError
+        Bad ``order``, ``h``, ``initial``, ``weights``, ``axis``, empty or non-finite ``f``.
+
+    References
+    ----------
+    Podlubny (1999), Sections 2.2 and 7.2; Lubich (1986) for ``"lubich2"``.
+    """
+    order = _check_order(order)
+    h = _check_h(h)
+    _check_choice(initial, "initial", _INITIALS)
+    _check_choice(weights, "weights", _WEIGHT_KINDS)
+    x = np.asarray(f, dtype=np.float64)
+    if x.ndim == 0:
+        raise ValueError("`f` must have at least one (time) axis, got a scalar")
+    if isinstance(axis, bool) or not isinstance(axis, Integral) or not -x.ndim <= axis < x.ndim:
+        raise ValueError(f"`axis` must be an integer in [{-x.ndim}, {x.ndim}), got {axis!r}")
+    x = np.moveaxis(x, axis, 0)
+    n = x.shape[0]
+    if n == 0:
+        raise ValueError("`f` must contain at least one sample along `axis`, got 0")
+    if not np.isfinite(x).all():
+        raise ValueError("`f` contains non-finite values")
+    if initial == "caputo":
+        x = x - x[0]
+        if order > 1.0 and n > 1:
+            if initial_rate is None:
+                if n >= 3:
+                    rate = (4.0 * x[1] - x[2]) / (2.0 * h)  # x[0] == 0 after the shift
+                else:
+                    rate = x[1] / h
+            else:
+                rate = np.asarray(initial_rate, dtype=np.float64)
+                try:
+                    rate = np.broadcast_to(rate, x.shape[1:])
+                except ValueError:
+                    raise ValueError(
+                        f"`initial_rate` must broadcast to the channel shape {x.shape[1:]}, "
+                        f"got shape {rate.shape}"
+                    ) from None
+                if not np.isfinite(rate).all():
+                    raise ValueError("`initial_rate` contains non-finite values")
+            t = (np.arange(n) * h).reshape((-1,) + (1,) * (x.ndim - 1))
+            x = x - t * rate
+    w = _weights(weights, order, n)
+    y = _causal_convolve(w, x)
+    y *= h ** (-order)
+    return np.moveaxis(y, 0, axis)
+
+
+# --------------------------------------------------------------------------------------------
+# short memory
+# --------------------------------------------------------------------------------------------
+def _partial_sum_abs(order: float, N: np.ndarray) -> np.ndarray:
+    # |s_N| with s_N = sum_{k<=N} w_k = Gamma(N+1-g)/(Gamma(1-g) Gamma(N+1)), the GL weight of
+    # order g-1 (exact closed form; Gamma(1-g) = inf at g = 1 gives 0, as it should).
+    N = np.asarray(N, dtype=np.float64)
+    return np.abs(1.0 / (_gamma(1.0 - order) * _poch(N + 1.0 - order, order)))
+
+
+def short_memory_bound(order: float, window: int) -> float:
+    r"""Exact l1 norm of the GL weights dropped by a window of ``window`` samples.
+
+    A window keeps lags ``0, ..., window - 1``. For ``0 < order < 2`` and ``N >= 1`` the
+    tail weights ``w_k, k > N`` all have one sign and sum to ``-s_N`` (the weights sum to
+    zero), so ``sum_{k >= window} |w_k| = |s_{window-1}|`` exactly, where
+    ``s_N = sum_{k<=N} w_k`` is the GL weight of order ``order - 1``. Asymptotically
+    ``|s_N| ~ N^{-order} / |Gamma(1 - order)|``.
+
+    Parameters
+    ----------
+    order : float
+        In ``(0, 2)``.
+    window : int
+        ``>= 2``.
+
+    Returns
+    -------
+    float
+        The bound in units of ``h^{-order} max|f|`` (see the module docstring).
+
+    References
+    ----------
+    Podlubny (1999), Section 7.3 (short-memory principle).
+    """
+    order = _check_order(order)
+    window = _check_int(window, "window", 2)
+    return float(_partial_sum_abs(order, window - 1))
+
+
+def podlubny_window(order: float, tol: float = 1e-6, *, max_window: int = DEFAULT_MAX_WINDOW) -> int:
+    r"""Smallest short-memory window whose truncation error is at most ``tol``.
+
+    Returns the smallest ``W >= 2`` with :func:`short_memory_bound` ``(order, W) <= tol``,
+    i.e. ``|D_short - D_GL| <= tol h^{-order} max|f|`` at every step.
+
+    Parameters
+    ----------
+    order : float
+        In ``(0, 2)``.
+    tol : float, optional
+        Bound in units of ``h^{-order} max|f|`` (independent of ``h``).
+    max_window : int, optional
+        Cap on the returned window.
+
+    Returns
+    -------
+    int
+
+    Raises
+    ------
+    ValueError
+        If the window would exceed ``max_window``. The required window grows like
+        ``(tol |Gamma(1 - order)|)^{-1/order}``: for order 1.5 and ``tol = 1e-6`` it is about
+        4300 samples, for order 0.5 about 3e11, so small orders need ``method="fast"``.
+
+    References
+    ----------
+    Podlubny (1999), Section 7.3.
+    """
+    order = _check_order(order)
+    tol = _check_tol(tol, 1e-6)
+    max_window = _check_int(max_window, "max_window", 2)
+    if _partial_sum_abs(order, max_window - 1) > tol:
+        need = (tol * abs(_gamma(1.0 - order))) ** (-1.0 / order)
+        raise ValueError(
+            f"the short-memory window for order {order} and `tol` {tol:g} would be about "
+            f"{need:.3g} samples, more than `max_window` = {max_window} (bound at max_window: "
+            f"{float(_partial_sum_abs(order, max_window - 1)):.3g}); use a larger `tol`, an "
+            f"explicit `window`, or method='fast'"
+        )
+    lo, hi = 1, max_window - 1  # |s_lo| > tol >= |s_hi| unless lo already satisfies it
+    if _partial_sum_abs(order, lo) <= tol:
+        return 2
+    while hi - lo > 1:  # |s_N| decreases strictly in N >= 1 (ratio |1 - order/N| < 1)
+        mid = (lo + hi) // 2
+        if _partial_sum_abs(order, mid) <= tol:
+            hi = mid
+        else:
+            lo = mid
+    return hi + 1
+
+
+# --------------------------------------------------------------------------------------------
+# sum-of-exponentials tail
+# --------------------------------------------------------------------------------------------
+@dataclass(frozen=True)
+class SOETail:
+    r"""Sum-of-exponentials approximation of the GL weight tail.
+
+    ``w_k ~= sum_j coef_j lam_j^(k - L)`` for ``L <= k <= horizon``.
+
+    Attributes
+    ----------
+    order : float
+    L : int
+        First lag represented by the exponentials.
+    tol : float
+        Requested bound on the l1 error (same unit as ``StreamingDerivative.error_bound``).
+    horizon : int
+        Largest lag for which the bound is guaranteed.
+    lam : ndarray, shape (p,)
+        Decay factors in ``(0, 1)``.
+    coef : ndarray, shape (p,)
+        Weights; all of the sign of the tail weights (negative for order < 1, positive for
+        order > 1).
+    l1_error : float
+        Estimated ``sum_{k=L}^{horizon} |w_hat_k - w_k|`` (exact sum for ``k < L + 2048``,
+        trapezoidal rule on a 100-points-per-decade geometric grid beyond).
+    l1_error_10x : float
+        The same sum up to ``10 * horizon``; beyond the horizon the error keeps growing
+        (roughly linearly in the number of extra steps, times ``l1_error / horizon``, for
+        orders < 1, where the weights decay slowly), up to the short-memory bound
+        ``short_memory_bound(order, horizon)``.
+    rounding : float
+        Allowance for floating-point rounding in the recursions, ``100 eps (sum |w_k| +
+        sum_j |coef_j| / (1 - lam_j))``.
+    error_bound : float
+        ``1.25 * l1_error + rounding`` (<= ``tol``); the 25 % covers the quadrature estimate.
+    beyond_horizon : float
+        Bound on the extra error from lags beyond ``horizon``, valid for any number of steps:
+        ``w_hat_k`` and ``w_k`` share their sign, so ``|w_hat_k - w_k| <= |w_hat_k| + |w_k|``
+        and the excess is at most ``short_memory_bound(order, horizon + 1) +
+        sum_j |coef_j| lam_j^(horizon + 1 - L) / (1 - lam_j)``.
+    n_nodes : int
+        Trapezoidal nodes before compression.
+    """
+
+    order: float
+    L: int
+    tol: float
+    horizon: int
+    lam: np.ndarray = field(repr=False)
+    coef: np.ndarray = field(repr=False)
+    l1_error: float
+    l1_error_10x: float
+    rounding: float
+    error_bound: float
+    beyond_horizon: float
+    n_nodes: int
+
+    @property
+    def p(self) -> int:
+        """Number of exponentials."""
+        return int(self.lam.size)
+
+    def weights(self, k) -> np.ndarray:
+        """Approximate weights ``w_hat_k`` at lags ``k >= L`` (array_like) -> ndarray."""
+        k = np.asarray(k, dtype=np.float64)
+        if self.p == 0:
+            return np.zeros_like(k)
+        return np.exp(np.multiply.outer(k - self.L, np.log(self.lam))) @ self.coef
+
+
+def _l1_grid(L: int, H: int, dense: int = 2048, per_decade: int = 100):
+    """Lags and quadrature weights so that ``sum_{k=L}^{H} e_k ~= sum q_i e(k_i)``."""
+    kd = np.arange(L, min(L + dense, H + 1), dtype=np.float64)
+    qd = np.ones_like(kd)
+    if H <= kd[-1]:
+        return kd, qd
+    n_pts = int(np.ceil(np.log10(H / kd[-1]) * per_decade)) + 1
+    kl = np.unique(np.round(np.geomspace(kd[-1] + 1.0, float(H), n_pts)))
+    dk = np.diff(kl)
+    ql = np.zeros_like(kl)
+    ql[:-1] += dk / 2
+    ql[1:] += dk / 2
+    ql[0] += 0.5  # the segment starts at a lattice point, ends at one
+    ql[-1] += 0.5
+    return np.concatenate([kd, kl]), np.concatenate([qd, ql])
+
+
+def _exact_tail_weights(order: float, k: np.ndarray) -> np.ndarray:
+    """Exact GL weights at integer lags ``k`` (ascending): recursion below 2**17, closed
+    form above (where :func:`scipy.special.poch` is accurate to ~1e-15; between ~1e3 and
+    ~2e4 it loses up to 4 digits, so the recursion is used there)."""
+    out = np.empty_like(k)
+    small = k < 2**17
+    if small.any():
+        w = gl_weights(order, int(k[small][-1]) + 1)
+        out[small] = w[k[small].astype(np.int64)]
+    out[~small] = _gl_weight_at(order, k[~small])
+    return out
+
+
+@lru_cache(maxsize=64)
+def _soe_tail_cached(order: float, L: int, tol: float, horizon: int) -> SOETail:
+    grid_k, grid_q = _l1_grid(L, horizon)
+    w_grid = _exact_tail_weights(order, grid_k)
+    sum_abs_w = 2.0 * max(1.0, order)  # sum_k |w_k| = 2 (order <= 1) or 2 order (order > 1)
+    k10, q10 = _l1_grid(L, 10 * horizon)
+    w10 = _exact_tail_weights(order, k10)
+    empty = np.empty(0)
+
+    def l1(lam, coef, k, q, w):
+        if lam.size == 0:
+            return float(np.sum(q * np.abs(w)))
+        phi = np.exp(np.multiply.outer(k - L, np.log(lam)))
+        return float(np.sum(q * np.abs(phi @ coef - w)))
+
+    def finish(lam, coef, err, n_nodes):
+        rounding = 100 * _EPS * (sum_abs_w + float(np.sum(np.abs(coef) / (1.0 - lam))))
+        beyond = float(_partial_sum_abs(order, horizon)) + float(
+            np.sum(np.abs(coef) * np.exp((horizon + 1 - L) * np.log(lam)) / -np.expm1(np.log(lam))))
+        lam.flags.writeable = False
+        coef.flags.writeable = False
+        return SOETail(
+            order=order, L=L, tol=tol, horizon=horizon, lam=lam, coef=coef, l1_error=err,
+            l1_error_10x=l1(lam, coef, k10, q10, w10), rounding=rounding,
+            error_bound=1.25 * err + rounding, beyond_horizon=beyond, n_nodes=n_nodes,
+        )
+
+    err0 = l1(empty, empty, grid_k, grid_q, w_grid)
+    target = (tol - 1e-13) / 1.25
+    if err0 <= target:  # e.g. order 1: the tail is identically zero
+        return finish(empty.copy(), empty.copy(), err0, 0)
+
+    # 1. Trapezoidal rule in s = log u for
+    #    w_k = -(sin(pi g)/pi) int_0^inf exp(-u (k - g)) (1 - exp(-u))^g du   (k > g),
+    #    which follows from Gamma(k-g)/Gamma(k+1) = B(k-g, g+1)/Gamma(g+1) and
+    #    Gamma(-g) Gamma(1+g) = -pi/sin(pi g). The integrand in s is analytic in a strip of
+    #    half-width ~pi/2, so the rule converges geometrically; ds = 0.25 gives ~1e-13.
+    ds = 0.25
+    u_max = (math.log(1.0 / tol) + 10.0) / (L - order)  # exp(-u (L - g)) negligible beyond
+    u_min = (tol * (order + 1.0) / (10.0 * horizon)) ** (1.0 / (order + 1.0))
+    s = np.arange(math.log(u_min), math.log(u_max) + ds, ds)
+    u = np.exp(s)
+    sign = -math.copysign(1.0, math.sin(math.pi * order))
+    # |coef_j| lam_j^L in log form: avoids overflow of exp(u g) for large u
+    logc = (math.log(abs(math.sin(math.pi * order)) / math.pi * ds) + s + order * np.log(-np.expm1(-u))
+            - u * (L - order))
+    n_lags = horizon - L + 1
+    # l1 mass of each node over the horizon; nodes far below tol are dropped
+    mass = np.exp(logc) * (np.expm1(-n_lags * u) / np.expm1(-u))
+    keep = mass > 1e-4 * tol / s.size
+    u, logc = u[keep], logc[keep]
+    n_nodes = int(u.size)
+    b = np.exp(0.5 * logc)  # symmetric realisation: input = output vector = sqrt(|coef|)
+    lam = np.exp(-u)
+
+    # 2. Compress by finite-horizon balanced truncation. The diagonal system (lam, b, b) is
+    #    state-space symmetric, so its finite-horizon Gramian G_ij = b_i b_j sum_{m<M}
+    #    (lam_i lam_j)^m serves as both Gramians; projecting onto G's dominant eigenvectors
+    #    keeps the realisation symmetric, so the reduced A = V^T diag(lam) V has real
+    #    eigenvalues inside (min lam, max lam) and the new weights (U^T V^T b)^2 keep one sign:
+    #    a real, stable, one-signed SOE, no cancellation in the recursions.
+    us = u[:, None] + u[None, :]
+    gram = np.outer(b, b) * (np.expm1(-n_lags * us) / np.expm1(-us))
+    ev, V = np.linalg.eigh(gram)
+    V = V[:, np.argsort(ev)[::-1]]
+
+    def reduce(r):
+        Vr = V[:, :r]
+        A = Vr.T @ (lam[:, None] * Vr)
+        mu, U = np.linalg.eigh(0.5 * (A + A.T))
+        coef = sign * (U.T @ (Vr.T @ b)) ** 2
+        mu = np.clip(mu, lam.min(), lam.max())
+        return mu, coef
+
+    cache = {}
+
+    def err_r(r):
+        if r not in cache:
+            mu, coef = reduce(r)
+            cache[r] = (l1(mu, coef, grid_k, grid_q, w_grid), mu, coef)
+        return cache[r][0]
+
+    if err_r(n_nodes) > target:
+        raise ValueError(
+            f"`tol` {tol:g} is below what the sum-of-exponentials tail reaches for order "
+            f"{order} (l1 error {err_r(n_nodes):.2g}); use tol >= 1e-12"
+        )
+    lo, hi = 0, n_nodes  # err(lo) > target >= err(hi); error decreases with r in practice
+    while hi - lo > 1:
+        mid = (lo + hi) // 2
+        if err_r(mid) <= target:
+            hi = mid
+        else:
+            lo = mid
+    err, mu, coef = cache[hi]
+    order_idx = np.argsort(mu)
+    return finish(mu[order_idx].copy(), coef[order_idx].copy(), err, n_nodes)
+
+
+def soe_tail(order: float, L: int = 8, tol: float = 1e-9, horizon: int = 10**7) -> SOETail:
+    r"""Sum-of-exponentials approximation of the GL weights ``w_k``, ``L <= k <= horizon``.
+
+    Construction (cached per argument tuple, ~10-100 ms):
+
+    1. the exact integral representation, for ``k > order``,
+       ``w_k = -(sin(pi g)/pi) int_0^inf exp(-u (k - g)) (1 - exp(-u))^g du``
+       (from ``Gamma(k-g)/Gamma(k+1) = B(k-g, g+1)/Gamma(g+1)`` and
+       ``Gamma(-g) Gamma(1+g) = -pi/sin(pi g)``), discretised by the trapezoidal rule in
+       ``s = log u`` with step 0.25 on a range set by ``L``, ``tol`` and ``horizon`` --
+       ``w_k ~= sum_j a_j exp(-u_j)^k``, geometric convergence (McLean 2018);
+    2. finite-horizon balanced truncation of that diagonal system to the smallest order ``p``
+       whose measured l1 error ``sum_{k=L}^{horizon} |w_hat_k - w_k|`` (against exact weights)
+       is at most ``(tol - 1e-13) / 1.25``. Because the realisation is symmetric the reduced
+       system is again a real SOE with one-signed weights and decay factors in (0, 1).
+
+    Parameters
+    ----------
+    order : float
+        In ``(0, 2)``.
+    L : int, optional
+        First lag to represent, ``>= 2`` (for order > 1, ``w_1 < 0`` does not share the tail's
+        sign and the representation needs ``k > order``).
+    tol : float, optional
+        Target l1 error in units of ``h^{-order} max|f|``; ``>= 1e-12`` is reachable.
+    horizon : int, optional
+        Largest lag covered by the bound, ``>= L``.
+
+    Returns
+    -------
+    SOETail
+
+    Raises
+    ------
+    ValueError
+        Bad arguments, or ``tol`` below what the construction reaches.
+
+    References
+    ----------
+    McLean (2018); Jiang, Zhang, Zhang, Zhang (2017); Antoulas (2005), Ch. 7.
+    """
+    order = _check_order(order)
+    L = _check_int(L, "L", 2)
+    tol = _check_tol(tol, 1e-9)
+    if tol < 1e-12:
+        raise ValueError(f"`tol` must be >= 1e-12 for the sum-of-exponentials tail, got {tol!r}")
+    horizon = _check_int(horizon, "horizon", L)
+    if horizon > 10**12:
+        raise ValueError(f"`horizon` must be <= 1e12, got {horizon!r}")
+    return _soe_tail_cached(order, L, tol, horizon)
+
+
+# --------------------------------------------------------------------------------------------
+# streaming
+# --------------------------------------------------------------------------------------------
+class StreamingDerivative:
+    r"""Causal fractional derivative of a batch-shaped signal, one sample at a time.
+
+    ``update(f_n)`` pushes the sample ``f(t_n)``, ``t_n = n h``, and returns
+    ``D^order f(t_n) ~= h^{-order} sum_{k=0}^{n} w_k g_{n-k}`` with the GL weights ``w_k``
+    (:func:`gl_weights`) and ``g = f`` or ``g = f - f(0) - t f'(0)`` (``initial="caputo"``).
+
+    Parameters
+    ----------
+    order : float
+        Derivative order in ``(0, 2)`` (order 1 accepted: backward difference). The
+        controller uses ``alpha + 1`` in ``(1, 2)`` (eq. 3.1).
+    h : float
+        Sample spacing (control period), positive.
+    shape : int or tuple of int
+        Per-sample shape, e.g. ``(B, 2)`` with the batch axis first; every element is an
+        independent channel. ``()`` is a single scalar channel.
+    method : {"full", "short", "fast"}, optional
+        ``"full"``: exact GL sum over all past samples, O(n) work per step, history in a
+        buffer that grows by doubling (``error_bound = 0``).
+        ``"short"``: Podlubny's short-memory principle, only the last ``window`` samples;
+        ``error_bound = short_memory_bound(order, window)`` exactly (see below).
+        ``"fast"``: the last ``window + phase`` lags exact, older lags through a compressed
+        sum of ``p`` exponentials (:func:`soe_tail`), advanced in blocks of ``block`` steps.
+        Bounded memory, O(p + window + block) work per step, ``error_bound <= tol`` for
+        ``n <= horizon``.
+    initial : {"none", "caputo"}, optional
+        ``"none"``: raw GL (Riemann–Liouville) sum, as in the paper; its first output is
+        ``h^{-order} f(0)``. ``"caputo"``: the sum is applied to ``f - f(0) - t f'(0)``
+        (rate term only for order > 1), the Caputo derivative, bounded at ``t = 0``.
+    tol : float, optional
+        ``"short"`` with ``window=None``: the window is the smallest meeting ``tol``
+        (:func:`podlubny_window`, default 1e-6, capped at ``max_window``). ``"fast"``: target
+        bound, default 1e-9. Ignored by ``"full"``. Unit: see ``error_bound``.
+    window : int, optional
+        ``"short"``: number of samples kept (>= 2); if given, ``tol`` is ignored.
+        ``"fast"``: exact local lags ``L`` before the exponentials take over (>= 2,
+        default 8).
+    horizon : int, optional
+        ``"fast"`` only: number of steps the bound is guaranteed for (default 1e7, i.e.
+        2.8 h at 1 kHz); p grows by about 2 per decade of horizon. Beyond it the bound no
+        longer holds and the error grows with the unrepresented tail
+        (:attr:`SOETail.l1_error_10x` is the l1 error up to 10 horizons). For order 1.2-1.9
+        it stays near ``tol`` (order 1.5, tol 1e-9: 5.4e-10 at 1e8 steps); for orders < 1 the
+        GL weights decay slowly and it grows: order 0.9 1e-8, order 0.5 1e-5, order 0.3
+        2e-4 at 1e8 steps. At any step count the total error is at most
+        ``error_bound + soe.beyond_horizon`` (see :class:`SOETail`).
+    block : int, optional
+        ``"fast"`` only: number of steps between mode updates ``K`` (default 64 for up to 16
+        channels, else 16).
+    max_window : int, optional
+        ``"short"`` only: cap for the automatic window (default 2**20).
+    initial_value : array_like, optional
+        ``f(0)`` for ``initial="caputo"``, broadcastable to ``shape``; default: the first
+        sample pushed.
+    initial_rate : array_like, optional
+        ``f'(0)`` for ``initial="caputo"``, broadcastable to ``shape``; REQUIRED when
+        order > 1 (here or in :meth:`reset`), ignored otherwise.
+
+    Attributes
+    ----------
+    order, h, shape, method, initial : as given (``shape`` normalised to a tuple)
+    n : int
+        Number of samples pushed since the last reset.
+    memory : int
+        Floats of history/state stored per channel (excluding shared constants such as the
+        weights): ``"full"`` the history capacity (>= n), ``"short"`` the window buffer,
+        ``"fast"`` ``window + block + 2 p`` (sample buffer with read-out rows, modes, scratch).
+    error_bound : float
+        Dimensionless bound ``B``: ``|this - full GL| <= B h^{-order} max_{k<=n} |g_k|`` at
+        every step ``n`` (``n <= horizon`` for ``"fast"``) and every channel. 0 for
+        ``"full"``.
+    window, block, p, horizon, tol : int or None
+        Method parameters actually used (``p`` = number of exponentials, 0 unless "fast").
+    soe : SOETail or None
+        The tail approximation used by ``"fast"``.
+
+    Notes
+    -----
+    *Return values.* :meth:`update` returns a fresh array of ``shape`` each call (it is
+    produced by the dot product anyway, so this costs nothing extra); :meth:`update_block`
+    returns a fresh array of ``(K, *shape)``.
+
+    *Cost.* One numpy call is ~0.2-0.5 us here; ``update`` uses four: the finite check
+    ``math.isfinite(x @ x)`` (NaN and inf propagate through ``x . x`` without raising
+    floating-point warnings; ~0.35 us against ~2 us for ``np.isfinite(x).all()``; finite
+    samples beyond ~1e154 in magnitude overflow it and are rejected too), the store into the
+    history buffer, and one dot product that yields local part plus tail read-out. Every
+    ``block`` steps the modes advance with two small matrix products,
+    ``S <- lam^K S + E X`` with ``E`` of shape (p, K), and the next block's tail read-outs
+    ``R = F S`` with ``F`` of shape (K, p). See ``BENCHMARKS.md`` for measured numbers.
+
+    *Why the blocked "fast" scheme is exact to the stated bound.* At phase ``m`` of a block
+    the local dot product covers lags ``0 .. window - 1 + m`` with exact weights and the
+    modes hold all older samples, so the approximation error is
+    ``sum_{k >= window + m} (w_hat_k - w_k) g_{n-k}``, bounded by the l1 tail error of the
+    SOE from lag ``window`` on.
+
+    *Copies.* :meth:`copy` deep-copies the state; ``copy.deepcopy`` and pickling also work.
+
+    References
+    ----------
+    Podlubny (1999), Sections 2.2, 7.3; Jiang et al. (2017); McLean (2018); Antoulas (2005).
+
+    Examples
+    --------
+    >>> d = StreamingDerivative(1.5, 1e-3, (4, 2), method="fast", initial="caputo",
+    ...                         initial_rate=np.zeros((4, 2)))
+    >>> y = d.update(np.ones((4, 2)))
+    >>> y.shape
+    (4, 2)
+    """
+
+    def __new__(cls, *args, **kwargs):
+        if cls is StreamingDerivative:
+            method = kwargs.get("method", args[3] if len(args) > 3 else "full")
+            _check_choice(method, "method", _METHODS)
+            cls = {"full": _FullMemory, "short": _ShortMemory, "fast": _FastSOE}[method]
+        return object.__new__(cls)
+
+    def __init__(
+        self,
+        order: float,
+        h: float,
+        shape,
+        method: str = "full",
+        initial: str = "none",
+        tol: float | None = None,
+        window: int | None = None,
+        horizon: int | None = None,
+        *,
+        block: int | None = None,
+        max_window: int = DEFAULT_MAX_WINDOW,
+        initial_value=None,
+        initial_rate=None,
+    ):
+        self.order = _check_order(order)
+        self.h = _check_h(h)
+        self.shape = self._check_shape(shape)
+        self.method = _check_choice(method, "method", _METHODS)
+        self.initial = _check_choice(initial, "initial", _INITIALS)
+        self._C = int(np.prod(self.shape, dtype=np.int64))
+        self._flat = self.shape == (self._C,)
+        self._scale = self.h ** (-self.order)
+        # store mode: 0 raw, 1 subtract f(0), 2 subtract f(0) + t f'(0)
+        self._mode = 0 if self.initial == "none" else (2 if self.order > 1.0 else 1)
+        self._x0_default = self._channel_vector(initial_value, "initial_value")
+        self._rate_default = self._channel_vector(initial_rate, "initial_rate")
+        if self._mode == 2 and self._rate_default is None:
+            self._missing_rate()
+        self.window = None
+        self.block = None
+        self.p = 0
+        self.horizon = None
+        self.tol = None
+        self.soe = None
+        self.error_bound = 0.0
+        self._configure(tol=tol, window=window, horizon=horizon, block=block, max_window=max_window)
+        self.reset()
+
+    # ---- shared helpers --------------------------------------------------------------------
+    @staticmethod
+    def _check_shape(shape) -> tuple:
+        if isinstance(shape, Integral) and not isinstance(shape, bool):
+            shape = (shape,)
+        try:
+            shape = tuple(shape)
+        except TypeError:
+            raise ValueError(f"`shape` must be an int or a tuple of ints, got {shape!r}") from None
+        if not all(isinstance(s, Integral) and not isinstance(s, bool) and s >= 1 for s in shape):
+            raise ValueError(f"`shape` must contain positive integers, got {shape!r}")
+        return tuple(int(s) for s in shape)
+
+    def _channel_vector(self, value, name):
+        if value is None:
+            return None
+        arr = np.asarray(value, dtype=np.float64)
+        try:
+            arr = np.broadcast_to(arr, self.shape)
+        except ValueError:
+            raise ValueError(
+                f"`{name}` must broadcast to shape {self.shape}, got shape {arr.shape}"
+            ) from None
+        if not np.isfinite(arr).all():
+            raise ValueError(f"`{name}` contains non-finite values")
+        return arr.reshape(self._C).copy()
+
+    def _missing_rate(self):
+        raise ValueError(
+            f"`initial_rate` is required for initial='caputo' with order > 1 (order "
+            f"{self.order}): pass f'(0) as `initial_rate` to the constructor or to reset()"
+        )
+
+    def _bad_shape(self, x):
+        raise ValueError(f"`sample` must have shape {self.shape}, got {np.shape(x)}")
+
+    def _bad_value(self):
+        raise ValueError("`sample` contains non-finite values")
+
+    def reset(self, initial_value=None, initial_rate=None) -> None:
+        """Start over with no samples seen.
+
+        Parameters
+        ----------
+        initial_value : array_like, optional
+            ``f(0)`` for ``initial="caputo"``; default: the constructor's value, else the first
+            sample pushed after the reset.
+        initial_rate : array_like, optional
+            ``f'(0)`` for ``initial="caputo"`` and order > 1; default: the constructor's value.
+            A ``ValueError`` is raised if neither is available.
+        """
+        x0 = self._channel_vector(initial_value, "initial_value")
+        rate = self._channel_vector(initial_rate, "initial_rate")
+        self._x0 = x0 if x0 is not None else (
+            None if self._x0_default is None else self._x0_default.copy())
+        self._rate = rate if rate is not None else self._rate_default
+        if self._mode == 2 and self._rate is None:
+            self._missing_rate()
+        self._hr = None if self._mode != 2 else self.h * self._rate
+        self._off = None if self._x0 is None or self._mode != 2 else self._x0.copy()
+        self.n = 0
+        self._reset_state()
+
+    def _set_x0(self, xf):
+        self._x0 = xf.copy()
+        if self._mode == 2:
+            self._off = self._x0 + self.n * self._hr
+
+    def _shift_block(self, X: np.ndarray) -> np.ndarray:
+        """Apply the initial-condition shift to samples ``n .. n + K - 1``, shape (K, C)."""
+        if self._mode == 0:
+            return X
+        if self._x0 is None:
+            self._set_x0(X[0])
+        Y = X - self._x0
+        if self._mode == 2:
+            t_idx = np.arange(self.n, self.n + X.shape[0], dtype=np.float64)
+            Y -= t_idx[:, None] * self._hr
+        return Y
+
+    def _exact_offset(self, index=None):
+        """Re-anchor ``_off = f(0) + t_index f'(0)`` (default index: the next sample, ``n``).
+
+        Per step the offset only accumulates ``+= h f'(0)``, whose rounding grows with the
+        number of additions; re-anchoring every 1024 steps (every block for "fast") keeps it
+        at a few ulps."""
+        np.multiply(self._hr, float(self.n if index is None else index), out=self._off)
+        self._off += self._x0
+
+    def _validate_block(self, samples) -> np.ndarray:
+        X = np.asarray(samples, dtype=np.float64)
+        if X.ndim < 1 or X.shape[1:] != self.shape:
+            raise ValueError(
+                f"`samples` must have shape (K, {', '.join(map(str, self.shape))}"
+                f"{',' if len(self.shape) == 1 else ''}), got {X.shape}"
+            )
+        if not np.isfinite(X).all():
+            raise ValueError("`samples` contains non-finite values")
+        return X.reshape(X.shape[0], self._C)
+
+    def update(self, sample) -> np.ndarray:  # pragma: no cover - overridden
+        """Push ``f(t_n)`` (array of ``shape``) and return ``D^order f(t_n)`` (fresh array)."""
+        raise NotImplementedError
+
+    def update_block(self, samples) -> np.ndarray:  # pragma: no cover - overridden
+        """Push ``K`` samples, shape ``(K, *shape)``; return the ``K`` derivatives.
+
+        Equal (to rounding) to ``K`` calls of :meth:`update`, vectorised.
+        """
+        raise NotImplementedError
+
+    # state handling for copy/pickle: views into buffers are rebuilt, not copied
+    _VIEW_ATTRS: tuple = ()
+
+    def __getstate__(self):
+        state = self.__dict__.copy()
+        for name in self._VIEW_ATTRS:
+            state.pop(name, None)
+        return state
+
+    def __setstate__(self, state):
+        self.__dict__.update(state)
+        self._build_views()
+
+    def _build_views(self):
+        pass
+
+    def copy(self) -> "StreamingDerivative":
+        """Deep copy of the complete state (for checkpoint/replay)."""
+        import copy as _copy
+
+        new = object.__new__(type(self))
+        new.__setstate__(_copy.deepcopy(self.__getstate__()))
+        return new
+
+    def __repr__(self):
+        extra = ""
+        if self.method == "short":
+            extra = f", window={self.window}"
+        elif self.method == "fast":
+            extra = f", window={self.window}, block={self.block}, p={self.p}, horizon={self.horizon}"
+        return (
+            f"StreamingDerivative(order={self.order}, h={self.h}, shape={self.shape}, "
+            f"method={self.method!r}, initial={self.initial!r}{extra}, n={self.n}, "
+            f"error_bound={self.error_bound:.3g})"
+        )
+
+
+# --------------------------------------------------------------------------------------------
+# fixed-order reductions: results that do not depend on the batch size
+# --------------------------------------------------------------------------------------------
+#: Products formed per chunk of rows by :func:`_rows_dot` (512 KiB of scratch, fits in L2).
+_ROW_CHUNK = 1 << 16
+
+
+def _rows_dot(A: np.ndarray, w: np.ndarray, scratch: np.ndarray) -> np.ndarray:
+    """``A @ w`` for a 2-D ``A`` whose rows are channels, one row at a time (fresh array).
+
+    The products ``A[r, k] * w[k]`` are formed elementwise and each row is summed by
+    :func:`numpy.add.reduce` along its contiguous last axis, i.e. by numpy's pairwise
+    summation applied to that row alone; its order depends only on ``A.shape[1]``. Row ``r``
+    therefore gives the same bits whatever the other rows are, how many there are and where
+    the row sits in memory -- unlike BLAS ``dot``/``gemv``, whose blocking (and the choice
+    between ``dot`` and ``gemv``) depends on the shape. Rows are processed in chunks of about
+    ``_ROW_CHUNK`` products; ``scratch`` must hold ``max(_ROW_CHUNK, A.shape[1])`` floats.
+    """
+    R, n = A.shape
+    step = max(1, _ROW_CHUNK // n)
+    if step >= R:
+        return np.add.reduce(np.multiply(A, w, out=scratch[: R * n].reshape(R, n)), axis=1)
+    out = np.empty(R)
+    for r in range(0, R, step):
+        e = min(R, r + step)
+        prod = np.multiply(A[r:e], w, out=scratch[: (e - r) * n].reshape(e - r, n))
+        np.add.reduce(prod, axis=1, out=out[r:e])
+    return out
+
+
+def _causal_convolve_rows(w: np.ndarray, H: np.ndarray, start: int) -> np.ndarray:
+    """``y[c, n] = sum_{k<=n} w_k H[c, n-k]`` for ``n >= start``, shape ``(C, N - start)``.
+
+    Like :func:`_causal_convolve` but along the last axis and channel by channel: a tiny grid
+    is summed directly (elementwise, lag after lag), a larger one by one zero-padded real
+    FFT per channel, so that a channel's result does not depend on how many channels are
+    transformed together (a batched FFT groups channels into SIMD lanes)."""
+    C, N = H.shape
+    if N <= 64:
+        y = np.zeros((C, N))
+        for k in range(N):
+            y[:, k:] += w[k] * H[:, : N - k]
+        return y[:, start:]
+    nfft = _sfft.next_fast_len(2 * N - 1, real=True)
+    wf = _sfft.rfft(w[:N], nfft)
+    out = np.empty((C, N - start))
+    for c in range(C):
+        out[c] = _sfft.irfft(_sfft.rfft(H[c], nfft) * wf, nfft)[start:N]
+    return out
+
+
+class _FullMemory(StreamingDerivative):
+    """Exact GL sum over the whole history (``method="full"``).
+
+    The history is stored channel-major, ``_hist[c, k] = g_k`` of channel ``c``, so that each
+    step's sum is a per-row reduction along the contiguous time axis (:func:`_rows_dot`).
+    """
+
+    _VIEW_ATTRS = ("_tmp",)
+
+    def _configure(self, **_):
+        self.error_bound = 0.0
+
+    def _reset_state(self):
+        self._cap = 1024
+        self._hist = np.zeros((self._C, self._cap))
+        self._wrev = (gl_weights(self.order, self._cap) * self._scale)[::-1].copy()
+        self._build_views()
+
+    def _build_views(self):
+        self._tmp = np.empty(max(_ROW_CHUNK, self._cap))  # product scratch of _rows_dot
+
+    @property
+    def memory(self) -> int:
+        return self._cap
+
+    def _grow(self, need: int):
+        cap = self._cap
+        while cap < need:
+            cap *= 2
+        hist = np.zeros((self._C, cap))
+        hist[:, : self.n] = self._hist[:, : self.n]
+        self._hist = hist
+        self._wrev = (gl_weights(self.order, cap) * self._scale)[::-1].copy()
+        self._cap = cap
+        self._build_views()
+
+    def update(self, sample):
+        x = np.asarray(sample, dtype=np.float64)
+        if x.shape != self.shape:
+            self._bad_shape(sample)
+        xf = x if self._flat else x.reshape(self._C)
+        if not _isfinite(xf.dot(xf)):  # NaN/inf propagate through x.x without FP flags
+            self._bad_value()
+        n = self.n
+        if n == self._cap:
+            self._grow(n + 1)
+        slot = self._hist[:, n]
+        mode = self._mode
+        if mode == 0:
+            slot[...] = xf
+        else:
+            if self._x0 is None:
+                self._set_x0(xf)
+            if mode == 1:
+                np.subtract(xf, self._x0, out=slot)
+            else:
+                np.subtract(xf, self._off, out=slot)
+                self._off += self._hr
+                if not (n + 1) & 1023:
+                    self._exact_offset(n + 1)
+        y = _rows_dot(self._hist[:, : n + 1], self._wrev[self._cap - 1 - n:], self._tmp)
+        self.n = n + 1
+        return y if self._flat else y.reshape(self.shape)
+
+    def update_block(self, samples):
+        X = self._validate_block(samples)
+        K = X.shape[0]
+        if K < 32:  # small blocks: the O(n) sum per step beats an O(n log n) FFT
+            return np.stack([self.update(X[i].reshape(self.shape)) for i in range(K)]) if K \
+                else np.empty((0,) + self.shape)
+        n0 = self.n
+        Y = self._shift_block(X)
+        if n0 + K > self._cap:
+            self._grow(n0 + K)
+        self._hist[:, n0: n0 + K] = Y.T
+        self.n = n0 + K
+        if self._mode == 2:
+            self._exact_offset()
+        w = gl_weights(self.order, n0 + K)
+        out = _causal_convolve_rows(w, self._hist[:, : n0 + K], n0)
+        out *= self._scale
+        return out.T.reshape((K,) + self.shape)
+
+
+class _ShortMemory(StreamingDerivative):
+    """Podlubny short memory: the last ``window`` samples only (``method="short"``).
+
+    Channel-major buffer ``_buf[c, k]`` (time along the contiguous last axis); each step's
+    sum is a per-row reduction (:func:`_rows_dot`)."""
+
+    _VIEW_ATTRS = ("_tmp",)
+
+    def _configure(self, tol=None, window=None, max_window=DEFAULT_MAX_WINDOW, **_):
+        if window is None:
+            self.tol = _check_tol(tol, 1e-6)
+            self.window = podlubny_window(self.order, self.tol, max_window=max_window)
+        else:
+            self.window = _check_int(window, "window", 2)
+        self.error_bound = short_memory_bound(self.order, self.window)
+        W = self.window
+        self._wrev = (gl_weights(self.order, W) * self._scale)[::-1].copy()
+        self._len = W - 1 + max(256, W // 4)  # copy W-1 columns every len-W+1 steps
+
+    @property
+    def memory(self) -> int:
+        return self._len
+
+    def _reset_state(self):
+        # columns before the first sample are zeros: the causal GL sum treats f(t<0) = 0
+        self._buf = np.zeros((self._C, self._len))
+        self._pos = self.window - 1
+        self._build_views()
+
+    def _build_views(self):
+        W = self.window
+        self._tmp = np.empty(max(_ROW_CHUNK, W))  # product scratch of _rows_dot
+
+    def update(self, sample):
+        x = np.asarray(sample, dtype=np.float64)
+        if x.shape != self.shape:
+            self._bad_shape(sample)
+        xf = x if self._flat else x.reshape(self._C)
+        if not _isfinite(xf.dot(xf)):  # NaN/inf propagate through x.x without FP flags
+            self._bad_value()
+        pos = self._pos
+        W = self.window
+        if pos == self._len:
+            self._buf[:, : W - 1] = self._buf[:, pos - W + 1: pos]
+            pos = W - 1
+        slot = self._buf[:, pos]
+        mode = self._mode
+        if mode == 0:
+            slot[...] = xf
+        else:
+            if self._x0 is None:
+                self._set_x0(xf)
+            if mode == 1:
+                np.subtract(xf, self._x0, out=slot)
+            else:
+                np.subtract(xf, self._off, out=slot)
+                self._off += self._hr
+                if not (self.n + 1) & 1023:
+                    self._exact_offset(self.n + 1)
+        y = _rows_dot(self._buf[:, pos - W + 1: pos + 1], self._wrev, self._tmp)
+        self._pos = pos + 1
+        self.n += 1
+        return y if self._flat else y.reshape(self.shape)
+
+    def update_block(self, samples):
+        X = self._validate_block(samples)
+        K = X.shape[0]
+        if K == 0:
+            return np.empty((0,) + self.shape)
+        W = self.window
+        Y = self._shift_block(X)
+        ext = np.concatenate([self._buf[:, self._pos - W + 1: self._pos], Y.T], axis=1)
+        self.n += K
+        if self._mode == 2:
+            self._exact_offset()
+        # every branch below depends on (K, W) only and sums each channel on its own
+        if K * W <= 1 << 16:
+            if W <= K:  # few lags: accumulate lag after lag, elementwise over (C, K)
+                w = self._wrev[::-1]
+                out = np.zeros((self._C, K))
+                for k in range(W):
+                    out += w[k] * ext[:, W - 1 - k: W - 1 - k + K]
+            else:  # few steps: the same per-row sums as update()
+                out = np.empty((self._C, K))
+                for m in range(K):
+                    out[:, m] = _rows_dot(ext[:, m: m + W], self._wrev, self._tmp)
+        else:
+            from scipy.signal import oaconvolve
+
+            w = self._wrev[::-1]
+            out = np.empty((self._C, K))
+            for c in range(self._C):  # one channel at a time (see _causal_convolve_rows)
+                out[c] = oaconvolve(ext[c], w, mode="valid")
+        self._buf[:, : W - 1] = ext[:, ext.shape[1] - W + 1:]
+        self._pos = W - 1
+        return out.T.reshape((K,) + self.shape)
+
+
+#: Default ``block`` of ``method="fast"``. It decides which lags are exact at each step, so it
+#: must not depend on the number of channels (results would then depend on the batch size).
+_FAST_BLOCK = 16
+#: Up to this many (padded) channels the per-phase weights of "fast" are stored broadcast to
+#: the channel count (a contiguous multiply is about twice as fast as a broadcasting one);
+#: beyond it they are broadcast on the fly. The products, hence the results, are identical.
+_FAST_WIDE_WEIGHTS = 4096
+
+
+class _FastSOE(StreamingDerivative):
+    """Exact local window + blocked sum-of-exponentials tail (``method="fast"``).
+
+    One time-major buffer ``_Z`` (channels along the contiguous last axis) with
+    ``p + L + K`` rows: rows ``0 .. p-1`` hold the modes ``S_j`` (all samples older than the
+    exact window, as of the block start), rows ``p .. p+L-2`` the last ``L - 1`` samples of
+    the previous block (zeros before ``t = 0``), and the sample of phase ``m`` goes to row
+    ``p + L - 1 + m``. At phase ``m`` one weighted sum of rows ``0 .. p + L - 1 + m`` with
+    ``[coef_j lam_j^m h^-order (j < p), w_{L-1+m}, ..., w_0]`` gives tail plus local part.
+    Every ``K`` steps the samples leaving the window enter the modes,
+    ``S <- lam^K S + sum_i lam^(K-1-i) x_i``.
+
+    Every sum (over rows here, over the ``K`` leaving samples in the mode update) is a numpy
+    sum along axis 0 of a C-contiguous array whose trailing axes hold at least two
+    elements: numpy adds whole rows one after another, a sequential sum per channel in a
+    fixed order that does not depend on the channel count. A single channel is padded with
+    a zero column (``_Cp = 2``): with a length-1 trailing axis numpy would squeeze it away and
+    switch to pairwise summation. No BLAS call is involved.
+    """
+
+    _VIEW_ATTRS = ("_slot", "_zv", "_pv", "_Q")
+
+    def _configure(self, tol=None, window=None, horizon=None, block=None, **_):
+        self.tol = _check_tol(tol, 1e-9)
+        L = self.window = 8 if window is None else _check_int(window, "window", 2)
+        self.horizon = 10**7 if horizon is None else _check_int(horizon, "horizon", L)
+        K = self.block = _FAST_BLOCK if block is None else _check_int(block, "block", 1)
+        self.soe = soe_tail(self.order, L, self.tol, self.horizon)
+        p = self.p = self.soe.p
+        self.error_bound = self.soe.error_bound
+        Cp = self._Cp = max(self._C, 2)
+        lam, coef = self.soe.lam, self.soe.coef
+        wrev = (gl_weights(self.order, L + K - 1) * self._scale)[::-1]  # w_{L+K-2} .. w_0
+        logl = np.log(lam)
+        # F[j, m] = coef_j h^-order lam_j^m: weight of mode j at phase m
+        F = np.exp(np.outer(logl, np.arange(K, dtype=np.float64))) * (coef * self._scale)[:, None]
+        E = np.exp(np.outer(np.arange(K - 1, -1, -1.0), logl))  # (K, p): lam_j^(K-1-i)
+        self._muK = np.exp(K * logl)[:, None]  # (p, 1)
+        for a in (E, self._muK, F):
+            a[np.abs(a) < 1e-290] = 0.0  # no denormals (slow)
+        self._Et = E[:, :, None]  # (K, p, 1)
+        # Tz[r, m] = weight of buffer row r at phase m (zero beyond row p + L - 1 + m)
+        Tz = np.zeros((p + L - 1 + K, K, 1))
+        for m in range(K):
+            Tz[:p, m, 0] = F[:, m]
+            Tz[p: p + L + m, m, 0] = wrev[K - 1 - m:]
+        self._Tz = Tz
+        wv = [Tz[: p + L + m, m] for m in range(K)]  # (rows, 1) columns
+        if Cp <= _FAST_WIDE_WEIGHTS:
+            wv = [np.repeat(c, Cp, axis=1) for c in wv]
+        else:
+            wv = [c.copy() for c in wv]
+        self._wv = wv
+
+    @property
+    def memory(self) -> int:
+        return (self.window + self.block) + 2 * self.p
+
+    def _reset_state(self):
+        L, K, p, Cp = self.window, self.block, self.p, self._Cp
+        self._Z = np.zeros((p + L + K, Cp))
+        self._U = np.zeros((p, Cp))
+        self._m = 0
+        self._build_views()
+
+    def _build_views(self):
+        L, K, p, Cp, C = self.window, self.block, self.p, self._Cp, self._C
+        Z = self._Z
+        self._slot = [Z[p + L - 1 + m, :C] for m in range(K)]
+        self._zv = [Z[: p + L + m] for m in range(K)]
+        P = np.empty((p + L + K, Cp))  # scratch: products of update()
+        self._pv = [P[: p + L + m] for m in range(K)]
+        # scratch: products of the mode update and of update_block's sums
+        self._Q = np.empty(max(K * p, (p + L - 1 + K) * K) * Cp)
+
+    def _advance(self):
+        K, L, p, Cp = self.block, self.window, self.p, self._Cp
+        Z = self._Z
+        if p:
+            # U_j = sum_i lam_j^(K-1-i) x_i over the K samples leaving the window, in order
+            prod = np.multiply(self._Et, Z[p: p + K, None, :], out=self._Q[: K * p * Cp].reshape(K, p, Cp))
+            np.add.reduce(prod, axis=0, out=self._U)
+            S = Z[:p]
+            S *= self._muK
+            S += self._U
+        Z[p: p + L - 1] = Z[p + K: p + K + L - 1]
+        if self._mode == 2:
+            self._exact_offset()
+
+    def update(self, sample):
+        x = np.asarray(sample, dtype=np.float64)
+        if x.shape != self.shape:
+            self._bad_shape(sample)
+        xf = x if self._flat else x.reshape(self._C)
+        if not _isfinite(xf.dot(xf)):  # NaN/inf propagate through x.x without FP flags
+            self._bad_value()
+        m = self._m
+        slot = self._slot[m]
+        mode = self._mode
+        if mode == 0:
+            slot[...] = xf
+        else:
+            if self._x0 is None:
+                self._set_x0(xf)
+            if mode == 1:
+                np.subtract(xf, self._x0, out=slot)
+            else:
+                np.subtract(xf, self._off, out=slot)
+                self._off += self._hr
+        # modes and exact window, weighted for phase m and summed row after row
+        y = np.add.reduce(np.multiply(self._wv[m], self._zv[m], out=self._pv[m]), axis=0)
+        self.n += 1
+        m += 1
+        if m == self.block:
+            self._advance()
+            m = 0
+        self._m = m
+        if self._Cp != self._C:
+            y = y[:1]
+        return y if self._flat else y.reshape(self.shape)
+
+    def update_block(self, samples):
+        X = self._validate_block(samples)
+        Kb = X.shape[0]
+        C, Cp = self._C, self._Cp
+        if Kb == 0:
+            return np.empty((0,) + self.shape)
+        out = np.empty((Kb, Cp))
+        Y = self._shift_block(X)
+        K, L, p = self.block, self.window, self.p
+        Z, Tz = self._Z, self._Tz
+        i = 0
+        while i < Kb:
+            m0 = self._m
+            take = min(K - m0, Kb - i)
+            m1 = m0 + take
+            J = p + L - 1 + m1
+            Z[p + L - 1 + m0: p + L - 1 + m1, :C] = Y[i: i + take]
+            # the sums of update() for `take` phases at once: rows beyond a phase's last row
+            # have weight 0 and add exact zeros at the end (a sum started from +0 is never -0,
+            # so the bits are those of update())
+            prod = np.multiply(Tz[:J, m0:m1], Z[:J, None, :], out=self._Q[: J * take * Cp].reshape(J, take, Cp))
+            np.add.reduce(prod, axis=0, out=out[i: i + take])
+            i += take
+            self.n += take
+            if m1 == K:
+                self._advance()
+                self._m = 0
+            else:
+                self._m = m1
+        if self._mode == 2:
+            self._exact_offset()
+        if Cp != C:
+            out = out[:, :C]
+        return out.reshape((Kb,) + self.shape)
+
+
+for _cls in (_FullMemory, _ShortMemory, _FastSOE):
+    _cls.update.__doc__ = StreamingDerivative.update.__doc__
+    _cls.update_block.__doc__ = StreamingDerivative.update_block.__doc__
+del _cls

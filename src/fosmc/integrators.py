@@ -1,0 +1,133 @@
+"""Integrators that advance the plant over one control period with the torque held.
+
+The control law runs on a fixed grid (the Grünwald–Letnikov derivative needs a uniform
+grid); between samples the torque is constant (zero-order hold) and the plant is
+integrated from t_n to t_n + h. Contract of every integrator::
+
+    step(fun, t, x, h) -> x_next
+
+with ``fun(t, x) -> x_dot`` for a (B, n) state. A registry maps names to classes, as in
+``scipy.integrate.solve_ivp``'s ``method=``.
+
+References
+----------
+.. [1] E. Hairer, S. P. Nørsett, G. Wanner, "Solving Ordinary Differential Equations I",
+   Springer 1993, §II.1 (RK4) and §II.5 (Dormand–Prince RK45, the paper's ODE45).
+"""
+
+from __future__ import annotations
+
+from abc import ABC, abstractmethod
+from typing import Callable, ClassVar
+
+import numpy as np
+
+__all__ = ["Integrator", "RK4", "RK45", "INTEGRATORS", "IntegrationError", "make_integrator"]
+
+RHS = Callable[[float, np.ndarray], np.ndarray]
+
+
+class IntegrationError(RuntimeError):
+    """The integrator could not advance the state (e.g. RK45 failed to meet its tolerance)."""
+
+
+class Integrator(ABC):
+    """Advance ``x' = fun(t, x)`` over one control period."""
+
+    name: ClassVar[str] = ""
+
+    @abstractmethod
+    def step(self, fun: RHS, t: float, x: np.ndarray, h: float) -> np.ndarray:
+        """The state at t + h, from the state ``x`` (B, n) at t."""
+
+    def describe(self) -> dict:
+        """JSON-compatible description."""
+        return {"name": self.name}
+
+
+class RK4(Integrator):
+    """Classical fourth-order Runge–Kutta with ``substeps`` equal steps per period.
+
+    Parameters
+    ----------
+    substeps : int
+        Steps per control period (>= 1).
+    """
+
+    name = "rk4"
+
+    def __init__(self, substeps: int = 1) -> None:
+        if int(substeps) != substeps or substeps < 1:
+            raise ValueError(f"`substeps` must be an integer >= 1, got {substeps!r}")
+        self.substeps = int(substeps)
+
+    def step(self, fun: RHS, t: float, x: np.ndarray, h: float) -> np.ndarray:
+        dt = h / self.substeps
+        half, sixth = 0.5 * dt, dt / 6.0
+        for i in range(self.substeps):
+            ti = t + i * dt
+            k1 = fun(ti, x)
+            k2 = fun(ti + half, x + half * k1)
+            k3 = fun(ti + half, x + half * k2)
+            k4 = fun(ti + dt, x + dt * k3)
+            k2 += k3
+            k2 *= 2.0
+            k2 += k1
+            k2 += k4
+            k2 *= sixth
+            x = x + k2
+        return x
+
+    def describe(self) -> dict:
+        return {"name": self.name, "substeps": self.substeps}
+
+
+class RK45(Integrator):
+    """scipy's adaptive Dormand–Prince RK45 (MATLAB's ode45) over each control period.
+
+    The batch is integrated as one flat system, restarted at every sample because the
+    held torque jumps there.
+
+    Parameters
+    ----------
+    rtol, atol : float
+        Tolerances passed to :func:`scipy.integrate.solve_ivp`.
+    """
+
+    name = "rk45"
+
+    def __init__(self, rtol: float = 1e-9, atol: float = 1e-11) -> None:
+        if not (0 < rtol < 1) or not atol > 0:
+            raise ValueError(f"`rtol` must lie in (0, 1) and `atol` be > 0, got {rtol!r}, {atol!r}")
+        self.rtol, self.atol = float(rtol), float(atol)
+
+    def step(self, fun: RHS, t: float, x: np.ndarray, h: float) -> np.ndarray:
+        from scipy.integrate import solve_ivp
+
+        shape = x.shape
+        sol = solve_ivp(
+            lambda s, y: fun(s, y.reshape(shape)).ravel(),
+            (t, t + h),
+            x.ravel(),
+            method="RK45",
+            rtol=self.rtol,
+            atol=self.atol,
+            t_eval=None,
+            dense_output=False,
+        )
+        if not sol.success:
+            raise IntegrationError(f"RK45 failed on [{t:.6g}, {t + h:.6g}] s: {sol.message}")
+        return sol.y[:, -1].reshape(shape)
+
+    def describe(self) -> dict:
+        return {"name": self.name, "rtol": self.rtol, "atol": self.atol}
+
+
+INTEGRATORS: dict[str, type[Integrator]] = {"rk4": RK4, "rk45": RK45}
+
+
+def make_integrator(name: str, **options) -> Integrator:
+    """An integrator by registry name: ``make_integrator("rk4", substeps=2)``."""
+    if name not in INTEGRATORS:
+        raise ValueError(f"`integrator` must be one of {', '.join(INTEGRATORS)}, got {name!r}")
+    return INTEGRATORS[name](**options)

@@ -1,0 +1,243 @@
+"""From validated scenarios to the numeric objects a simulation needs, for a batch of runs.
+
+One scenario is one run; a list of B scenarios is one batch, simulated together along the
+batch axis. Numeric values (robot parameters, mismatch, friction, gains, disturbance
+amplitudes, initial errors, noise levels, torque limits, seeds) may differ run by run.
+What fixes the structure of the computation must be the same in every run of a batch: the
+time grid and integrator, the reference, the kinds of disturbance terms, and the
+controllers' structural options; :func:`batch_key` groups scenarios accordingly.
+
+Randomness is seeded per run from ``scenario.seed`` and a fixed stream number, so a run
+sees the same noise whichever batch, chunk or worker it lands in.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Sequence
+
+import numpy as np
+
+from fosmc.config import Scenario, get_path
+from fosmc.disturbances import (
+    BandLimitedNoise,
+    Decaying,
+    Disturbance,
+    Mismatch,
+    SensorNoise,
+    Sinusoid,
+    Step,
+    Sum,
+)
+from fosmc.integrators import Integrator, make_integrator
+from fosmc.robot import ChartY, DifferentialDrive, RobotParams
+from fosmc.trajectories import PRESETS, ConstantReference, Reference, SinusoidalReference
+
+__all__ = ["Problem", "build_reference", "batch_key", "STRUCTURAL_PATHS", "run_seed"]
+
+#: Scenario fields that must be equal across a batch (they shape the computation).
+STRUCTURAL_PATHS = (
+    "time",
+    "reference",
+    "stop.min_abs_sin",
+    "controllers",
+    "controller.alpha",
+    "controller.derivative",
+    "controller.network.nodes",
+    "controller.network.layout",
+    "controller.network.width",
+    "controller.network.error_range",
+    "controller.network.error_rate_range",
+    "controller.switching.kind",
+    "ntsmc.p",
+    "ntsmc.q",
+    "ntsmc.switching.kind",
+    "friction.smoothing",
+)
+
+# Stream numbers of the per-run random generators.
+_STREAM_SENSOR = 1
+_STREAM_DISTURBANCE = 2
+
+
+def run_seed(seed: int, stream: int, index: int = 0) -> int:
+    """A 63-bit seed for one random stream of one run, from the run's scenario seed."""
+    return int(np.random.SeedSequence([int(seed), stream, index]).generate_state(1, dtype=np.uint64)[0] >> np.uint64(1))
+
+
+def batch_key(scenario: Scenario) -> tuple:
+    """Scenarios with equal keys can be simulated in one batch (the structure agrees)."""
+    disturbance_kinds = tuple(term.kind for term in scenario.disturbance.terms)
+    noise_shape = tuple(getattr(term, "components", None) for term in scenario.disturbance.terms)
+    values = tuple(repr(get_path(scenario, p)) for p in STRUCTURAL_PATHS)
+    return values + (disturbance_kinds, noise_shape, scenario.actuator.torque_limit is None)
+
+
+def build_reference(settings) -> Reference:
+    """The :class:`~fosmc.trajectories.Reference` a ``[reference]`` table describes."""
+    if settings.kind in PRESETS:
+        return PRESETS[settings.kind]()
+    y, th = settings.y, settings.theta
+    if settings.kind == "constant":
+        return ConstantReference(y.offset, th.offset)
+    phase = lambda hs: hs.phase if hs.phase is not None else [0.0] * len(hs.amplitude)  # noqa: E731
+    return SinusoidalReference(
+        y_offset=y.offset, y_amplitudes=y.amplitude, y_frequencies=y.frequency, y_phases=phase(y),
+        theta_offset=th.offset, theta_amplitudes=th.amplitude, theta_frequencies=th.frequency, theta_phases=phase(th),
+    )
+
+
+def _build_disturbance(runs: Sequence[Scenario]) -> Disturbance | None:
+    terms = []
+    for k, first in enumerate(runs[0].disturbance.terms):
+        column = [r.disturbance.terms[k] for r in runs]
+        stack = lambda field: np.array([getattr(t, field) for t in column], dtype=float)  # noqa: E731
+        if first.kind == "sinusoid":
+            terms.append(Sinusoid(stack("amplitude"), stack("frequency"), stack("phase")))
+        elif first.kind == "step":
+            starts, stops = {t.start for t in column}, {t.stop for t in column}
+            if len(starts) > 1 or len(stops) > 1:
+                raise ValueError(f"`disturbance.terms.{k}.start/stop` must be the same in every run of a batch")
+            terms.append(Step(stack("amplitude"), first.start, first.stop))
+        elif first.kind == "noise":
+            cutoffs = {t.cutoff for t in column}
+            if len(cutoffs) > 1:
+                raise ValueError(f"`disturbance.terms.{k}.cutoff` must be the same in every run of a batch")
+            seeds = np.array([run_seed(r.seed, _STREAM_DISTURBANCE, k) for r in runs], dtype=np.int64)
+            terms.append(BandLimitedNoise(stack("std"), first.cutoff, seeds, components=first.components))
+        elif first.kind == "decaying":
+            terms.append(Decaying(stack("amplitude"), stack("rate")[:, None] * np.ones(3), stack("frequency"), stack("phase")))
+        else:  # pragma: no cover - the schema admits no other kind
+            raise ValueError(f"unknown disturbance kind {first.kind!r}")
+    if not terms:
+        return None
+    return terms[0] if len(terms) == 1 else Sum(terms)
+
+
+@dataclass(frozen=True)
+class Problem:
+    """Everything numeric that B scenarios describe, ready for :func:`fosmc.simulate.simulate`.
+
+    Attributes
+    ----------
+    scenarios : tuple of Scenario
+        The B runs.
+    plant : DifferentialDrive
+        The true robot (nominal × (1 + mismatch), with friction), batched.
+    nominal : RobotParams
+        The robot the controllers know, batched.
+    chart : ChartY
+        The nominal chart: turns controller outputs into wheel torques τ = (TᵀB)⁻¹ u.
+    reference : Reference
+        χ_d(t) with its derivatives.
+    disturbance : Disturbance or None
+        τ_d(t) in q-coordinates.
+    sensor : SensorNoise or None
+        Measurement noise on χ and χ̇.
+    x0 : (B, 5) array
+        Initial plant state.
+    torque_limit : (B, 1) array or None
+        Symmetric wheel-torque limit in N·m.
+    max_error : (B, 2) array
+        Divergence bound on |χ̄|.
+    min_abs_sin : float
+        Stop a run whose |sin Θ| falls below this.
+    integrator : Integrator
+    h : float
+        Control period.
+    n_steps : int
+        Number of control periods to the final time.
+    """
+
+    scenarios: tuple
+    plant: DifferentialDrive
+    nominal: RobotParams
+    chart: ChartY
+    reference: Reference
+    disturbance: Disturbance | None
+    sensor: SensorNoise | None
+    x0: np.ndarray
+    torque_limit: np.ndarray | None
+    max_error: np.ndarray
+    min_abs_sin: float
+    integrator: Integrator
+    h: float
+    n_steps: int
+
+    @property
+    def batch_size(self) -> int:
+        return len(self.scenarios)
+
+    @classmethod
+    def from_scenarios(cls, scenarios: Scenario | Sequence[Scenario]) -> "Problem":
+        """Compile one scenario or a batch of them (see the module docstring)."""
+        runs = (scenarios,) if isinstance(scenarios, Scenario) else tuple(scenarios)
+        if not runs:
+            raise ValueError("`scenarios` must hold at least one scenario")
+        keys = {batch_key(r) for r in runs}
+        if len(keys) > 1:
+            first = runs[0]
+            for path in STRUCTURAL_PATHS:
+                for i, r in enumerate(runs):
+                    if get_path(r, path) != get_path(first, path):
+                        raise ValueError(
+                            f"`{path}` must be the same in every run of a batch, got {get_path(first, path)!r} in run 0 "
+                            f"and {get_path(r, path)!r} in run {i}; group runs with fosmc.problem.batch_key"
+                        )
+            raise ValueError("the runs of a batch must have the same disturbance terms and torque-limit presence")
+        first = runs[0]
+        B = len(runs)
+        col = lambda path: np.array([get_path(r, path) for r in runs], dtype=float)  # noqa: E731
+
+        nominal = RobotParams(
+            mass=col("robot.mass"), inertia=col("robot.inertia"), wheel_radius=col("robot.wheel_radius"),
+            half_axle=col("robot.half_axle"), com_offset=col("robot.com_offset"),
+        )
+        mismatch = Mismatch(mass=col("mismatch.mass"), inertia=col("mismatch.inertia"),
+                            wheel_radius=col("mismatch.wheel_radius"))
+        true = mismatch.apply(nominal).replace(
+            viscous_v=col("friction.viscous_v"), viscous_omega=col("friction.viscous_omega"),
+            coulomb_v=col("friction.coulomb_v"), coulomb_omega=col("friction.coulomb_omega"),
+            coulomb_smoothing=first.friction.smoothing,
+        )
+        reference = build_reference(first.reference)
+        reference.check_chart(first.time.final, min_abs_sin=first.reference.min_abs_sin)
+
+        # Initial state: χ(0) = χ_d(0) − χ̄(0), χ̇(0) = χ̇_d(0) − χ̄̇(0).
+        ref0 = reference.sample(0.0)
+        chi0 = ref0.chi - col("initial.error")
+        chi_dot0 = ref0.chi_dot - col("initial.error_rate")
+        chart = ChartY(true, min_abs_sin=first.stop.min_abs_sin)
+        try:
+            x0 = chart.to_state(chi0, chi_dot0, col("initial.x"))
+        except ValueError as exc:
+            raise ValueError(f"`initial.error` puts the robot in the chart's singular band: {exc}") from None
+
+        noise_chi, noise_rate = col("sensor.noise_chi"), col("sensor.noise_chi_dot")
+        sensor = None
+        if np.any(noise_chi) or np.any(noise_rate):
+            seeds = np.array([run_seed(r.seed, _STREAM_SENSOR) for r in runs], dtype=np.int64)
+            sensor = SensorNoise(noise_chi, noise_rate, seeds)
+
+        limits = [r.actuator.torque_limit for r in runs]
+        torque_limit = None if limits[0] is None else np.array(limits, dtype=float)[:, None]
+
+        t = first.time
+        integrator = (make_integrator("rk4", substeps=t.substeps) if t.integrator == "rk4"
+                      else make_integrator("rk45", rtol=t.rtol, atol=t.atol))
+        return cls(
+            scenarios=runs,
+            plant=DifferentialDrive(true),
+            nominal=nominal,
+            chart=ChartY(nominal, min_abs_sin=first.stop.min_abs_sin),
+            reference=reference,
+            disturbance=_build_disturbance(runs),
+            sensor=sensor,
+            x0=x0,
+            torque_limit=torque_limit,
+            max_error=col("stop.max_error"),
+            min_abs_sin=first.stop.min_abs_sin,
+            integrator=integrator,
+            h=t.step,
+            n_steps=t.n_steps,
+        )

@@ -1,0 +1,257 @@
+"""The result of a simulation: named time series for B runs, with how each run ended.
+
+Every recorded series is shaped ``(n_t, B, ...)``: time first, then the batch axis. A run
+that stopped early (``success[b]`` False) holds NaN after the sample where it stopped.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import tempfile
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Mapping
+
+import numpy as np
+
+__all__ = ["Result", "SERIES_COMPONENTS", "atomic_write_bytes", "atomic_write_text"]
+
+#: Component labels of the standard series (a series absent here is labelled 0, 1, ...).
+SERIES_COMPONENTS: dict[str, tuple[str, ...]] = {
+    "x": ("x", "y", "theta", "v", "omega"),
+    "chi": ("y", "theta"),
+    "chi_dot": ("y", "theta"),
+    "chi_d": ("y", "theta"),
+    "chi_d_dot": ("y", "theta"),
+    "chi_d_ddot": ("y", "theta"),
+    "x_d": ("x",),
+    "error": ("y", "theta"),
+    "error_rate": ("y", "theta"),
+    "u": ("y", "theta"),
+    "tau": ("right", "left"),
+    "tau_command": ("right", "left"),
+    "tau_d": ("x", "y", "theta"),
+    "r": ("y", "theta"),
+    "frac": ("y", "theta"),
+    "h_hat": ("y", "theta"),
+    "weight_norm": (),
+}
+
+#: Units of the standard series, for tables and axis labels.
+SERIES_UNITS: dict[str, str] = {
+    "error": "m | rad",
+    "error_rate": "m/s | rad/s",
+    "tau": "N·m",
+    "tau_command": "N·m",
+    "u": "χ-space force",
+}
+
+
+def atomic_write_bytes(path: str | os.PathLike, data: bytes) -> None:
+    """Write ``data`` to ``path`` through a temporary file in the same folder, then rename.
+
+    A reader never sees a half-written file: either the old content or the new.
+    """
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+    try:
+        with os.fdopen(fd, "wb") as fh:
+            fh.write(data)
+            fh.flush()
+            os.fsync(fh.fileno())
+        os.replace(tmp, path)
+    except BaseException:
+        try:
+            os.unlink(tmp)
+        except FileNotFoundError:
+            pass
+        raise
+
+
+def atomic_write_text(path: str | os.PathLike, text: str) -> None:
+    """Text version of :func:`atomic_write_bytes` (UTF-8)."""
+    atomic_write_bytes(path, text.encode("utf-8"))
+
+
+def _json_default(obj: Any):
+    if isinstance(obj, np.ndarray):
+        return obj.tolist()
+    if isinstance(obj, (np.floating, np.integer, np.bool_)):
+        return obj.item()
+    raise TypeError(f"cannot encode {type(obj).__name__} as JSON")
+
+
+@dataclass(frozen=True)
+class Result:
+    """Named time series of B simulated runs.
+
+    Parameters
+    ----------
+    t : (n_t,) array
+        Sample times in s (the control grid).
+    series : mapping of str to array
+        Each array shaped ``(n_t, B, ...)``; see :data:`SERIES_COMPONENTS` for the
+        standard names (``x``, ``chi``, ``error``, ``tau``, ``r``, ...). A series is also
+        reachable as an attribute: ``result.error``.
+    success : (B,) bool array
+        Whether each run reached the final time.
+    message : tuple of str
+        One line per run saying how it ended (and when and why, for a failed run).
+    controller : str
+        Registry name of the controller that produced it.
+    metadata : dict
+        JSON-compatible description: the scenario(s), package version, seeds, integrator,
+        fractional-derivative method and initial form, wall time.
+    """
+
+    t: np.ndarray
+    series: Mapping[str, np.ndarray]
+    success: np.ndarray
+    message: tuple[str, ...]
+    controller: str = ""
+    metadata: dict = field(default_factory=dict)
+
+    def __post_init__(self) -> None:
+        t = np.asarray(self.t, dtype=float)
+        success = np.atleast_1d(np.asarray(self.success, dtype=bool))
+        object.__setattr__(self, "t", t)
+        object.__setattr__(self, "success", success)
+        object.__setattr__(self, "message", tuple(self.message))
+        object.__setattr__(self, "series", dict(self.series))
+        if t.ndim != 1:
+            raise ValueError(f"`t` must be 1-D, got shape {t.shape}")
+        if len(self.message) != success.shape[0]:
+            raise ValueError(f"`message` must hold one line per run ({success.shape[0]}), got {len(self.message)}")
+        for name, values in self.series.items():
+            if values.shape[:2] != (t.shape[0], success.shape[0]):
+                raise ValueError(
+                    f"series `{name}` must be shaped (n_t, B, ...) = ({t.shape[0]}, {success.shape[0]}, ...), "
+                    f"got {values.shape}"
+                )
+
+    # ------------------------------------------------------------------ access
+    def __getattr__(self, name: str) -> np.ndarray:
+        series = self.__dict__.get("series", {})
+        if name in series:
+            return series[name]
+        raise AttributeError(f"Result has no series or attribute `{name}` (series: {', '.join(sorted(series))})")
+
+    def __getitem__(self, name: str) -> np.ndarray:
+        try:
+            return self.series[name]
+        except KeyError:
+            raise KeyError(f"no series `{name}` in this result (series: {', '.join(sorted(self.series))})") from None
+
+    def __contains__(self, name: str) -> bool:
+        return name in self.series
+
+    @property
+    def batch_size(self) -> int:
+        """Number of runs B."""
+        return int(self.success.shape[0])
+
+    @property
+    def all_success(self) -> bool:
+        """True when every run reached the final time."""
+        return bool(self.success.all())
+
+    @property
+    def dt(self) -> float:
+        """The control period h (the grid is uniform)."""
+        return float(self.t[1] - self.t[0]) if self.t.shape[0] > 1 else float("nan")
+
+    def run(self, index: int) -> "Result":
+        """The single run ``index`` as a Result with B = 1."""
+        if not -self.batch_size <= index < self.batch_size:
+            raise IndexError(f"`index` must lie in [0, {self.batch_size}), got {index}")
+        meta = dict(self.metadata)
+        runs = meta.get("runs")
+        if isinstance(runs, list) and len(runs) == self.batch_size:
+            meta["runs"] = [runs[index]]
+        return Result(
+            t=self.t,
+            series={k: v[:, index : index + 1] for k, v in self.series.items()},
+            success=self.success[index : index + 1],
+            message=(self.message[index],),
+            controller=self.controller,
+            metadata=meta,
+        )
+
+    def components(self, name: str) -> tuple[str, ...]:
+        """Labels of the trailing components of series ``name``."""
+        values = self[name]
+        shape = values.shape[2:]
+        labels = SERIES_COMPONENTS.get(name)
+        size = int(np.prod(shape)) if shape else 0
+        if labels is not None and len(labels) == size:
+            return labels
+        return tuple(str(i) for i in range(size))
+
+    # ------------------------------------------------------------------ export
+    def to_pandas(self):
+        """A long table: one row per (run, t), one column per series component.
+
+        Columns are named ``<series>_<component>`` (``error_y``, ``tau_right``, ...);
+        scalar series keep their name.
+        """
+        import pandas as pd
+
+        n_t, B = self.t.shape[0], self.batch_size
+        data: dict[str, np.ndarray] = {
+            "run": np.repeat(np.arange(B), n_t),
+            "t": np.tile(self.t, B),
+        }
+        for name, values in self.series.items():
+            flat = values.reshape(n_t, B, -1)
+            labels = self.components(name)
+            if not labels:
+                data[name] = flat[:, :, 0].T.reshape(-1)
+                continue
+            for k, label in enumerate(labels):
+                data[f"{name}_{label}"] = flat[:, :, k].T.reshape(-1)
+        return pd.DataFrame(data)
+
+    def save(self, path: str | os.PathLike) -> Path:
+        """Save as ``<path>.npz`` (arrays) plus ``<path>.json`` (metadata), each written atomically.
+
+        Returns the path of the ``.npz`` file. The JSON is written last, so a reader that
+        finds it finds complete arrays.
+        """
+        import io
+
+        base = Path(path)
+        if base.suffix in (".npz", ".json"):
+            base = base.with_suffix("")
+        buffer = io.BytesIO()
+        arrays = {f"series__{k}": v for k, v in self.series.items()}
+        np.savez_compressed(buffer, t=self.t, success=self.success, **arrays)
+        npz = base.with_suffix(".npz")
+        atomic_write_bytes(npz, buffer.getvalue())
+        meta = {
+            "controller": self.controller,
+            "message": list(self.message),
+            "series": list(self.series),
+            "metadata": self.metadata,
+        }
+        atomic_write_text(base.with_suffix(".json"), json.dumps(meta, indent=2, default=_json_default))
+        return npz
+
+    @classmethod
+    def load(cls, path: str | os.PathLike) -> "Result":
+        """Load a result written by :meth:`save` (give either file, or the common stem)."""
+        base = Path(path)
+        if base.suffix in (".npz", ".json"):
+            base = base.with_suffix("")
+        meta = json.loads(base.with_suffix(".json").read_text(encoding="utf-8"))
+        with np.load(base.with_suffix(".npz")) as data:
+            series = {k: data[f"series__{k}"] for k in meta["series"]}
+            return cls(
+                t=data["t"],
+                series=series,
+                success=data["success"],
+                message=tuple(meta["message"]),
+                controller=meta["controller"],
+                metadata=meta["metadata"],
+            )

@@ -1,0 +1,286 @@
+"""The closed loop: plant, controller, integrator and recorder meet here and nowhere else.
+
+Sampled-data loop on the control grid t_n = n h, n = 0 … N::
+
+    measure   χ, χ̇ from the plant state (plus sensor noise)
+    control   u = controller.step(t_n, measurement, χ_d(t_n), state)
+    actuate   τ = sat((TᵀB)⁻¹ u)  with the nominal chart and the torque limit
+    record    every requested series at t_n
+    advance   x(t_{n+1}) from x(t_n) with τ held, by the integrator
+
+A run that leaves the valid region (non-finite state, heading in the chart's singular band,
+tracking error beyond ``stop.max_error``) is stopped: its state is frozen, its series hold
+NaN from that sample on, ``success`` is False and ``message`` says when and why. Other runs
+of the batch go on. ``throw=True`` raises :class:`SimulationError` instead.
+"""
+
+from __future__ import annotations
+
+import time as _time
+from typing import Callable, Sequence
+
+import numpy as np
+
+from fosmc._version import __version__
+from fosmc.config import Scenario
+from fosmc.controllers import Controller, Measurement, build_controller
+from fosmc.problem import Problem
+from fosmc.result import Result
+
+__all__ = ["simulate", "SimulationError", "DEFAULT_SERIES"]
+
+#: Series recorded when ``record`` is not given (plus the controller's diagnostics).
+DEFAULT_SERIES = (
+    "x", "chi", "chi_dot", "chi_d", "chi_d_dot", "chi_d_ddot", "error", "error_rate", "u", "tau", "tau_command",
+    "tau_d", "x_d",
+)
+# Saved inside the loop; everything else is derived from them (and the reference and
+# disturbance, which are functions of t alone) after the loop, vectorised over time.
+_LOOP_SERIES = {"x": 5, "u": 2, "tau": 2, "tau_command": 2}
+_NEEDS_STATE = {"x", "chi", "chi_dot", "error", "error_rate"}
+
+
+class SimulationError(RuntimeError):
+    """A run stopped before the final time (raised only with ``throw=True``)."""
+
+
+class _HeldDisturbance:
+    """τ_d(t) with a two-entry memo: RK4 asks twice for t + h/2, and t + h is the next t."""
+
+    def __init__(self, disturbance, batch: int):
+        self._fn = disturbance
+        self._zero = np.zeros((batch, 3))
+        self._keys = [None, None]
+        self._values = [None, None]
+        self._slot = 0
+
+    def __call__(self, t: float) -> np.ndarray:
+        if self._fn is None:
+            return self._zero
+        keys = self._keys
+        if t == keys[0]:
+            return self._values[0]
+        if t == keys[1]:
+            return self._values[1]
+        value = self._fn(t)
+        slot = self._slot
+        keys[slot], self._values[slot] = t, value
+        self._slot = 1 - slot
+        return value
+
+
+def _why(problem: Problem, x: np.ndarray, error: np.ndarray, b: int, t: float) -> str:
+    if not np.all(np.isfinite(x[b])):
+        return f"stopped at t = {t:.4f} s: the state became non-finite"
+    theta = x[b, 2]
+    if abs(np.sin(theta)) < problem.min_abs_sin:
+        return (f"stopped at t = {t:.4f} s: heading Θ = {theta:.4f} rad ({np.degrees(theta):.1f}°) entered the singular "
+                f"band |sin Θ| < {problem.min_abs_sin:g} of the chart χ = [y, Θ]")
+    bound = problem.max_error[b]
+    over = np.abs(error[b]) > bound
+    label = ("y", "Θ")[int(np.argmax(over))] if over.any() else "y"
+    k = 0 if label == "y" else 1
+    unit = ("m", "rad")[k]
+    return (f"stopped at t = {t:.4f} s: tracking error |χ̄_{label}| = {abs(error[b, k]):.4g} {unit} exceeded the bound "
+            f"{bound[k]:g} {unit} (stop.max_error)")
+
+
+def simulate(
+    scenario: Scenario | Sequence[Scenario] | Problem,
+    controller: str | Controller | None = None,
+    *,
+    record: Sequence[str] | None = None,
+    every: int = 1,
+    throw: bool = False,
+    progress: Callable[[int, int], None] | None = None,
+) -> Result:
+    """Simulate the closed loop for one scenario or a batch of scenarios.
+
+    Parameters
+    ----------
+    scenario : Scenario, sequence of Scenario, or Problem
+        One run, or B runs simulated together along the batch axis.
+    controller : str or Controller, optional
+        A registry name (built for these scenarios), a ready controller, or None for the
+        first of ``scenario.controllers``.
+    record : sequence of str, optional
+        Series to keep (default :data:`DEFAULT_SERIES` plus the controller's diagnostics).
+        Asking for fewer saves memory in large batches.
+    every : int
+        Keep every ``every``-th sample (1 keeps the whole control grid).
+    throw : bool
+        Raise :class:`SimulationError` at the first run that stops early.
+    progress : callable, optional
+        ``progress(done, total)`` called about a hundred times during the run.
+
+    Returns
+    -------
+    Result
+        Series shaped (n_t, B, ...), ``success`` and ``message`` per run, and metadata
+        (scenarios, controller and integrator description, version, wall time).
+
+    Notes
+    -----
+    The recorded χ, χ̇ and χ̄ are the true ones; the controller sees them through the sensor
+    noise, if any. ``tau_command`` is the torque before the actuator limit, ``tau`` after.
+    """
+    problem = scenario if isinstance(scenario, Problem) else Problem.from_scenarios(scenario)
+    if controller is None:
+        controller = problem.scenarios[0].controllers[0]
+    ctrl = build_controller(controller, problem.scenarios) if isinstance(controller, str) else controller
+    if not isinstance(ctrl, Controller):
+        raise TypeError(f"`controller` must be a registry name or a Controller, got {type(controller).__name__}")
+    if int(every) != every or every < 1:
+        raise ValueError(f"`every` must be an integer >= 1, got {every!r}")
+    names = tuple(DEFAULT_SERIES + ctrl.diagnostics) if record is None else tuple(record)
+    known = set(DEFAULT_SERIES) | set(ctrl.diagnostics)
+    for name in names:
+        if name not in known:
+            raise ValueError(f"`record` names an unknown series {name!r}; known: {', '.join(sorted(known))}")
+    loop_names = [n for n in names if n in _LOOP_SERIES or n in ctrl.diagnostics]
+    if _NEEDS_STATE.intersection(names) and "x" not in loop_names:
+        loop_names.append("x")
+
+    B, N, h = problem.batch_size, problem.n_steps, problem.h
+    plant, chart, reference, integrator = problem.plant, problem.chart, problem.reference, problem.integrator
+    disturbance = _HeldDisturbance(problem.disturbance, B)
+    sensor = problem.sensor
+    if sensor is not None:
+        sensor.reset()
+    limit = problem.torque_limit
+    max_error, min_abs_sin = problem.max_error, problem.min_abs_sin
+
+    n_rec = N // every + 1
+    buffers: dict[str, np.ndarray] = {}
+    x = problem.x0.copy()
+    x_prev = x
+    alive = np.ones(B, dtype=bool)
+    stop_index = np.full(B, n_rec, dtype=np.int64)
+    messages = ["reached the final time"] * B
+    frozen: np.ndarray | None = None
+    state = None
+    t0 = _time.perf_counter()
+    report_every = max(1, N // 100)
+
+    with np.errstate(all="ignore"):  # failures are detected explicitly below
+        for n in range(N + 1):
+            t = n * h
+            chi, chi_dot = chart.from_state(x, check=False)
+            ref = reference.sample(t)
+            error = ref.chi - chi
+            # A run leaves the valid region: stop it, keep the rest going. NaN fails both tests.
+            if not (np.abs(np.sin(x[:, 2])).min() >= min_abs_sin and (np.abs(error) <= max_error).all()):
+                ok = (np.abs(np.sin(x[:, 2])) >= min_abs_sin) & (np.abs(error) <= max_error).all(axis=1)
+                bad = ~ok & alive
+                for b in np.flatnonzero(bad):
+                    messages[b] = _why(problem, x, error, b, t)
+                    stop_index[b] = -(-n // every)  # first recorded sample at or after n
+                    if throw:
+                        raise SimulationError(f"run {b} {messages[b]}")
+                alive &= ok
+                frozen = ~alive
+                x[frozen] = x_prev[frozen]  # hold the last valid state; its series become NaN
+                chi, chi_dot = chart.from_state(x, check=False)
+                error = ref.chi - chi
+            if sensor is None:
+                measurement = Measurement(chi, chi_dot)
+            else:
+                noise_chi, noise_rate = sensor.next()
+                measurement = Measurement(chi + noise_chi, chi_dot + noise_rate)
+            if state is None:
+                state = ctrl.init(B, measurement, ref)
+            u, state = ctrl.step(t, measurement, ref, state)
+            tau_command = chart.wheel_torques(measurement.chi[:, 1], u)  # τ = (TᵀB)⁻¹ u, nominal
+            tau = tau_command if limit is None else np.clip(tau_command, -limit, limit)
+            if n % every == 0:
+                if not buffers:
+                    buffers = _allocate(loop_names, n_rec, B, state)
+                k = n // every
+                for name, buf in buffers.items():
+                    if name == "x":
+                        buf[k] = x
+                    elif name == "u":
+                        buf[k] = u
+                    elif name == "tau":
+                        buf[k] = tau
+                    elif name == "tau_command":
+                        buf[k] = tau_command
+                    else:
+                        buf[k] = getattr(state, name)
+            if n == N:
+                break
+            x_prev = x
+            held = plant.held(tau)  # zero-order hold over [t_n, t_n + h)
+            x = integrator.step(lambda s, y: held(s, y, disturbance(s)), t, x, h)
+            if frozen is not None:
+                x[frozen] = x_prev[frozen]
+            if progress is not None and n % report_every == 0:
+                progress(n, N)
+    if progress is not None:
+        progress(N, N)
+    wall = _time.perf_counter() - t0
+
+    t_grid = np.arange(n_rec) * (h * every)
+    series = _derive(names, buffers, t_grid, problem)
+    for b in np.flatnonzero(~alive):
+        for values in series.values():
+            values[stop_index[b]:, b] = np.nan
+    metadata = {
+        "fosmc_version": __version__,
+        "controller": ctrl.describe(),
+        "integrator": problem.integrator.describe(),
+        "h": h,
+        "every": every,
+        "wall_time_s": wall,
+        "seeds": [s.seed for s in problem.scenarios],
+        "runs": [s.to_dict() for s in problem.scenarios],
+    }
+    return Result(t=t_grid, series=series, success=alive, message=tuple(messages), controller=ctrl.name,
+                  metadata=metadata)
+
+
+def _allocate(names, n_rec, B, state) -> dict[str, np.ndarray]:
+    buffers = {}
+    for name in names:
+        shape = (_LOOP_SERIES[name],) if name in _LOOP_SERIES else np.shape(getattr(state, name))[1:]
+        buffers[name] = np.full((n_rec, B) + tuple(shape), np.nan)
+    return buffers
+
+
+def _derive(names, buffers, t_grid, problem: Problem) -> dict[str, np.ndarray]:
+    """The requested series, derived from the recorded ones where they are not recorded."""
+    series: dict[str, np.ndarray] = {}
+    B = problem.batch_size
+    x = buffers.get("x")
+    ref = problem.reference.sample_grid(t_grid) if {"chi_d", "chi_d_dot", "chi_d_ddot", "error", "error_rate"} & set(names) else None
+    chi = chi_dot = None
+    if x is not None:
+        chi = x[:, :, 1:3].copy()
+        chi_dot = np.stack([x[:, :, 3] * np.sin(x[:, :, 2]), x[:, :, 4]], axis=-1)
+    shape = (t_grid.shape[0], B, 2)
+    for name in names:
+        if name in buffers:
+            series[name] = buffers[name]
+        elif name == "chi":
+            series[name] = chi
+        elif name == "chi_dot":
+            series[name] = chi_dot
+        elif name in ("chi_d", "chi_d_dot", "chi_d_ddot"):
+            field = {"chi_d": "chi", "chi_d_dot": "chi_dot", "chi_d_ddot": "chi_ddot"}[name]
+            series[name] = np.broadcast_to(getattr(ref, field), shape).copy()
+        elif name == "error":
+            series[name] = ref.chi - chi
+        elif name == "error_rate":
+            series[name] = ref.chi_dot - chi_dot
+        elif name == "tau_d":
+            if problem.disturbance is None:
+                series[name] = np.zeros((t_grid.shape[0], B, 3))
+            else:
+                series[name] = np.broadcast_to(problem.disturbance.sample_grid(t_grid), (t_grid.shape[0], B, 3)).copy()
+        elif name == "x_d":
+            # x_d(t) = x(0) + ∫ ẏ_d cot Θ_d: where x goes if χ tracks χ_d exactly from the start.
+            x_d = problem.reference.x_position(t_grid, 0.0)[:, None] + problem.x0[None, :, 0]
+            series[name] = x_d[:, :, None]
+    if "x" not in names:
+        series.pop("x", None)
+    return series

@@ -1,0 +1,671 @@
+"""Reference trajectories χ_d = [y_d, Θ_d] in the paper's chart, with analytic χ̇_d and χ̈_d.
+
+The controllers of the paper track χ_d(t) = [y_d(t), Θ_d(t)] and need its first two
+derivatives (the sliding variable (3.1) uses ė and the RBF input uses χ̇_d, χ̈_d). Every
+reference here gives all three analytically, cheaply enough to be sampled once per step of
+a 1 kHz loop.
+
+Two facts of the chart shape this module:
+
+* the chart is singular at sin Θ = 0 (DESIGN §3), so a usable reference keeps Θ_d well away
+  from 0 and π: :meth:`Reference.check_chart` finds the smallest |sin Θ_d| on a horizon and
+  raises :class:`ReferenceError` saying when and where the reference comes too close;
+* x is not controlled. Rolling without side slip (2.2) ties it to the chart,
+  ẋ = ẏ cot Θ, so the reference fixes a consistent x_d(t) = x₀ + ∫₀ᵗ ẏ_d cot Θ_d ds,
+  computed by :meth:`Reference.x_position` for plots and for the initial plant state.
+
+Arrays put the batch axis first. A reference shared by all runs is sampled as ``(1, 2)``
+arrays that broadcast against ``(B, 2)`` states; :meth:`Reference.sample_grid` returns
+``(n_t, 1, 2)`` (time first, as recorded series are).
+
+References
+----------
+.. [1] N. Kumar, K. S. Chaudhary, "Position tracking control of nonholonomic mobile robots
+   via H∞-based adaptive fractional-order sliding mode controller", Mathematical Modelling
+   and Control 5(1):121–130, 2025, Sections 2 and 5.
+.. [2] P. J. Davis, P. Rabinowitz, *Methods of Numerical Integration*, 2nd ed., Academic
+   Press, 1984, §2.7 and §6.2 (Gauss–Legendre rules; adaptive bisection with a nested
+   error estimate).
+.. [3] R. P. Brent, *Algorithms for Minimization without Derivatives*, Prentice-Hall, 1973,
+   ch. 5 (the bounded scalar minimiser behind :func:`scipy.optimize.minimize_scalar`).
+"""
+
+from __future__ import annotations
+
+import math
+from abc import ABC, abstractmethod
+from dataclasses import dataclass
+from typing import Callable, ClassVar
+
+import numpy as np
+from scipy.optimize import minimize_scalar
+
+__all__ = [
+    "ReferenceSample",
+    "Reference",
+    "ReferenceError",
+    "SinusoidalReference",
+    "PolynomialReference",
+    "ConstantReference",
+    "paper_reference",
+    "aggressive_reference",
+    "REFERENCES",
+    "PRESETS",
+]
+
+_HALF_PI = 0.5 * np.pi
+_TWO_PI = 2.0 * np.pi
+
+# Gauss–Legendre rule used by :meth:`Reference.x_position` (exact for degree 15 polynomials).
+_GL_NODES, _GL_WEIGHTS = np.polynomial.legendre.leggauss(8)
+# Most integrand evaluations done in one vectorised call (bounds temporary memory).
+_MAX_EVALS_PER_CALL = 1 << 20
+# Largest grid :meth:`Reference.min_abs_sin` builds.
+_MAX_GRID = 5_000_001
+
+
+class ReferenceError(ValueError):  # noqa: A001 - the project's name for it; shadows the builtin only here
+    """A reference trajectory that the chart χ = [y, Θ] cannot follow (Θ_d too near sin Θ = 0).
+
+    A subclass of :class:`ValueError`. Note that it shadows Python's builtin
+    ``ReferenceError`` (a weak-reference error) inside modules that import it by name.
+    """
+
+
+@dataclass(frozen=True)
+class ReferenceSample:
+    """The reference and its derivatives at one time (or, from ``sample_grid``, on a grid).
+
+    Attributes
+    ----------
+    chi : (1, 2) or (B, 2) array
+        χ_d = [y_d, Θ_d] in m and rad. From :meth:`Reference.sample_grid`: ``(n_t, 1, 2)``.
+    chi_dot : array, same shape
+        χ̇_d = [ẏ_d, Θ̇_d] in m/s and rad/s.
+    chi_ddot : array, same shape
+        χ̈_d = [ÿ_d, Θ̈_d] in m/s² and rad/s².
+    """
+
+    chi: np.ndarray
+    chi_dot: np.ndarray
+    chi_ddot: np.ndarray
+
+
+def _vector(name: str, value) -> np.ndarray:
+    """A finite 1-D float array (a scalar becomes one element, an empty sequence stays empty)."""
+    arr = np.asarray(value, dtype=float)
+    if arr.ndim == 0:
+        arr = arr[None]
+    if arr.ndim != 1:
+        raise ValueError(f"`{name}` must be a scalar or a 1-D array, got shape {arr.shape}")
+    if not np.all(np.isfinite(arr)):
+        raise ValueError(f"`{name}` must be finite, got {float(arr[~np.isfinite(arr)][0])!r}")
+    return arr
+
+
+def _scalar(name: str, value) -> float:
+    """A finite Python float."""
+    try:
+        out = float(value)
+    except (TypeError, ValueError):
+        raise ValueError(f"`{name}` must be a real number, got {value!r}") from None
+    if not math.isfinite(out):
+        raise ValueError(f"`{name}` must be finite, got {out!r}")
+    return out
+
+
+def _time_grid(name: str, t) -> np.ndarray:
+    """A finite 1-D array of times."""
+    arr = np.asarray(t, dtype=float)
+    if arr.ndim != 1:
+        raise ValueError(f"`{name}` must be a 1-D array of times, got shape {arr.shape}")
+    if not np.all(np.isfinite(arr)):
+        raise ValueError(f"`{name}` must be finite, got a non-finite entry")
+    return arr
+
+
+def _readonly(arr: np.ndarray) -> np.ndarray:
+    arr.setflags(write=False)
+    return arr
+
+
+class Reference(ABC):
+    """A reference χ_d(t) = [y_d(t), Θ_d(t)] with analytic first and second derivatives.
+
+    Subclasses implement :meth:`sample` (cheap, one time) and :meth:`_grid` (vectorised);
+    they may override :meth:`_time_scale` (the shortest time over which χ_d changes
+    appreciably, used to choose grids) and :meth:`_x_rate_parts`.
+
+    Calling the reference is the same as :meth:`sample`.
+    """
+
+    #: Registry name of the reference kind (see :data:`REFERENCES`).
+    kind: ClassVar[str] = ""
+
+    # ------------------------------------------------------------------ to implement
+    @abstractmethod
+    def sample(self, t: float) -> ReferenceSample:
+        """χ_d, χ̇_d, χ̈_d at time ``t`` (s), each shaped (1, 2)."""
+
+    def __call__(self, t: float) -> ReferenceSample:
+        return self.sample(t)
+
+    @abstractmethod
+    def _grid(self, t: np.ndarray) -> np.ndarray:
+        """Rows [y, Θ, ẏ, Θ̇, ÿ, Θ̈] on a validated 1-D grid, shape (n_t, 6)."""
+
+    def _time_scale(self) -> float:
+        """Shortest time scale of the reference in s (``inf`` if it has none, e.g. a constant)."""
+        return math.inf
+
+    def _x_rate_parts(self, t: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(ẏ_d, Θ_d) on a 1-D grid: what the integrand of :meth:`x_position` needs."""
+        g = self._grid(t)
+        return g[:, 2], g[:, 1]
+
+    # ------------------------------------------------------------------ provided
+    @property
+    def batch_size(self) -> int | None:
+        """Number of runs the reference describes; None: one reference shared by every run."""
+        return None
+
+    def sample_grid(self, t: np.ndarray) -> ReferenceSample:
+        """The reference on a time grid, vectorised (for recording and plotting).
+
+        Parameters
+        ----------
+        t : (n_t,) array
+            Times in s, any order.
+
+        Returns
+        -------
+        ReferenceSample
+            ``chi``, ``chi_dot``, ``chi_ddot`` each shaped ``(n_t, 1, 2)``; entry ``[i]``
+            equals ``sample(t[i])`` to rounding.
+        """
+        t = _time_grid("t", t)
+        g = self._grid(t).reshape(t.shape[0], 3, 1, 2)
+        return ReferenceSample(g[:, 0], g[:, 1], g[:, 2])
+
+    def x_position(self, t: np.ndarray, x0: float = 0.0, *, tol: float = 1e-13) -> np.ndarray:
+        """The x coordinate consistent with the reference: x_d(t) = x₀ + ∫₀ᵗ ẏ_d cot Θ_d ds.
+
+        Rolling without side slip (2.2), −ẋ sin Θ + ẏ cos Θ = 0, gives ẋ = ẏ cot Θ wherever
+        sin Θ ≠ 0; x_d is the position a robot that follows χ_d exactly from x(0) = x₀ has.
+
+        Method: the points {0} ∪ t, sorted, cut the line into intervals; each interval
+        (first cut into pieces no longer than a quarter of the reference's time scale) is
+        integrated by adaptive bisection with an 8-point Gauss–Legendre rule, a piece being
+        accepted when the rule on the piece and the sum of the rules on its two halves agree
+        to ``tol`` times its length (plus rounding); the halves' sum is kept. The interval
+        integrals are then summed cumulatively from t = 0. The error is far below
+        ``tol · |t|`` (about 1e-13 m per second of horizon by default).
+
+        Parameters
+        ----------
+        t : (n_t,) array
+            Times in s, any order, negative allowed.
+        x0 : float
+            x_d(0) in m.
+        tol : float
+            Accepted disagreement per unit length of a piece, m/s.
+
+        Returns
+        -------
+        (n_t,) array
+            x_d(t) in m.
+
+        Raises
+        ------
+        ReferenceError
+            If Θ_d reaches or crosses sin Θ = 0 between the times asked for (x_d is then
+            undefined), or the quadrature cannot meet ``tol`` because Θ_d comes extremely
+            close to it; the message gives the time of the smallest |sin Θ_d|.
+
+        References
+        ----------
+        .. [2] Davis & Rabinowitz 1984, §2.7 and §6.2.
+        """
+        t = _time_grid("t", t)
+        x0 = _scalar("x0", x0)
+        if not tol > 0:
+            raise ValueError(f"`tol` must be > 0, got {tol!r}")
+        if t.size == 0:
+            return np.empty(0)
+        nodes = np.unique(np.concatenate([[0.0], t]))
+        if nodes.size == 1:
+            return np.full(t.shape, x0)
+        lo, hi = nodes[:-1], nodes[1:]
+        signs = set()
+
+        def rate(s: np.ndarray) -> np.ndarray:
+            y_dot, theta = self._x_rate_parts(s)
+            sin = np.sin(theta)
+            signs.update(np.unique(np.sign(sin)).tolist())
+            if len(signs) > 1:
+                raise _NoConvergence("sin Θ_d changes sign")
+            return y_dot * np.cos(theta) / sin
+
+        try:
+            with np.errstate(divide="ignore", invalid="ignore"):
+                integrals = _adaptive_gauss_legendre(rate, lo, hi, tol, 0.25 * self._time_scale())
+            failed = not np.all(np.isfinite(integrals))
+        except _NoConvergence:
+            failed = True
+        if failed:
+            value, time = self._min_abs_sin_between(float(nodes[0]), float(nodes[-1]))
+            theta = float(self._grid(np.array([time]))[0, 1])
+            raise ReferenceError(
+                "x_position: ẋ = ẏ cot Θ cannot be integrated: the reference heading Θ_d reaches the chart's "
+                f"singular set sin Θ = 0 near t = {time:.3f} s (|sin Θ_d| = {value:.3g}, Θ_d = {theta:.4g} rad)"
+            )
+        cumulative = np.concatenate([[0.0], np.cumsum(integrals)])
+        at_zero = int(np.searchsorted(nodes, 0.0))
+        x_nodes = x0 + (cumulative - cumulative[at_zero])
+        return x_nodes[np.searchsorted(nodes, t)]
+
+    def min_abs_sin(self, t_final: float) -> tuple[float, float]:
+        """The smallest |sin Θ_d(t)| over [0, t_final] and where it occurs.
+
+        A dense grid (step at most 1/40 of the reference's time scale and small enough
+        that Θ_d moves at most 0.02 rad between points, at least 2001 points) locates the
+        candidates; the eight lowest local minima of sin²Θ_d on the grid are then refined
+        with a bounded Brent search on their neighbouring grid cells, so a dip narrower
+        than the grid step is still found.
+
+        Parameters
+        ----------
+        t_final : float
+            End of the horizon in s, >= 0.
+
+        Returns
+        -------
+        value : float
+            min |sin Θ_d| on [0, t_final].
+        time : float
+            A time in s where it is reached.
+
+        References
+        ----------
+        .. [3] Brent 1973, ch. 5.
+        """
+        t_final = _scalar("t_final", t_final)
+        if t_final < 0:
+            raise ValueError(f"`t_final` must be >= 0, got {t_final!r}")
+        return self._min_abs_sin_between(0.0, t_final)
+
+    def _min_abs_sin_between(self, t_start: float, t_final: float) -> tuple[float, float]:
+        if t_final == t_start:
+            theta0 = float(self._grid(np.array([t_start]))[0, 1])
+            return abs(math.sin(theta0)), t_start
+        span = t_final - t_start
+        n = max(2001, math.ceil(40.0 * span / self._time_scale()) + 1)
+        for _ in range(3):  # grow the grid if Θ_d turns out to move fast
+            t = np.linspace(t_start, t_final, n)
+            g = self._grid(t)
+            needed = math.ceil(np.max(np.abs(g[:, 3])) * span / 0.02) + 1
+            if needed <= n or n >= _MAX_GRID:
+                break
+            n = min(needed, _MAX_GRID)
+        step = span / (n - 1)
+        s2 = np.sin(g[:, 1]) ** 2
+        # Local minima of sin²Θ_d on the grid, endpoints included.
+        interior = np.flatnonzero((s2[1:-1] <= s2[:-2]) & (s2[1:-1] <= s2[2:])) + 1
+        candidates = np.concatenate([[0, n - 1], interior])
+        candidates = candidates[np.argsort(s2[candidates], kind="stable")[:8]]
+        best_value, best_time = float(s2[candidates[0]]), float(t[candidates[0]])
+
+        def objective(tau: float) -> float:
+            return math.sin(float(self._grid(np.array([tau]))[0, 1])) ** 2
+
+        xatol = 1e-12 * max(1.0, abs(t_start), abs(t_final)) + 1e-6 * step
+        for i in candidates:
+            a, b = t[max(i - 1, 0)], t[min(i + 1, n - 1)]
+            res = minimize_scalar(objective, bounds=(a, b), method="bounded", options={"xatol": xatol})
+            if res.fun < best_value:
+                best_value, best_time = float(res.fun), float(res.x)
+        return math.sqrt(best_value), best_time
+
+    def check_chart(self, t_final: float, min_abs_sin: float = 0.2) -> None:
+        """Raise :class:`ReferenceError` unless |sin Θ_d| >= ``min_abs_sin`` on [0, t_final].
+
+        Parameters
+        ----------
+        t_final : float
+            End of the horizon in s.
+        min_abs_sin : float
+            Required margin from the singular set sin Θ = 0, in (0, 1). The default 0.2
+            (Θ_d at least 11.5° from the x-axis) leaves room for tracking errors before the
+            plant-side guard :data:`fosmc.robot.SINGULAR_SIN_THRESHOLD` is reached.
+
+        Raises
+        ------
+        ReferenceError
+            With the value, the threshold, the time and the heading, e.g. "reference
+            heading Θ_d comes within the chart's singular set sin Θ = 0: |sin Θ_d| = 0.087
+            < 0.2 at t = 3.21 s (Θ_d = 0.087 rad = 5.0°)".
+        """
+        margin = _scalar("min_abs_sin", min_abs_sin)
+        if not 0.0 < margin < 1.0:
+            raise ValueError(f"`min_abs_sin` must lie in (0, 1), got {margin!r}")
+        value, time = self.min_abs_sin(t_final)
+        if value < margin:
+            theta = float(self._grid(np.array([time]))[0, 1])
+            raise ReferenceError(
+                "reference heading Θ_d comes within the chart's singular set sin Θ = 0: "
+                f"|sin Θ_d| = {value:.3g} < {margin:g} at t = {time:.3f} s "
+                f"(Θ_d = {theta:.3f} rad = {math.degrees(theta):.1f}°) on [0, {t_final:g}] s"
+            )
+
+
+class _NoConvergence(ArithmeticError):
+    """The adaptive quadrature could not meet its tolerance (a singular integrand)."""
+
+
+def _adaptive_gauss_legendre(
+    f: Callable[[np.ndarray], np.ndarray], lo: np.ndarray, hi: np.ndarray, tol: float, max_piece: float
+) -> np.ndarray:
+    """∫ f over each interval [lo_i, hi_i] by vectorised adaptive bisection (8-point Gauss–Legendre)."""
+    n_int = lo.shape[0]
+    owner = np.arange(n_int)
+    if math.isfinite(max_piece) and max_piece > 0:
+        counts = np.maximum(1, np.ceil((hi - lo) / max_piece)).astype(np.int64)
+        if counts.max() > 1:
+            owner = np.repeat(owner, counts)
+            first = np.repeat(np.cumsum(counts) - counts, counts)
+            k = np.arange(owner.size) - first
+            width = (hi - lo)[owner] / counts[owner]
+            last = k == counts[owner] - 1
+            lo, hi = lo[owner] + k * width, np.where(last, hi[owner], lo[owner] + (k + 1) * width)
+    total = np.zeros(n_int)
+    # Pieces still open at one level; far above what a smooth integrand needs (about n_int).
+    budget = 8 * lo.size + 20_000
+    coarse, _ = _gauss_legendre(f, lo, hi)
+    eps = np.finfo(float).eps
+    for _ in range(50):
+        mid = 0.5 * (lo + hi)
+        left, left_abs = _gauss_legendre(f, lo, mid)
+        right, right_abs = _gauss_legendre(f, mid, hi)
+        fine = left + right
+        ok = np.abs(fine - coarse) <= tol * (hi - lo) + 1e3 * eps * (left_abs + right_abs)
+        total += np.bincount(owner[ok], weights=fine[ok], minlength=n_int)
+        if ok.all():
+            return total
+        keep = ~ok
+        lo, mid, hi, owner = lo[keep], mid[keep], hi[keep], owner[keep]
+        if lo.size > budget or np.any(hi - lo < 1e3 * eps * np.maximum(1.0, np.abs(mid))):
+            break  # bisection has reached rounding level or runs away: the integrand is singular there
+        lo, hi = np.concatenate([lo, mid]), np.concatenate([mid, hi])
+        owner = np.concatenate([owner, owner])
+        coarse = np.concatenate([left[keep], right[keep]])
+    raise _NoConvergence(f"no convergence near t = {lo[0]:.6g} s")
+
+
+def _gauss_legendre(f, lo: np.ndarray, hi: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """8-point Gauss–Legendre ∫f and ∫|f| on each [lo_i, hi_i], evaluating f in bounded blocks."""
+    half = 0.5 * (hi - lo)
+    centre = 0.5 * (hi + lo)
+    n = lo.shape[0]
+    values = np.empty((n, _GL_NODES.size))
+    block = max(1, _MAX_EVALS_PER_CALL // _GL_NODES.size)
+    for start in range(0, n, block):
+        sl = slice(start, start + block)
+        pts = centre[sl, None] + half[sl, None] * _GL_NODES
+        values[sl] = f(pts.ravel()).reshape(pts.shape)
+    return (values @ _GL_WEIGHTS) * half, (np.abs(values) @ _GL_WEIGHTS) * np.abs(half)
+
+
+# ---------------------------------------------------------------------- sinusoids
+class SinusoidalReference(Reference):
+    """Sums of sinusoids: y_d = y₀ + Σ_k a_k sin(2π f_k t + φ_k), Θ_d = Θ₀ + Σ_j b_j sin(2π g_j t + ψ_j).
+
+    Each channel may have any number of harmonics, zero included (a constant channel).
+    Derivatives are analytic: ẏ_d = Σ a_k ω_k cos(ω_k t + φ_k), ÿ_d = −Σ a_k ω_k² sin(ω_k t + φ_k)
+    with ω_k = 2π f_k, likewise for Θ_d.
+
+    Parameters
+    ----------
+    y_amplitudes, y_frequencies, y_phases : 1-D arrays of equal length K_y
+        a_k in m (any sign), f_k in Hz (>= 0), φ_k in rad; ``y_phases`` defaults to zeros.
+    y_offset : float
+        y₀ in m.
+    theta_amplitudes, theta_frequencies, theta_phases : 1-D arrays of equal length K_Θ
+        b_j in rad, g_j in Hz, ψ_j in rad.
+    theta_offset : float
+        Θ₀ in rad; the default π/2 points the robot along +y, in the middle of the chart.
+
+    Notes
+    -----
+    :meth:`sample` costs five numpy calls whatever the number of harmonics: one sine of
+    the stacked phases [ω t + φ, ω t + φ + π/2, π/2] (the last entry is the constant 1
+    that carries the offsets) and one (6, 2K + 1) matrix–vector product giving
+    [y, Θ, ẏ, Θ̇, ÿ, Θ̈] at once.
+    """
+
+    kind = "sinusoid"
+
+    def __init__(
+        self,
+        *,
+        y_amplitudes=(),
+        y_frequencies=(),
+        y_phases=None,
+        y_offset: float = 0.0,
+        theta_amplitudes=(),
+        theta_frequencies=(),
+        theta_phases=None,
+        theta_offset: float = _HALF_PI,
+    ) -> None:
+        channels = []
+        for ch, amp, freq, phase in (("y", y_amplitudes, y_frequencies, y_phases),
+                                     ("theta", theta_amplitudes, theta_frequencies, theta_phases)):
+            a = _vector(f"{ch}_amplitudes", amp)
+            f = _vector(f"{ch}_frequencies", freq)
+            p = np.zeros_like(a) if phase is None else _vector(f"{ch}_phases", phase)
+            for name, arr in ((f"{ch}_frequencies", f), (f"{ch}_phases", p)):
+                if arr.shape != a.shape:
+                    raise ValueError(
+                        f"`{name}` must have the length of `{ch}_amplitudes` ({a.size}), got {arr.size}"
+                    )
+            if np.any(f < 0):
+                raise ValueError(f"`{ch}_frequencies` must be >= 0, got {float(f[f < 0][0])!r}")
+            channels.append((a, f, p))
+        (self.y_amplitudes, self.y_frequencies, self.y_phases), (
+            self.theta_amplitudes, self.theta_frequencies, self.theta_phases) = (
+            tuple(_readonly(x) for x in c) for c in channels)
+        self.y_offset = _scalar("y_offset", y_offset)
+        self.theta_offset = _scalar("theta_offset", theta_offset)
+
+        ky, kt = self.y_amplitudes.size, self.theta_amplitudes.size
+        k = ky + kt
+        omega = _TWO_PI * np.concatenate([self.y_frequencies, self.theta_frequencies])
+        phase = np.concatenate([self.y_phases, self.theta_phases])
+        amp = np.concatenate([self.y_amplitudes, self.theta_amplitudes])
+        # Stacked phases: k sines, k cosines (as sines shifted by π/2), and the constant 1 = sin(π/2).
+        self._omega = np.concatenate([omega, omega, [0.0]])
+        self._phase = np.concatenate([phase, phase + _HALF_PI, [_HALF_PI]])
+        row = np.concatenate([np.zeros(ky, dtype=int), np.ones(kt, dtype=int)])  # 0: y, 1: Θ
+        W = np.zeros((6, 2 * k + 1))
+        cols = np.arange(k)
+        W[row, cols] = amp                          # χ
+        W[2 + row, k + cols] = amp * omega          # χ̇   (cosines)
+        W[4 + row, cols] = -amp * omega**2          # χ̈
+        W[0:2, 2 * k] = [self.y_offset, self.theta_offset]
+        self._W = W
+        self._W_rate = np.ascontiguousarray(W[[2, 1]])  # rows ẏ, Θ for x_position
+        theta_f = self.theta_frequencies[self.theta_amplitudes != 0]
+        all_f = np.concatenate([self.y_frequencies[self.y_amplitudes != 0], theta_f])
+        self._fmax = float(all_f.max()) if all_f.size and all_f.max() > 0 else 0.0
+
+    def sample(self, t: float) -> ReferenceSample:
+        """χ_d, χ̇_d, χ̈_d at time ``t`` (s), each a (1, 2) array [y, Θ]."""
+        s = np.sin(self._omega * t + self._phase)
+        r = np.dot(self._W, s).reshape(3, 1, 2)
+        return ReferenceSample(r[0], r[1], r[2])
+
+    __call__ = sample
+
+    def _grid(self, t: np.ndarray) -> np.ndarray:
+        s = np.sin(np.multiply.outer(t, self._omega) + self._phase)
+        return s @ self._W.T
+
+    def _x_rate_parts(self, t: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        s = np.sin(np.multiply.outer(t, self._omega) + self._phase)
+        r = s @ self._W_rate.T
+        return r[:, 0], r[:, 1]
+
+    def _time_scale(self) -> float:
+        return 1.0 / self._fmax if self._fmax > 0 else math.inf
+
+    def __repr__(self) -> str:
+        def fmt(a):
+            return np.array2string(a, separator=", ", precision=6)
+
+        return (
+            f"SinusoidalReference(y_amplitudes={fmt(self.y_amplitudes)}, y_frequencies={fmt(self.y_frequencies)}, "
+            f"y_phases={fmt(self.y_phases)}, y_offset={self.y_offset!r}, theta_amplitudes={fmt(self.theta_amplitudes)}, "
+            f"theta_frequencies={fmt(self.theta_frequencies)}, theta_phases={fmt(self.theta_phases)}, "
+            f"theta_offset={self.theta_offset!r})"
+        )
+
+
+# ---------------------------------------------------------------------- polynomials and set-points
+class PolynomialReference(Reference):
+    """Polynomials in t: y_d = Σ_k c_k t^k, Θ_d = Σ_k d_k t^k (increasing powers, as numpy.polynomial).
+
+    Useful for ramps (constant ẏ_d) and short manoeuvres; a non-constant Θ_d polynomial
+    eventually reaches the singular set, which :meth:`check_chart` reports.
+
+    Parameters
+    ----------
+    y_coefficients : 1-D array
+        c₀, c₁, ... in m, m/s, m/s², ...; at least one entry.
+    theta_coefficients : 1-D array
+        d₀, d₁, ... in rad, rad/s, ...; at least one entry.
+    """
+
+    kind = "polynomial"
+
+    def __init__(self, y_coefficients=(0.0,), theta_coefficients=(_HALF_PI,)) -> None:
+        cy = _vector("y_coefficients", y_coefficients)
+        ct = _vector("theta_coefficients", theta_coefficients)
+        for name, c in (("y_coefficients", cy), ("theta_coefficients", ct)):
+            if c.size == 0:
+                raise ValueError(f"`{name}` must hold at least one coefficient, got none")
+        self.y_coefficients, self.theta_coefficients = _readonly(cy), _readonly(ct)
+        n = max(cy.size, ct.size)
+        self._powers = np.arange(n, dtype=float)
+        W = np.zeros((6, n))
+        for row, c in ((0, cy), (1, ct)):
+            W[row, : c.size] = c
+            d1 = np.polynomial.polynomial.polyder(c, 1) if c.size > 1 else np.zeros(0)
+            d2 = np.polynomial.polynomial.polyder(c, 2) if c.size > 2 else np.zeros(0)
+            W[2 + row, : d1.size] = d1
+            W[4 + row, : d2.size] = d2
+        self._W = W
+        self._degree = n - 1
+
+    def sample(self, t: float) -> ReferenceSample:
+        """χ_d, χ̇_d, χ̈_d at time ``t`` (s), each a (1, 2) array [y, Θ]."""
+        r = np.dot(self._W, float(t) ** self._powers).reshape(3, 1, 2)
+        return ReferenceSample(r[0], r[1], r[2])
+
+    __call__ = sample
+
+    def _grid(self, t: np.ndarray) -> np.ndarray:
+        return np.power.outer(t, self._powers) @ self._W.T
+
+    def _time_scale(self) -> float:
+        # A polynomial has no intrinsic time scale; grids adapt to Θ̇_d through min_abs_sin.
+        return math.inf
+
+    def __repr__(self) -> str:
+        return (f"PolynomialReference(y_coefficients={self.y_coefficients.tolist()!r}, "
+                f"theta_coefficients={self.theta_coefficients.tolist()!r})")
+
+
+class ConstantReference(Reference):
+    """A set-point: χ_d = [y, Θ] constant, χ̇_d = χ̈_d = 0.
+
+    :meth:`sample` returns the same read-only arrays every time, at no cost.
+
+    Parameters
+    ----------
+    y : float
+        y_d in m.
+    theta : float
+        Θ_d in rad; default π/2.
+    """
+
+    kind = "constant"
+
+    def __init__(self, y: float = 0.0, theta: float = _HALF_PI) -> None:
+        self.y = _scalar("y", y)
+        self.theta = _scalar("theta", theta)
+        self._sample = ReferenceSample(
+            _readonly(np.array([[self.y, self.theta]])), _readonly(np.zeros((1, 2))), _readonly(np.zeros((1, 2)))
+        )
+        self._row = np.array([self.y, self.theta, 0.0, 0.0, 0.0, 0.0])
+
+    def sample(self, t: float) -> ReferenceSample:
+        """The constant χ_d and zero derivatives, each a read-only (1, 2) array."""
+        return self._sample
+
+    def __call__(self, t: float) -> ReferenceSample:
+        return self._sample
+
+    def _grid(self, t: np.ndarray) -> np.ndarray:
+        return np.tile(self._row, (t.shape[0], 1))
+
+    def __repr__(self) -> str:
+        return f"ConstantReference(y={self.y!r}, theta={self.theta!r})"
+
+
+# ---------------------------------------------------------------------- presets
+def paper_reference() -> SinusoidalReference:
+    """The "paper-style" reference: y_d = 1.0 sin(2π·0.05 t) m, Θ_d = π/2 + 0.5 sin(2π·0.1 t) rad.
+
+    The paper (Section 5) shows tracking plots but states no reference trajectory, no
+    initial condition and no disturbance, so this one is ours. It is chosen to be slow
+    (periods of 20 s and 10 s, so one 20 s run holds a full cycle of each), smooth
+    (two harmonics, all derivatives bounded: |ẏ_d| ≤ 0.31 m/s, |Θ̇_d| ≤ 0.31 rad/s), and
+    well inside the chart: Θ_d stays in [π/2 − 0.5, π/2 + 0.5] ⊂ [π/4, 3π/4], so
+    |sin Θ_d| ≥ cos 0.5 ≈ 0.88 and M̄ = diag(m / sin²Θ, I) stays within 1.3 m.
+
+    Returns
+    -------
+    SinusoidalReference
+    """
+    return SinusoidalReference(
+        y_amplitudes=[1.0], y_frequencies=[0.05], theta_amplitudes=[0.5], theta_frequencies=[0.1], theta_offset=_HALF_PI
+    )
+
+
+def aggressive_reference() -> SinusoidalReference:
+    """A harder reference: y_d = 1.5 sin(2π·0.1 t) + 0.3 sin(2π·0.3 t) m, Θ_d = π/2 + 0.9 sin(2π·0.2 t) rad.
+
+    Faster and larger than :func:`paper_reference` (|ẏ_d| up to 1.5 m/s, |Θ̇_d| up to
+    1.13 rad/s) with Θ_d in [π/2 − 0.9, π/2 + 0.9] ⊂ [π/6, 5π/6], so |sin Θ_d| ≥ cos 0.9 ≈ 0.62.
+
+    Returns
+    -------
+    SinusoidalReference
+    """
+    return SinusoidalReference(
+        y_amplitudes=[1.5, 0.3], y_frequencies=[0.1, 0.3], theta_amplitudes=[0.9], theta_frequencies=[0.2],
+        theta_offset=_HALF_PI,
+    )
+
+
+#: Reference classes by kind name, for configuration files.
+REFERENCES: dict[str, type[Reference]] = {
+    SinusoidalReference.kind: SinusoidalReference,
+    PolynomialReference.kind: PolynomialReference,
+    ConstantReference.kind: ConstantReference,
+}
+
+#: Named preset references.
+PRESETS: dict[str, Callable[[], SinusoidalReference]] = {
+    "paper": paper_reference,
+    "aggressive": aggressive_reference,
+}

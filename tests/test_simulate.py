@@ -1,0 +1,180 @@
+"""The closed loop: integrators agree, the grid converges, failures stop cleanly, batches equal singles."""
+
+import json
+
+import numpy as np
+import pytest
+
+from fosmc.config import apply_overrides, parse_scenario
+from fosmc.metrics import l2_norm
+from fosmc.problem import Problem, batch_key
+from fosmc.result import Result
+from fosmc.simulate import SimulationError, simulate
+
+BASE = {
+    "time": {"final": 3.0},
+    "initial": {"error": [0.2, 0.15], "error_rate": [0.05, -0.05]},
+    "mismatch": {"mass": 0.2},
+    "friction": {"viscous_v": 1.0, "coulomb_v": 0.3, "viscous_omega": 0.2},
+    "actuator": {"torque_limit": 10.0},
+    "disturbance": {"terms": [
+        {"kind": "sinusoid", "amplitude": [1.0, 1.0, 0.5], "frequency": [0.5, 0.5, 0.5]},
+        {"kind": "noise", "std": [0.2, 0.2, 0.1], "cutoff": 5.0},
+    ]},
+    "controller": {"derivative": {"initial": "caputo"}, "switching": {"kind": "tanh", "boundary": 0.05}},
+    "ntsmc": {"switching": {"kind": "tanh", "boundary": 0.05}},
+}
+
+
+def scenario(**changes):
+    return apply_overrides(parse_scenario(BASE), changes) if changes else parse_scenario(BASE)
+
+
+def test_series_shapes_and_identities():
+    res = simulate(scenario(), "proposed")
+    n_t = 3001
+    assert res.t.shape == (n_t,) and res.batch_size == 1 and res.all_success
+    assert res.x.shape == (n_t, 1, 5) and res.error.shape == (n_t, 1, 2) and res.tau_d.shape == (n_t, 1, 3)
+    np.testing.assert_allclose(res.error, res.chi_d - res.chi, rtol=0, atol=0)
+    np.testing.assert_allclose(res.chi[..., 0], res.x[..., 1])
+    np.testing.assert_allclose(res.chi_dot[..., 0], res.x[..., 3] * np.sin(res.x[..., 2]))
+    assert np.all(np.abs(res.tau) <= 10.0)
+    # Initial errors are the scenario's.
+    np.testing.assert_allclose(res.error[0, 0], [0.2, 0.15], atol=1e-12)
+    np.testing.assert_allclose(res.error_rate[0, 0], [0.05, -0.05], atol=1e-12)
+    # x follows ẋ = ẏ cot Θ (the constraint), integrated along the run.
+    x_dot = np.gradient(res.x[:, 0, 0], res.t)
+    y_dot_cot = res.chi_dot[:, 0, 0] / np.tan(res.x[:, 0, 2])
+    np.testing.assert_allclose(x_dot[5:-5], y_dot_cot[5:-5], atol=2e-3)
+
+
+def test_record_subset_and_every():
+    res = simulate(scenario(), "ntsmc", record=("error", "tau"), every=10)
+    assert set(res.series) == {"error", "tau"}
+    assert res.t.shape == (301,) and res.dt == pytest.approx(0.01)
+    full = simulate(scenario(), "ntsmc", record=("error",))
+    np.testing.assert_array_equal(res.error, full.error[::10])
+    with pytest.raises(ValueError, match="`record` names an unknown series 'weight_norm'"):
+        simulate(scenario(), "ntsmc", record=("weight_norm",))
+
+
+def test_rk4_agrees_with_rk45():
+    """Fixed-step RK4 at h = 1 ms against scipy's adaptive RK45 (the paper's ODE45) at tight tolerance."""
+    s = scenario(**{"time.final": 1.0})
+    a = simulate(s, "proposed")
+    b = simulate(apply_overrides(s, {"time.integrator": "rk45"}), "proposed")
+    assert b.metadata["integrator"]["name"] == "rk45"
+    np.testing.assert_allclose(a.x, b.x, atol=1e-7)
+    np.testing.assert_allclose(l2_norm(a), l2_norm(b), rtol=1e-6)
+
+
+def test_rk4_substeps_converge():
+    s = scenario(**{"time.final": 1.0})
+    one = simulate(s, "ntsmc", record=("x",)).x
+    two = simulate(apply_overrides(s, {"time.substeps": 2}), "ntsmc", record=("x",)).x
+    four = simulate(apply_overrides(s, {"time.substeps": 4}), "ntsmc", record=("x",)).x
+    # Fourth order: halving the step shrinks the difference about 16-fold.
+    ratio = np.abs(one - two).max() / np.abs(two - four).max()
+    assert 8 < ratio < 32
+
+
+@pytest.mark.parametrize("name", ["ntsmc", "proposed", "proposed_delta0"])
+def test_halving_the_control_period_changes_l2_by_less_than_2_percent(name):
+    s = scenario(**{"controller.switching.kind": "tanh", "ntsmc.switching.kind": "tanh"})
+    a = l2_norm(simulate(s, name, record=("error",)))
+    b = l2_norm(simulate(apply_overrides(s, {"time.step": 5e-4}), name, record=("error",)))
+    np.testing.assert_array_less(np.abs(a - b) / b, 0.02)
+
+
+def test_divergent_run_stops_with_a_message_and_others_continue():
+    # A run pushed by an 80 N load that its 0.5 N·m wheels (20 N) cannot resist drifts away.
+    data = dict(BASE, disturbance={"terms": BASE["disturbance"]["terms"] + [{"kind": "step", "amplitude": [0.0, 0.0, 0.0]}]})
+    good = parse_scenario(data)
+    bad = apply_overrides(good, {"disturbance.terms.2.amplitude": [0.0, 80.0, 0.0], "actuator.torque_limit": 0.5})
+    assert batch_key(good) == batch_key(bad)
+    res = simulate([good, bad], "proposed")
+    assert res.success.tolist() == [True, False]
+    assert "tracking error |χ̄_y|" in res.message[1] and "exceeded the bound 5 m" in res.message[1]
+    assert "stopped at t = " in res.message[1]
+    stop = int(np.argmax(np.isnan(res.error[:, 1, 0])))
+    assert stop > 0 and np.all(np.isnan(res.error[stop:, 1])) and np.all(np.isfinite(res.error[:stop, 1]))
+    single = simulate(good, "proposed")
+    np.testing.assert_allclose(res.error[:, 0], single.error[:, 0], rtol=0, atol=1e-9)
+    with pytest.raises(SimulationError, match="run 0 stopped at t = "):
+        simulate(bad, "proposed", throw=True)
+
+
+def test_heading_entering_the_singular_band_stops_the_run():
+    """A 5 N·m yaw load that 0.05 N·m wheels cannot resist turns the robot onto sin Θ ≈ 0."""
+    data = dict(BASE, disturbance={"terms": [{"kind": "step", "amplitude": [0.0, 0.0, 5.0]}]})
+    s = apply_overrides(parse_scenario(data), {"initial.error": [0.0, 1.45], "actuator.torque_limit": 0.05})
+    res = simulate(s, "proposed")
+    assert not res.success[0]
+    assert "singular band |sin Θ| < 0.05" in res.message[0] and "heading Θ = " in res.message[0]
+    last = int(np.argmax(np.isnan(res.x[:, 0, 2]))) - 1
+    assert last > 0 and abs(np.sin(res.x[last, 0, 2])) >= 0.05  # nothing past the band is recorded
+
+
+def test_initial_state_in_the_singular_band_is_rejected():
+    with pytest.raises(ValueError, match="singular band"):
+        Problem.from_scenarios(apply_overrides(scenario(), {"initial.error": [0.0, 1.55]}))
+
+
+def test_singular_reference_is_rejected_when_the_scenario_is_built():
+    data = dict(BASE, reference={"kind": "sinusoid", "y": {"amplitude": [1.0], "frequency": [0.1]},
+                                 "theta": {"offset": 1.5707963, "amplitude": [1.5], "frequency": [0.1]}})
+    with pytest.raises(ValueError, match=r"at t = .* s"):
+        Problem.from_scenarios(parse_scenario(data))
+
+
+def test_batch_equals_single_runs():
+    """B runs with different plants, gains, disturbances and initial errors in one call equal B single calls."""
+    runs = [
+        scenario(),
+        scenario(**{"mismatch.mass": -0.1, "controller.P1": [30.0, 12.0], "initial.error": [0.1, -0.2], "seed": 7}),
+        scenario(**{"friction.viscous_v": 2.0, "disturbance.terms.0.amplitude": [0.5, 2.0, 0.1], "seed": 11}),
+    ]
+    for name in ("proposed", "ntsmc"):
+        batch = simulate(runs, name)
+        for b, run in enumerate(runs):
+            single = simulate(run, name)
+            for key in ("x", "u", "tau", "error", "r"):
+                np.testing.assert_allclose(batch[key][:, b], single[key][:, 0], rtol=1e-12, atol=1e-12, err_msg=key)
+
+
+def test_batches_must_share_their_structure():
+    with pytest.raises(ValueError, match="`controller.alpha` must be the same in every run of a batch"):
+        simulate([scenario(), scenario(**{"controller.alpha": 0.7})], "proposed")
+
+
+def test_replay_is_identical_and_seeds_matter():
+    a = simulate(scenario(), "proposed", record=("x",))
+    b = simulate(scenario(), "proposed", record=("x",))
+    np.testing.assert_array_equal(a.x, b.x)
+    c = simulate(scenario(seed=99), "proposed", record=("x",))
+    assert np.abs(a.x - c.x).max() > 0  # a different noise realisation
+
+
+def test_sensor_noise_reaches_the_controller_only():
+    s = scenario(**{"sensor.noise_chi": [0.001, 0.001], "sensor.noise_chi_dot": [0.01, 0.01]})
+    res = simulate(s, "ntsmc")
+    quiet = simulate(scenario(), "ntsmc")
+    assert np.abs(res.u - quiet.u).max() > 0
+    np.testing.assert_array_equal(res.error[0], quiet.error[0])  # the recorded error is the true one
+
+
+def test_result_save_load_and_pandas(tmp_path):
+    res = simulate(scenario(**{"time.final": 0.5}), "proposed")
+    path = res.save(tmp_path / "run")
+    assert path.suffix == ".npz" and (tmp_path / "run.json").exists()
+    back = Result.load(tmp_path / "run")
+    assert back.controller == "proposed" and back.message == res.message
+    for name in res.series:
+        np.testing.assert_array_equal(back[name], res[name])
+    meta = json.loads((tmp_path / "run.json").read_text())
+    assert meta["metadata"]["runs"][0]["controller"]["derivative"]["initial"] == "caputo"
+    assert meta["metadata"]["fosmc_version"]
+    df = res.to_pandas()
+    assert len(df) == res.t.shape[0]
+    assert {"t", "run", "error_y", "error_theta", "tau_right", "tau_left", "x_x", "weight_norm"} <= set(df.columns)
+    np.testing.assert_array_equal(df["error_y"].to_numpy(), res.error[:, 0, 0])
