@@ -15,7 +15,7 @@ from fosmc.trajectories import (
     ConstantReference,
     PolynomialReference,
     Reference,
-    ReferenceError,
+    SingularReferenceError,
     ReferenceSample,
     SinusoidalReference,
     aggressive_reference,
@@ -181,9 +181,9 @@ def test_x_position_on_a_fine_grid_is_cumulative_and_consistent():
 
 def test_x_position_refuses_a_reference_through_the_singularity():
     ref = PolynomialReference([0.0, 1.0], [0.5, -0.1])  # Θ_d crosses 0 at t = 5 s
-    with pytest.raises(ReferenceError, match=r"reaches the chart's singular set sin Θ = 0 near t = 5\.000 s"):
+    with pytest.raises(SingularReferenceError, match=r"reaches the chart's singular set sin Θ = 0 near t = 5\.000 s"):
         ref.x_position(np.array([10.0]))
-    with pytest.raises(ReferenceError, match=r"near t = 5\.000 s"):
+    with pytest.raises(SingularReferenceError, match=r"near t = 5\.000 s"):
         ref.x_position(np.linspace(0.0, 10.0, 11))  # a node exactly at the crossing
 
 
@@ -207,7 +207,7 @@ def test_registry_and_presets():
     assert all(issubclass(cls, Reference) and cls.kind == name for name, cls in REFERENCES.items())
     assert set(PRESETS) == {"paper", "aggressive"}
     assert isinstance(PRESETS["paper"](), SinusoidalReference)
-    assert issubclass(ReferenceError, ValueError)
+    assert issubclass(SingularReferenceError, ValueError)
 
 
 def test_min_abs_sin_finds_the_exact_minimum_and_its_time():
@@ -220,10 +220,10 @@ def test_min_abs_sin_finds_the_exact_minimum_and_its_time():
 
 def test_check_chart_rejects_a_dip_and_says_when():
     ref = SinusoidalReference(theta_amplitudes=[1.45], theta_frequencies=[0.1])
-    with pytest.raises(ReferenceError, match=r"\|sin Θ_d\| = 0\.121 < 0\.2 at t = 2\.500 s \(Θ_d = 3\.021 rad = 173\.1°\)"):
+    with pytest.raises(SingularReferenceError, match=r"\|sin Θ_d\| = 0\.121 < 0\.2 at t = 2\.500 s \(Θ_d = 3\.021 rad = 173\.1°\)"):
         ref.check_chart(4.0)
     ref.check_chart(4.0, min_abs_sin=0.1)  # passes with a smaller margin
-    with pytest.raises(ReferenceError, match="singular set sin Θ = 0"):
+    with pytest.raises(SingularReferenceError, match="singular set sin Θ = 0"):
         ref.check_chart(100.0)
 
 
@@ -246,7 +246,7 @@ def test_narrow_dip_between_grid_points_is_caught():
     value, time = ref.min_abs_sin(t_final)
     assert value == pytest.approx(truth, abs=1e-8)
     assert abs(np.sin(ref.sample(time).chi[0, 1])) == pytest.approx(value, abs=1e-12)
-    with pytest.raises(ReferenceError, match=r"at t = \d+\.\d{3} s"):
+    with pytest.raises(SingularReferenceError, match=r"at t = \d+\.\d{3} s"):
         ref.check_chart(t_final)
 
 
@@ -296,7 +296,7 @@ def test_a_subclass_with_a_narrow_dip_is_caught():
     value, time = ref.min_abs_sin(100.0)
     assert value == pytest.approx(np.cos(1.45), abs=1e-12)
     assert time == pytest.approx(37.3137, abs=1e-6)
-    with pytest.raises(ReferenceError, match=r"t = 37\.314 s"):
+    with pytest.raises(SingularReferenceError, match=r"t = 37\.314 s"):
         ref.check_chart(100.0)
 
 

@@ -22,7 +22,7 @@ from importlib import resources
 from pathlib import Path
 from typing import Annotated, Any, Literal, Union
 
-from pydantic import AfterValidator, BaseModel, ConfigDict, Field, ValidationError, model_validator
+from pydantic import AfterValidator, BaseModel, BeforeValidator, ConfigDict, Field, ValidationError, model_validator
 
 __all__ = [
     "Scenario",
@@ -292,6 +292,80 @@ class NTSMCSettings(_Settings):
         return self
 
 
+# ---------------------------------------------------------------------------- uncertainty (Monte Carlo)
+def _as_distribution(value):
+    """``[lo, hi]`` is shorthand for ``{kind = "uniform", range = [lo, hi]}``."""
+    if isinstance(value, (list, tuple)):
+        return {"kind": "uniform", "range": value}
+    if value is None or isinstance(value, (dict, BaseModel)):
+        return value
+    raise ValueError('must be a range [lo, hi] or a table {kind = "normal", mean = ..., std = ..., range = [lo, hi]}')
+
+
+class Distribution(_Settings):
+    """One uncertain quantity of ``[uncertainty]``: uniform on ``range``, or a normal truncated to it."""
+
+    kind: Literal["uniform", "normal"] = "uniform"
+    range: FinitePair = Field(description="[lo, hi], lo <= hi: the support (lo = hi fixes the value)")
+    mean: Finite | None = Field(None, description="for kind = 'normal'")
+    std: Positive | None = Field(None, description="for kind = 'normal'")
+
+
+UncertainValue = Annotated[Distribution | None, BeforeValidator(_as_distribution)]
+
+
+class UncertaintySettings(_Settings):
+    """What ``fosmc montecarlo`` randomises per run (each entry optional; absent = as the scenario says).
+
+    ``[lo, hi]`` draws uniformly; ``{kind = "normal", mean, std, range}`` draws a normal
+    truncated to ``range``. How each draw enters the run's scenario is documented in
+    :mod:`fosmc.experiments.montecarlo`.
+    """
+
+    mass: UncertainValue = Field(None, description="relative δ, sets `mismatch.mass` (true = nominal × (1 + δ))")
+    inertia: UncertainValue = Field(None, description="relative δ, sets `mismatch.inertia`")
+    wheel_radius: UncertainValue = Field(None, description="relative δ, sets `mismatch.wheel_radius`")
+    viscous_v: UncertainValue = Field(None, description="N·s/m, sets `friction.viscous_v`")
+    viscous_omega: UncertainValue = Field(None, description="N·m·s/rad, sets `friction.viscous_omega`")
+    coulomb_v: UncertainValue = Field(None, description="N, sets `friction.coulomb_v`")
+    coulomb_omega: UncertainValue = Field(None, description="N·m, sets `friction.coulomb_omega`")
+    disturbance_scale: UncertainValue = Field(None, description="multiplies every disturbance amplitude and noise std")
+    disturbance_frequency_scale: UncertainValue = Field(None, description="multiplies sinusoid/decaying frequencies")
+    disturbance_phase: UncertainValue = Field(None, description="rad, added to every sinusoid phase")
+    initial_error_y: UncertainValue = Field(None, description="m, sets `initial.error.0`")
+    initial_error_theta: UncertainValue = Field(None, description="rad, sets `initial.error.1`")
+    initial_error_rate_y: UncertainValue = Field(None, description="m/s, sets `initial.error_rate.0`")
+    initial_error_rate_theta: UncertainValue = Field(None, description="rad/s, sets `initial.error_rate.1`")
+    noise_chi_y: UncertainValue = Field(None, description="m, sets `sensor.noise_chi.0`")
+    noise_chi_theta: UncertainValue = Field(None, description="rad, sets `sensor.noise_chi.1`")
+    noise_chi_dot_y: UncertainValue = Field(None, description="m/s, sets `sensor.noise_chi_dot.0`")
+    noise_chi_dot_theta: UncertainValue = Field(None, description="rad/s, sets `sensor.noise_chi_dot.1`")
+
+    @model_validator(mode="after")
+    def _ranges(self):
+        relative = {"mass", "inertia", "wheel_radius"}
+        non_negative = {"viscous_v", "viscous_omega", "coulomb_v", "coulomb_omega", "disturbance_scale",
+                        "disturbance_frequency_scale", "noise_chi_y", "noise_chi_theta", "noise_chi_dot_y",
+                        "noise_chi_dot_theta"}
+        for name in type(self).model_fields:
+            dist = getattr(self, name)
+            if dist is None:
+                continue
+            lo, hi = dist.range
+            where = f"`uncertainty.{name}`"
+            if lo > hi:
+                raise ValueError(f"{where} must be a range [lo, hi] with lo <= hi, got [{lo!r}, {hi!r}]")
+            if name in relative and lo <= -1:
+                raise ValueError(f"{where} must lie above -1 (true = nominal × (1 + δ)), got [{lo!r}, {hi!r}]")
+            if name in non_negative and lo < 0:
+                raise ValueError(f"{where} must be >= 0, got [{lo!r}, {hi!r}]")
+            if dist.kind == "normal" and (dist.mean is None or dist.std is None):
+                raise ValueError(f"{where} of kind 'normal' needs `mean` and `std`")
+            if dist.kind == "uniform" and (dist.mean is not None or dist.std is not None):
+                raise ValueError(f"{where} of kind 'uniform' takes only `range` (use kind = 'normal' for mean/std)")
+        return self
+
+
 class Scenario(_Settings):
     """A complete, validated simulation scenario (see the module docstring)."""
 
@@ -311,6 +385,7 @@ class Scenario(_Settings):
     stop: StopSettings = Field(default_factory=StopSettings)
     controller: ProposedSettings = Field(default_factory=ProposedSettings)
     ntsmc: NTSMCSettings = Field(default_factory=NTSMCSettings)
+    uncertainty: UncertaintySettings | None = Field(None, description="Monte Carlo distributions (fosmc montecarlo)")
 
     @model_validator(mode="after")
     def _known_controllers(self):

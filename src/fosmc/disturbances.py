@@ -401,7 +401,7 @@ class BandLimitedNoise(Disturbance):
     the runs differ by their phases). This keeps a call at 2K sines plus one (3B × 2K)
     matrix–vector product, instead of 3BK sines: about 12 times faster at B = 1000. The
     product is done row by row in a fixed order, so a run's values are the same bit for bit
-    whatever batch it is in; :meth:`sample_grid` uses BLAS and agrees with calls to rounding.
+    whatever batch it is in, and :meth:`sample_grid` gives the same bits as calls.
 
     Parameters
     ----------
@@ -458,7 +458,9 @@ class BandLimitedNoise(Disturbance):
         block = max(1, _GRID_BLOCK_ELEMENTS // max(self._omega2.size, self._coef.shape[0]))
         for i in range(0, t.shape[0], block):
             trig = np.sin(np.multiply.outer(t[i:i + block], self._omega2) + self._phase2)
-            out[i:i + block] = (trig @ self._coef.T).reshape((-1,) + self._shape)
+            # einsum as in __call__: each (time, run) value is rounded the same way as a call,
+            # whatever the number of times or runs (BLAS would not promise that).
+            out[i:i + block] = np.einsum("tk,rk->tr", trig, self._coef).reshape((-1,) + self._shape)
         return out
 
     @property

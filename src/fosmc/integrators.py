@@ -40,6 +40,12 @@ class Integrator(ABC):
     def step(self, fun: RHS, t: float, x: np.ndarray, h: float) -> np.ndarray:
         """The state at t + h, from the state ``x`` (B, n) at t."""
 
+    def stage_times(self, t: float, h: float) -> tuple[float, ...] | None:
+        """The times at which :meth:`step` will call ``fun``, computed exactly as it will, or
+        None when they are not known in advance (adaptive methods). Lets a caller tabulate
+        time-only inputs (the disturbance) for many steps in one vectorised call."""
+        return None
+
     def describe(self) -> dict:
         """JSON-compatible description."""
         return {"name": self.name}
@@ -60,6 +66,15 @@ class RK4(Integrator):
         if int(substeps) != substeps or substeps < 1:
             raise ValueError(f"`substeps` must be an integer >= 1, got {substeps!r}")
         self.substeps = int(substeps)
+
+    def stage_times(self, t: float, h: float) -> tuple[float, ...]:
+        dt = h / self.substeps
+        half = 0.5 * dt
+        times = []
+        for i in range(self.substeps):
+            ti = t + i * dt
+            times += [ti, ti + half, ti + dt]
+        return tuple(times)
 
     def step(self, fun: RHS, t: float, x: np.ndarray, h: float) -> np.ndarray:
         dt = h / self.substeps

@@ -192,23 +192,14 @@ class DifferentialDrive:
     def __init__(self, params: RobotParams | None = None) -> None:
         self.params = RobotParams() if params is None else params
         p = self.params
-        # Constants of the hot path, prepared once; (B, 1) columns or scalars broadcast over (B, 2).
-        inv_mI = np.stack(np.broadcast_arrays(1.0 / np.asarray(p.mass), 1.0 / np.asarray(p.inertia)), axis=-1)
-        # (2,) or (B, 2) rows: [1/m, 1/I], [1/(r_w m), 1/(r_w I)]; R as a column.
-        self._inv_rw_mI = inv_mI / _col(np.asarray(p.wheel_radius))
-        self._R = _col(np.asarray(p.half_axle))
-        self._inv_m = 1.0 / np.asarray(p.mass, dtype=float)  # 0-d or (B,)
-        self._inv_inertia = 1.0 / np.asarray(p.inertia, dtype=float)
         self._viscous = np.stack(np.broadcast_arrays(np.asarray(p.viscous_v), np.asarray(p.viscous_omega)), axis=-1)
         self._coulomb = np.stack(np.broadcast_arrays(np.asarray(p.coulomb_v), np.asarray(p.coulomb_omega)), axis=-1)
-        self._viscous_accel = self._viscous * inv_mI
-        self._coulomb_accel = self._coulomb * inv_mI
+        self._constants_cache: dict[int, dict] = {}
         self._has_friction = bool(np.any(self._viscous) or np.any(self._coulomb))
         self._has_coulomb = bool(np.any(self._coulomb))
         self._inv_smoothing = 1.0 / p.coulomb_smoothing
         self._md = np.asarray(p.mass) * np.asarray(p.com_offset)
         self._has_offset = bool(np.any(self._md != 0.0))
-        self._quarter_turn = np.array([0.0, np.pi / 2])
         self.chart = ChartY(self.params)
 
     @property
@@ -421,45 +412,76 @@ class DifferentialDrive:
         callable
             ``f(t, x, disturbance=None) -> x_dot`` with the shapes of :meth:`rhs`; each call
             returns a fresh array.
+
+        Notes
+        -----
+        The hot path of every simulation. Arrays are kept C-contiguous with constants
+        broadcast to the batch once (:meth:`_batch_constants`): numpy pays per call, and
+        broadcasting a (2,) constant over (B, 2) costs several times a same-shape operation.
         """
+        B = tau.shape[0]
+        k = self._batch_constants(B)
         # Acceleration the torques alone produce: [(τ_R + τ_L)/(r_w m), R (τ_R − τ_L)/(r_w I)].
-        tau_right, tau_left = tau[:, 0:1], tau[:, 1:2]
-        accel_tau = np.concatenate([tau_right + tau_left, (tau_right - tau_left) * self._R], axis=1)
-        accel_tau *= self._inv_rw_mI
-        quarter_turn = self._quarter_turn
-        friction = self._friction_accel if self._has_friction else None
-        has_offset = self._has_offset
-        inv_m, inv_inertia = self._inv_m, self._inv_inertia
+        accel_tau = np.empty((B, 2))
+        np.add(tau[:, 0], tau[:, 1], out=accel_tau[:, 0])
+        np.subtract(tau[:, 0], tau[:, 1], out=accel_tau[:, 1])
+        accel_tau *= k["torque_gain"]
+        viscous, coulomb, inv_smoothing = k["viscous"], k["coulomb"], self._inv_smoothing
+        inv_m, inv_inertia, md_m, md_i = k["inv_m"], k["inv_inertia"], k["md_over_m"], k["md_over_i"]
+        has_friction, has_coulomb, has_offset = self._has_friction, self._has_coulomb, self._has_offset
 
         def f(t: float, x: np.ndarray, disturbance: np.ndarray | None = None) -> np.ndarray:
-            cos_sin = np.cos(x[:, 2:3] - quarter_turn)  # [cos Θ, sin Θ] in one call
+            theta, v, omega = x[:, 2], x[:, 3], x[:, 4]
+            cos, sin = np.cos(theta), np.sin(theta)
             x_dot = np.empty_like(x)
-            np.multiply(cos_sin, x[:, 3:4], out=x_dot[:, 0:2])  # ẋ = v cos Θ, ẏ = v sin Θ
-            x_dot[:, 2] = x[:, 4]  # Θ̇ = ω
-            accel = x_dot[:, 3:5]
-            if friction is None:
-                accel[...] = accel_tau
+            np.multiply(v, cos, out=x_dot[:, 0])  # ẋ = v cos Θ
+            np.multiply(v, sin, out=x_dot[:, 1])  # ẏ = v sin Θ
+            x_dot[:, 2] = omega  # Θ̇ = ω
+            if has_friction:
+                nu = x[:, 3:5].copy()  # contiguous: the (B, 2) operations below stay cheap
+                accel = accel_tau - viscous * nu
+                if has_coulomb:
+                    nu *= inv_smoothing
+                    accel -= coulomb * np.tanh(nu)
             else:
-                np.subtract(accel_tau, friction(x[:, 3:5]), out=accel)
+                accel = accel_tau.copy()
             if has_offset:
-                v, omega = x[:, 3], x[:, 4]
-                accel[:, 0] += self._md * omega * omega * inv_m  # m d ω² / m
-                accel[:, 1] -= self._md * omega * v * inv_inertia  # −m d ω v / I
+                accel[:, 0] += md_m * omega * omega  # m d ω² / m
+                accel[:, 1] -= md_i * omega * v  # −m d ω v / I
             if disturbance is not None:
                 # Sᵀ τ_d = [cos Θ d₁ + sin Θ d₂, d₃].
-                along = cos_sin * disturbance[:, 0:2]
-                accel[:, 0] -= (along[:, 0] + along[:, 1]) * inv_m
+                along = cos * disturbance[:, 0]
+                along += sin * disturbance[:, 1]
+                along *= inv_m
+                accel[:, 0] -= along
                 accel[:, 1] -= disturbance[:, 2] * inv_inertia
+            x_dot[:, 3:5] = accel
             return x_dot
 
         return f
 
-    def _friction_accel(self, nu: np.ndarray) -> np.ndarray:
-        """Friction divided by [m, I]: the deceleration it causes, (B, 2)."""
-        a = self._viscous_accel * nu
-        if self._has_coulomb:
-            a += self._coulomb_accel * np.tanh(nu * self._inv_smoothing)
-        return a
+    def _batch_constants(self, batch: int) -> dict:
+        """Constants of :meth:`held` broadcast to ``batch`` runs, contiguous; cached per batch size."""
+        cached = self._constants_cache.get(batch)
+        if cached is not None:
+            return cached
+        p = self.params
+        run = lambda value: np.broadcast_to(np.asarray(value, dtype=float), (batch,))  # noqa: E731
+        m, inertia, rw, R = run(p.mass), run(p.inertia), run(p.wheel_radius), run(p.half_axle)
+        pair = lambda a, b: np.ascontiguousarray(np.stack([run(a), run(b)], axis=1))  # noqa: E731
+        constants = {
+            "torque_gain": pair(1.0 / (rw * m), R / (rw * inertia)),
+            "viscous": pair(run(p.viscous_v) / m, run(p.viscous_omega) / inertia),
+            "coulomb": pair(run(p.coulomb_v) / m, run(p.coulomb_omega) / inertia),
+            "inv_m": np.ascontiguousarray(1.0 / m),
+            "inv_inertia": np.ascontiguousarray(1.0 / inertia),
+            "md_over_m": np.ascontiguousarray(run(self._md) / m),
+            "md_over_i": np.ascontiguousarray(run(self._md) / inertia),
+        }
+        if len(self._constants_cache) > 8:
+            self._constants_cache.clear()
+        self._constants_cache[batch] = constants
+        return constants
 
     def kinetic_energy(self, x: np.ndarray) -> np.ndarray:
         """Kinetic energy ½ q̇ᵀ M q̇ = ½ (m v² + I ω²) in J, shape (B,)."""
@@ -511,6 +533,7 @@ class ChartY:
         p = self.params
         self._half_rw = np.asarray(p.wheel_radius) / 2.0
         self._inv_R = 1.0 / np.asarray(p.half_axle)
+        self._half_rw_cache: np.ndarray | None = None
 
     # ------------------------------------------------------------------ geometry
     @staticmethod
@@ -592,13 +615,22 @@ class ChartY:
         (B, 2) array
             [τ_R, τ_L] in N·m: ``(r_w/2) (sinΘ u₁ ± u₂ / R)``.
         """
-        along = np.sin(theta) * u[:, 0]
-        turn = u[:, 1] * self._inv_R
+        along = np.sin(theta)
+        along *= u[:, 0]  # sin Θ u₁
+        turn = u[:, 1] * self._inv_R  # u₂ / R
         tau = np.empty_like(u)
-        tau[:, 0] = along + turn
-        tau[:, 1] = along - turn
-        tau *= _col(self._half_rw)
+        np.add(along, turn, out=tau[:, 0])
+        np.subtract(along, turn, out=tau[:, 1])
+        tau *= self._half_rw_pair(u.shape[0])
         return tau
+
+    def _half_rw_pair(self, batch: int) -> np.ndarray:
+        """r_w / 2 broadcast to (B, 2), contiguous, cached for the last batch size."""
+        cached = self._half_rw_cache
+        if cached is None or cached.shape[0] != batch:
+            cached = np.ascontiguousarray(np.broadcast_to(_col(self._half_rw), (batch, 2)))
+            self._half_rw_cache = cached
+        return cached
 
     def check(self, theta: np.ndarray) -> None:
         """Raise :class:`SingularChartError` if any heading has |sin Θ| below the threshold."""

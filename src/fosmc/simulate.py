@@ -44,29 +44,38 @@ class SimulationError(RuntimeError):
     """A run stopped before the final time (raised only with ``throw=True``)."""
 
 
-class _HeldDisturbance:
-    """τ_d(t) with a two-entry memo: RK4 asks twice for t + h/2, and t + h is the next t."""
+class _DisturbanceTable:
+    """τ_d(t) for the integrator, tabulated ahead for blocks of control periods.
 
-    def __init__(self, disturbance, batch: int):
+    τ_d depends on t alone, so its values at every stage time of the next ``block`` periods
+    come from one vectorised ``sample_grid`` call instead of a call per stage. The table is
+    keyed by the exact float times the integrator will ask for (``stage_times``); any other
+    time (an adaptive integrator) falls back to a direct call.
+    """
+
+    def __init__(self, disturbance, integrator, h: float, n_steps: int, batch: int, block: int = 250):
         self._fn = disturbance
+        self._integrator, self._h, self._n_steps, self._block = integrator, h, n_steps, block
         self._zero = np.zeros((batch, 3))
-        self._keys = [None, None]
-        self._values = [None, None]
-        self._slot = 0
+        self._table: dict[float, np.ndarray] = {}
+        self._end = 0
+        self._tabulate = disturbance is not None and integrator.stage_times(0.0, h) is not None
+
+    def prepare(self, n: int) -> None:
+        """Make sure the stage times of period ``n`` are tabulated."""
+        if not self._tabulate or n < self._end:
+            return
+        end = min(n + self._block, self._n_steps)
+        times = sorted({s for k in range(n, end) for s in self._integrator.stage_times(k * self._h, self._h)})
+        values = self._fn.sample_grid(np.array(times))
+        self._table = dict(zip(times, values))
+        self._end = end
 
     def __call__(self, t: float) -> np.ndarray:
         if self._fn is None:
             return self._zero
-        keys = self._keys
-        if t == keys[0]:
-            return self._values[0]
-        if t == keys[1]:
-            return self._values[1]
-        value = self._fn(t)
-        slot = self._slot
-        keys[slot], self._values[slot] = t, value
-        self._slot = 1 - slot
-        return value
+        value = self._table.get(t)
+        return self._fn(t) if value is None else value
 
 
 def _why(problem: Problem, x: np.ndarray, error: np.ndarray, b: int, t: float) -> str:
@@ -143,11 +152,12 @@ def simulate(
 
     B, N, h = problem.batch_size, problem.n_steps, problem.h
     plant, chart, reference, integrator = problem.plant, problem.chart, problem.reference, problem.integrator
-    disturbance = _HeldDisturbance(problem.disturbance, B)
+    disturbance = _DisturbanceTable(problem.disturbance, integrator, h, N, B)
     sensor = problem.sensor
     if sensor is not None:
         sensor.reset()
-    limit = problem.torque_limit
+    limit = None if problem.torque_limit is None else np.ascontiguousarray(np.broadcast_to(problem.torque_limit, (B, 2)))
+    neg_limit = None if limit is None else -limit
     max_error, min_abs_sin = problem.max_error, problem.min_abs_sin
 
     n_rec = N // every + 1
@@ -166,7 +176,7 @@ def simulate(
         for n in range(N + 1):
             t = n * h
             chi, chi_dot = chart.from_state(x, check=False)
-            ref = reference.sample(t)
+            ref = reference.sample(t).batched(B)
             error = ref.chi - chi
             # A run leaves the valid region: stop it, keep the rest going. NaN fails both tests.
             if not (np.abs(np.sin(x[:, 2])).min() >= min_abs_sin and (np.abs(error) <= max_error).all()):
@@ -191,7 +201,7 @@ def simulate(
                 state = ctrl.init(B, measurement, ref)
             u, state = ctrl.step(t, measurement, ref, state)
             tau_command = chart.wheel_torques(measurement.chi[:, 1], u)  # τ = (TᵀB)⁻¹ u, nominal
-            tau = tau_command if limit is None else np.clip(tau_command, -limit, limit)
+            tau = tau_command if limit is None else np.minimum(np.maximum(tau_command, neg_limit), limit)
             if n % every == 0:
                 if not buffers:
                     buffers = _allocate(loop_names, n_rec, B, state)
@@ -210,6 +220,7 @@ def simulate(
             if n == N:
                 break
             x_prev = x
+            disturbance.prepare(n)
             held = plant.held(tau)  # zero-order hold over [t_n, t_n + h)
             x = integrator.step(lambda s, y: held(s, y, disturbance(s)), t, x, h)
             if frozen is not None:

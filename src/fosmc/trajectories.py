@@ -9,7 +9,7 @@ Two facts of the chart shape this module:
 
 * the chart is singular at sin Θ = 0 (DESIGN §3), so a usable reference keeps Θ_d well away
   from 0 and π: :meth:`Reference.check_chart` finds the smallest |sin Θ_d| on a horizon and
-  raises :class:`ReferenceError` saying when and where the reference comes too close;
+  raises :class:`SingularReferenceError` saying when and where the reference comes too close;
 * x is not controlled. Rolling without side slip (2.2) ties it to the chart,
   ẋ = ẏ cot Θ, so the reference fixes a consistent x_d(t) = x₀ + ∫₀ᵗ ẏ_d cot Θ_d ds,
   computed by :meth:`Reference.x_position` for plots and for the initial plant state.
@@ -34,8 +34,7 @@ from __future__ import annotations
 
 import math
 from abc import ABC, abstractmethod
-from dataclasses import dataclass
-from typing import Callable, ClassVar
+from typing import Callable, ClassVar, NamedTuple
 
 import numpy as np
 from scipy.optimize import minimize_scalar
@@ -43,7 +42,7 @@ from scipy.optimize import minimize_scalar
 __all__ = [
     "ReferenceSample",
     "Reference",
-    "ReferenceError",
+    "SingularReferenceError",
     "SinusoidalReference",
     "PolynomialReference",
     "ConstantReference",
@@ -64,16 +63,14 @@ _MAX_EVALS_PER_CALL = 1 << 20
 _MAX_GRID = 5_000_001
 
 
-class ReferenceError(ValueError):  # noqa: A001 - the project's name for it; shadows the builtin only here
+class SingularReferenceError(ValueError):
     """A reference trajectory that the chart χ = [y, Θ] cannot follow (Θ_d too near sin Θ = 0).
 
-    A subclass of :class:`ValueError`. Note that it shadows Python's builtin
-    ``ReferenceError`` (a weak-reference error) inside modules that import it by name.
+    A subclass of :class:`ValueError`, so scenario validation reports it like any bad value.
     """
 
 
-@dataclass(frozen=True)
-class ReferenceSample:
+class ReferenceSample(NamedTuple):
     """The reference and its derivatives at one time (or, from ``sample_grid``, on a grid).
 
     Attributes
@@ -89,6 +86,16 @@ class ReferenceSample:
     chi: np.ndarray
     chi_dot: np.ndarray
     chi_ddot: np.ndarray
+
+    def batched(self, batch: int) -> "ReferenceSample":
+        """The sample repeated to ``batch`` runs as contiguous (B, 2) arrays (unchanged if already so).
+
+        Same-shape arithmetic is several times cheaper in numpy than broadcasting a (1, 2)
+        row over (B, 2), so the simulator expands the shared reference once per sample.
+        """
+        if self.chi.shape[0] == batch:
+            return self
+        return ReferenceSample(*(np.repeat(a, batch, axis=0) for a in self))
 
 
 def _vector(name: str, value) -> np.ndarray:
@@ -217,7 +224,7 @@ class Reference(ABC):
 
         Raises
         ------
-        ReferenceError
+        SingularReferenceError
             If Θ_d reaches or crosses sin Θ = 0 between the times asked for (x_d is then
             undefined), or the quadrature cannot meet ``tol`` because Θ_d comes extremely
             close to it; the message gives the time of the smallest |sin Θ_d|.
@@ -255,7 +262,7 @@ class Reference(ABC):
         if failed:
             value, time = self._min_abs_sin_between(float(nodes[0]), float(nodes[-1]))
             theta = float(self._grid(np.array([time]))[0, 1])
-            raise ReferenceError(
+            raise SingularReferenceError(
                 "x_position: ẋ = ẏ cot Θ cannot be integrated: the reference heading Θ_d reaches the chart's "
                 f"singular set sin Θ = 0 near t = {time:.3f} s (|sin Θ_d| = {value:.3g}, Θ_d = {theta:.4g} rad)"
             )
@@ -327,7 +334,7 @@ class Reference(ABC):
         return math.sqrt(best_value), best_time
 
     def check_chart(self, t_final: float, min_abs_sin: float = 0.2) -> None:
-        """Raise :class:`ReferenceError` unless |sin Θ_d| >= ``min_abs_sin`` on [0, t_final].
+        """Raise :class:`SingularReferenceError` unless |sin Θ_d| >= ``min_abs_sin`` on [0, t_final].
 
         Parameters
         ----------
@@ -340,7 +347,7 @@ class Reference(ABC):
 
         Raises
         ------
-        ReferenceError
+        SingularReferenceError
             With the value, the threshold, the time and the heading, e.g. "reference
             heading Θ_d comes within the chart's singular set sin Θ = 0: |sin Θ_d| = 0.087
             < 0.2 at t = 3.21 s (Θ_d = 0.087 rad = 5.0°)".
@@ -351,7 +358,7 @@ class Reference(ABC):
         value, time = self.min_abs_sin(t_final)
         if value < margin:
             theta = float(self._grid(np.array([time]))[0, 1])
-            raise ReferenceError(
+            raise SingularReferenceError(
                 "reference heading Θ_d comes within the chart's singular set sin Θ = 0: "
                 f"|sin Θ_d| = {value:.3g} < {margin:g} at t = {time:.3f} s "
                 f"(Θ_d = {theta:.3f} rad = {math.degrees(theta):.1f}°) on [0, {t_final:g}] s"

@@ -27,6 +27,7 @@ References
 
 from __future__ import annotations
 
+from types import SimpleNamespace
 from typing import Any
 
 import numpy as np
@@ -41,8 +42,10 @@ __all__ = ["NTSMC", "NTSMCState"]
 class NTSMCState(ControllerState):
     """State of :class:`NTSMC`: only the last sliding variable (the law is static)."""
 
-    def __init__(self, batch: int):
+    def __init__(self, batch: int, gains, switch):
         self.r = np.zeros((batch, 2))  # s, named r like every sliding variable here
+        self.gains = gains  # gains and nominal parameters broadcast to the batch, contiguous
+        self.switch = switch  # switching function, boundary broadcast to (B, 2)
 
 
 class NTSMC(Controller):
@@ -97,7 +100,7 @@ class NTSMC(Controller):
         self._inv_beta = 1.0 / self.beta
         self.switching = switching
         self.boundary = np.asarray(boundary, dtype=float).reshape(-1, 1)
-        self._switch = switching_function(switching, self.boundary)
+        switching_function(switching, self.boundary)  # validates kind and boundary
         nom = self.nominal
         self._m = np.asarray(nom.mass, dtype=float).reshape(-1)
         self._inertia = np.asarray(nom.inertia, dtype=float).reshape(-1)
@@ -105,29 +108,43 @@ class NTSMC(Controller):
         self._has_offset = bool(np.any(self._md != 0))
 
     def init(self, batch: int, measurement: Measurement, reference: ReferenceSample) -> NTSMCState:
-        return NTSMCState(batch)
+        pair = lambda gain: np.ascontiguousarray(np.broadcast_to(gain, (batch, 2)))  # noqa: E731
+        run = lambda value: np.ascontiguousarray(np.broadcast_to(value, (batch,)))  # noqa: E731
+        gains = SimpleNamespace(
+            inv_beta=pair(self._inv_beta), rate_gain=pair(self._rate_gain), K=pair(self.gain),
+            m=run(self._m), inertia=run(self._inertia), md=run(self._md),
+        )
+        return NTSMCState(batch, gains, switching_function(self.switching, pair(self.boundary)))
 
     def step(
         self, t: float, measurement: Measurement, reference: ReferenceSample, state: NTSMCState
     ) -> tuple[np.ndarray, NTSMCState]:
+        k = state.gains
+        reference = reference.batched(measurement.chi.shape[0])
         e = reference.chi - measurement.chi  # χ̄
         e_dot = reference.chi_dot - measurement.chi_dot  # χ̄̇
         abs_e_dot = np.abs(e_dot)
         sign_e_dot = np.sign(e_dot)
-        s = e + self._inv_beta * sign_e_dot * abs_e_dot**self._ratio  # s = χ̄ + β⁻¹ sig(χ̄̇)^{p/q}
+        s = abs_e_dot**self._ratio
+        s *= sign_e_dot
+        s *= k.inv_beta
+        s += e  # s = χ̄ + β⁻¹ sig(χ̄̇)^{p/q}
         # Desired χ̈ = χ̈_d + β (q/p) sig(χ̄̇)^{2−p/q} + K sign(s)
-        accel = reference.chi_ddot + self._rate_gain * sign_e_dot * abs_e_dot ** (2.0 - self._ratio)
-        accel += self.gain * self._switch(s)
+        accel = abs_e_dot ** (2.0 - self._ratio)
+        accel *= sign_e_dot
+        accel *= k.rate_gain
+        accel += reference.chi_ddot
+        accel += k.K * state.switch(s)
         theta = measurement.chi[:, 1]
         y_dot, theta_dot = measurement.chi_dot[:, 0], measurement.chi_dot[:, 1]
         inv_sin = 1.0 / np.sin(theta)
         u = np.empty_like(accel)
         # u = M̄₀ accel + V̄₀ χ̇ with M̄₀ = diag(m/sin²Θ, I) and V̄₀ of (2.6).
-        u[:, 0] = self._m * inv_sin * inv_sin * (accel[:, 0] - theta_dot * np.cos(theta) * inv_sin * y_dot)
-        u[:, 1] = self._inertia * accel[:, 1]
+        u[:, 0] = k.m * inv_sin * inv_sin * (accel[:, 0] - theta_dot * np.cos(theta) * inv_sin * y_dot)
+        u[:, 1] = k.inertia * accel[:, 1]
         if self._has_offset:
-            u[:, 0] -= self._md * theta_dot * inv_sin * theta_dot
-            u[:, 1] += self._md * theta_dot * inv_sin * y_dot
+            u[:, 0] -= k.md * theta_dot * inv_sin * theta_dot
+            u[:, 1] += k.md * theta_dot * inv_sin * y_dot
         state.r = s
         return u, state
 

@@ -33,6 +33,7 @@ References
 
 from __future__ import annotations
 
+from types import SimpleNamespace
 from typing import Any
 
 import numpy as np
@@ -48,10 +49,11 @@ __all__ = ["FOSMC", "FOSMCState"]
 class FOSMCState(ControllerState):
     """State of :class:`FOSMC`: fractional-derivative memory, network weights, last signals."""
 
-    def __init__(self, derivative, weights, z, batch):
+    def __init__(self, derivative, weights, gains, switch, batch):
         self.derivative = derivative  # StreamingDerivative of χ̄, or None (integer surface)
         self.weights = weights  # Ĥ, (B, N, 2), or None (no network)
-        self.z = z  # network input buffer (B, 10)
+        self.gains = gains  # the gain matrices broadcast to (B, 2), contiguous
+        self.switch = switch  # the switching function, its boundary broadcast to (B, 2)
         self.r = np.zeros((batch, 2))  # sliding variable (3.1)
         self.frac = np.zeros((batch, 2))  # D^{α+1} χ̄
         self.h_hat = np.zeros((batch, 2))  # Ĥᵀ ξ
@@ -163,7 +165,7 @@ class FOSMC(Controller):
         self.derivative_tol = derivative_tol
         self.switching = switching
         self.boundary = np.asarray(boundary, dtype=float).reshape(-1, 1)
-        self._switch = switching_function(switching, self.boundary)
+        switching_function(switching, self.boundary)  # validates kind and boundary
         self.fractional = bool(fractional)
         self.delta = bool(delta)
 
@@ -186,30 +188,38 @@ class FOSMC(Controller):
                 initial_rate=np.array(e0_dot) if caputo else None,
             )
         weights = None if self.network is None else self.network.init_weights(batch, 2)
-        return FOSMCState(derivative, weights, np.zeros((batch, 10)), batch)
+        full = lambda gain: np.ascontiguousarray(np.broadcast_to(gain, (batch, 2)))  # noqa: E731
+        # With Δ, the r/(2π²) part of Δ joins P₁: (P₁ + 1/(2π²)) r + P₂ sign(r) + Q χ̄ is (3.10).
+        gains = SimpleNamespace(
+            A=full(self.A),
+            P1=full(self.P1 + self._inv_2pi2) if self.delta else full(self.P1),
+            P2=full(self.P2),
+            Q=full(self.Q),
+        )
+        switch = switching_function(self.switching, full(self.boundary))
+        return FOSMCState(derivative, weights, gains, switch, batch)
 
     def step(
         self, t: float, measurement: Measurement, reference: ReferenceSample, state: FOSMCState
     ) -> tuple[np.ndarray, FOSMCState]:
+        k = state.gains
+        reference = reference.batched(measurement.chi.shape[0])
         e = reference.chi - measurement.chi  # χ̄
         e_dot = reference.chi_dot - measurement.chi_dot  # χ̄̇
-        r = e_dot + self.A * e
+        r = k.A * e
+        r += e_dot
         if state.derivative is not None:
             state.frac = state.derivative.update(e)  # D^{α+1} χ̄, Grünwald–Letnikov
             r += state.frac  # (3.1)
-        u = self.P1 * r + self.P2 * self._switch(r)
+        u = k.P1 * r  # P₁ r (+ r/(2π²) of Δ)
+        u += k.P2 * state.switch(r)
         if self.delta:
-            u += self.Q * e + r * self._inv_2pi2  # Δ = Qχ̄ + r/(2π²)
+            u += k.Q * e  # Qχ̄ of Δ
         if state.weights is not None:
-            z = state.z
-            z[:, 0:2] = e
-            z[:, 2:4] = e_dot
-            z[:, 4:6] = reference.chi
-            z[:, 6:8] = reference.chi_dot
-            z[:, 8:10] = reference.chi_ddot
+            z = np.concatenate([e, e_dot, reference.chi, reference.chi_dot, reference.chi_ddot], axis=1)
             xi = self.network.features(z)  # (3.7)
             state.h_hat = self.network.output(state.weights, xi)
-            u += state.h_hat  # (3.10)
+            u += state.h_hat  # Ĥᵀξ of (3.10)
             # (4.1) after u: Ĥ(t_n) acted at this sample, Ĥ(t_{n+1}) acts at the next.
             self.network.update(state.weights, xi, r, self._rate, self.h, self._leakage, check=False)
         state.r = r
