@@ -104,7 +104,9 @@ def network_for(runs: Sequence["Scenario"]):
     from fosmc.rbf import RBFNetwork
 
     settings = runs[0].controller.network
-    for path in ("controller.network", "reference", "time.final"):
+    for path in ("controller.network.nodes", "controller.network.layout", "controller.network.width",
+                 "controller.network.error_range", "controller.network.error_rate_range", "reference", "time.final",
+                 "seed" if settings.layout == "random" else "reference"):
         same_in_batch(runs, path)
     reference = build_reference(runs[0].reference)
     grid = reference.sample_grid(np.linspace(0.0, runs[0].time.final, 4001))

@@ -3,10 +3,16 @@
 The paper gives no gains. To compare controllers fairly, each one's gains come from the
 same procedure with the same budget, scored by the paper's own figure of merit:
 
-1. **Objective.** J = L²[χ̄₁]/(1 m) + L²[χ̄₂]/(1 rad), the sum of Table 1's two columns (5.1),
-   on a *tuning* scenario: the comparison scenario with a different random seed (a different
-   disturbance-noise realisation), so gains are not fitted to the noise they are scored on.
-   A run that stops early scores +∞. All controllers face the same torque limit.
+1. **Objective.** J = L²[χ̄₁]/(1 m) + L²[χ̄₂]/(1 rad) + ρ · C, the sum of Table 1's two columns
+   (5.1) plus a chattering price: C = TV(τ) / (2 τ_max T) is the number of full-range torque
+   swings per second, averaged over the two wheels (TV the total variation of τ over the run,
+   τ_max the torque limit, T the horizon), and ρ = 10⁻³ s makes one full swing per second
+   cost as much as 1 mm of L². Without it (ρ = 0) the L²-optimal sign-based laws switch
+   between ± several N·m at every sample — a 1 kHz bang-bang no actuator should be asked
+   for — and the comparison would rank torque-limited bang-bang controllers. The score is
+   taken on a *tuning* scenario: the comparison scenario with a different random seed (a
+   different disturbance-noise realisation), so gains are not fitted to the noise they are
+   scored on. A run that stops early scores +∞. All controllers face the same torque limit.
 2. **Search.** For each structural option of the controller (the fractional order α of the
    proposed family; the exponent p/q of NTSMC), ``rounds`` rounds of ``budget`` candidates
    drawn by a scrambled Sobol sequence in log-space inside a box around the starting gains
@@ -32,10 +38,11 @@ from typing import Callable, Sequence
 import numpy as np
 
 from fosmc.config import Scenario, apply_overrides, get_path
-from fosmc.metrics import l2_norm
+from fosmc.metrics import chattering, l2_norm
 from fosmc.simulate import simulate
 
-__all__ = ["SEARCH_SPACES", "STRUCTURAL_OPTIONS", "TuningResult", "objective", "tune"]
+__all__ = ["CHATTERING_WEIGHT", "SEARCH_SPACES", "STRUCTURAL_OPTIONS", "TuningResult", "chattering_index", "objective",
+           "tune"]
 
 #: Gains searched for each tunable controller: dotted paths of per-channel pairs or scalars.
 SEARCH_SPACES: dict[str, tuple[str, ...]] = {
@@ -54,10 +61,25 @@ STRUCTURAL_OPTIONS: dict[str, tuple[dict, ...]] = {
 }
 
 
-def objective(result) -> np.ndarray:
-    """J = L²[χ̄₁] + L²[χ̄₂] per run (SI units; +∞ for a run that stopped early)."""
-    l2 = l2_norm(result)
-    score = l2.sum(axis=1)
+#: Price ρ of one full-range torque swing per second, in units of L² (s).
+CHATTERING_WEIGHT = 1e-3
+
+
+def chattering_index(result, torque_limit: float) -> np.ndarray:
+    """C = TV(τ) / (2 τ_max T): full-range torque swings per second, averaged over the wheels, (B,)."""
+    tv = chattering(result).mean(axis=1)
+    horizon = float(result.t[-1] - result.t[0])
+    return tv / (2.0 * torque_limit * horizon)
+
+
+def objective(result, torque_limit: float | None = None, weight: float = CHATTERING_WEIGHT) -> np.ndarray:
+    """J = L²[χ̄₁] + L²[χ̄₂] + ρ C per run (SI units; +∞ for a run that stopped early).
+
+    Without a torque limit (``torque_limit`` None) or with ``weight`` 0, J is the L² sum alone.
+    """
+    score = l2_norm(result).sum(axis=1)
+    if weight and torque_limit is not None:
+        score = score + weight * chattering_index(result, torque_limit)
     return np.where(result.success & np.isfinite(score), score, np.inf)
 
 
@@ -104,6 +126,7 @@ def tune(
     shrink: float = 0.35,
     seed: int = 0,
     tuning_seed_offset: int = 1000,
+    chattering_weight: float = CHATTERING_WEIGHT,
     progress: Callable[[str], None] | None = None,
 ) -> TuningResult:
     """Tune ``controller``'s gains on ``scenario`` by the procedure of the module docstring.
@@ -126,6 +149,8 @@ def tune(
         Seed of the Sobol scrambling.
     tuning_seed_offset : int
         Added to the scenario's seed for the tuning runs.
+    chattering_weight : float
+        ρ of the objective (0: the L² sum alone).
     progress : callable, optional
         Called with a one-line status after each round.
 
@@ -144,8 +169,10 @@ def tune(
     if np.any(start <= 0):
         raise ValueError(f"starting gains must be > 0 to search in log-space, got {dict(zip(paths, start))}")
 
+    limit = base.actuator.torque_limit
+
     def evaluate(candidates: Sequence[Scenario]) -> np.ndarray:
-        return objective(simulate(list(candidates), controller, record=("error",)))
+        return objective(simulate(list(candidates), controller, record=("error", "tau")), limit, chattering_weight)
 
     initial = float(evaluate([base])[0])
     best_score, best = initial, {p: float(v) for p, v in zip(paths, start)}

@@ -1,0 +1,66 @@
+"""The gain-tuning procedure: its objective, determinism, and that it improves on the start."""
+
+import numpy as np
+import pytest
+
+from fosmc.config import parse_scenario
+from fosmc.experiments.tuning import chattering_index, objective, tune
+from fosmc.result import Result
+
+SMALL = {
+    "time": {"final": 1.0},
+    "initial": {"error": [0.2, 0.2]},
+    "actuator": {"torque_limit": 10.0},
+    "disturbance": {"terms": [{"kind": "sinusoid", "amplitude": [1.0, 1.0, 0.5], "frequency": [0.5, 0.5, 0.5]}]},
+}
+
+
+def fake_result(tau, error, success=(True,)):
+    t = np.linspace(0.0, 1.0, tau.shape[0])
+    return Result(t=t, series={"tau": tau, "error": error}, success=np.array(success), message=("",) * len(success))
+
+
+def test_chattering_index_counts_full_range_swings_per_second():
+    n = 1001
+    square = np.where(np.arange(n) % 2 == 0, 10.0, -10.0)  # a full swing every sample
+    tau = np.stack([square, square], axis=-1)[:, None, :]
+    res = fake_result(tau, np.zeros((n, 1, 2)))
+    # TV per wheel = 1000 swings × 20 N·m; over 2 τ_max T = 20 N·m·s → 1000 swings per second.
+    np.testing.assert_allclose(chattering_index(res, 10.0), [1000.0])
+
+
+def test_objective_is_the_l2_sum_plus_the_chattering_price_and_inf_on_failure():
+    n = 101
+    t = np.linspace(0, 1, n)
+    error = np.stack([np.full(n, 0.3), np.full(n, 0.4)], axis=-1)[:, None, :]
+    tau = np.zeros((n, 1, 2))
+    tau[50:, 0, :] = 5.0  # one half-range step on each wheel
+    res = fake_result(tau, error)
+    np.testing.assert_allclose(objective(res, None), [0.7])
+    np.testing.assert_allclose(objective(res, 10.0, weight=1e-3), [0.7 + 1e-3 * 5.0 / 20.0])
+    failed = fake_result(np.repeat(tau, 2, axis=1), np.repeat(error, 2, axis=1), success=(True, False))
+    assert objective(failed, 10.0)[1] == np.inf
+
+
+def test_tune_improves_on_the_start_and_is_deterministic():
+    s = parse_scenario(SMALL)
+    a = tune(s, "ntsmc", budget=8, rounds=2)
+    b = tune(s, "ntsmc", budget=8, rounds=2)
+    assert a.best == b.best and a.score == b.score
+    assert a.score <= a.initial_score
+    assert a.evaluations == 1 + 3 * 2 * 8
+    assert set(a.best) >= {"ntsmc.beta.0", "ntsmc.gain.1"}
+    # The chosen gains reproduce the reported score on the tuning scenario.
+    tuned = s.replace({**a.best, "seed": s.seed + 1000})
+    from fosmc.simulate import simulate
+
+    res = simulate(tuned, "ntsmc", record=("error", "tau"))
+    np.testing.assert_allclose(objective(res, 10.0), [a.score], rtol=1e-12)
+
+
+def test_tune_rejects_ablations_and_bad_budgets():
+    s = parse_scenario(SMALL)
+    with pytest.raises(ValueError, match="ablations reuse the proposed gains"):
+        tune(s, "proposed_delta0")
+    with pytest.raises(ValueError, match="`budget` must be >= 2"):
+        tune(s, "ntsmc", budget=1)
