@@ -100,9 +100,9 @@ def test_missing_file_and_bad_toml(tmp_path):
 def test_overrides_by_dotted_path():
     s = Scenario()
     t = apply_overrides(s, {"controller.alpha": 0.7, "controller.A.1": 5.0, "mismatch.mass": 0.3})
-    assert t.controller.alpha == 0.7 and t.controller.A == (2.0, 5.0) and t.mismatch.mass == 0.3
+    assert t.controller.alpha == 0.7 and t.controller.A == (s.controller.A[0], 5.0) and t.mismatch.mass == 0.3
     assert get_path(t, "controller.A.1") == 5.0
-    assert s.controller.alpha == 0.5  # the original is untouched
+    assert s.controller.alpha == 0.25  # the original is untouched
     with pytest.raises(ScenarioError, match="`controller.alfa` is not a field of the scenario; did you mean `controller.alpha`"):
         apply_overrides(s, {"controller.alfa": 0.1})
     with pytest.raises(ScenarioError, match="`controller.alpha` must lie in"):

@@ -159,7 +159,7 @@ NOMINAL = {"time": {"final": 8.0}, "initial": {"error": [0.2, 0.2]}, "actuator":
 
 @pytest.mark.parametrize(
     "name, bound",
-    [("ntsmc", 0.05), ("proposed", 0.065), ("proposed_delta0", 0.07), ("proposed_integer", 0.055), ("proposed_no_nn", 0.065)],
+    [("ntsmc", 0.05), ("proposed", 0.025), ("proposed_delta0", 0.025), ("proposed_integer", 0.03), ("proposed_no_nn", 0.025)],
 )
 def test_each_controller_tracks_the_nominal_plant(name, bound):
     """No disturbance, no mismatch, no friction: L² (5.1) below a stated bound and small final error."""
@@ -169,7 +169,7 @@ def test_each_controller_tracks_the_nominal_plant(name, bound):
 
     l2 = l2_norm(res)[0]
     assert np.all(l2 < bound), l2
-    assert np.all(max_abs(res, after=6.0)[0] < 0.01)
+    assert np.all(max_abs(res, after=6.0)[0] < 1e-3)
 
 
 def test_proposed_converges_under_disturbance_and_30_percent_mass_mismatch():
@@ -179,4 +179,4 @@ def test_proposed_converges_under_disturbance_and_30_percent_mass_mismatch():
     from fosmc.metrics import max_abs
 
     assert res.all_success
-    assert np.all(max_abs(res, after=5.0)[0] < 0.05)
+    assert np.all(max_abs(res, after=5.0)[0] < 5e-3)

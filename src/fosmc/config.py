@@ -247,7 +247,7 @@ class NetworkSettings(_Settings):
     nodes: Annotated[int, Field(ge=1, le=4096)] = 9
     layout: Literal["diagonal", "random", "grid"] = "diagonal"
     width: Positive | None = Field(None, description="Gaussian width in normalised input units; default from spacing")
-    learning_rate: Positive = Field(5.0, description="Λ_H = λ I")
+    learning_rate: Positive = Field(1.36, description="Λ_H = λ I")
     leakage: NonNegative = Field(0.0, description="σ-modification; 0 = the paper's law")
     error_range: PositivePair = Field((0.5, 0.5), description="expected |χ̄| [m, rad] for input normalisation")
     error_rate_range: PositivePair = Field((1.0, 1.0), description="expected |χ̄̇| [m/s, rad/s]")
@@ -261,25 +261,31 @@ class SwitchingSettings(_Settings):
 
 
 class ProposedSettings(_Settings):
-    """Gains of the proposed H∞-based adaptive FOSMC (3.1), (3.10), (4.1) and its ablations."""
+    """Gains of the proposed H∞-based adaptive FOSMC (3.1), (3.10), (4.1) and its ablations.
 
-    alpha: Fraction = Field(0.5, description="fractional order α of (3.1): r = D^{α+1}χ̄ + χ̄̇ + Aχ̄")
-    A: PositivePair = Field((2.0, 2.0), description="A = diag(A₁, A₂) of (3.1)")
-    P1: PositivePair = Field((20.0, 10.0), description="P₁ of (3.10)")
-    P2: NonNegativePair = Field((1.0, 1.0), description="P₂ of (3.10), switching gain")
-    Q: PositivePair = Field((10.0, 10.0), description="Q of Δ = Qχ̄ + r/(2π²)")
-    attenuation: Positive = Field(0.5, description="attenuation level π of Δ")
+    The defaults are the gains tuned for the ``paper`` scenario (see fosmc.experiments.tuning).
+    """
+
+    alpha: Fraction = Field(0.25, description="fractional order α of (3.1): r = D^{α+1}χ̄ + χ̄̇ + Aχ̄")
+    A: PositivePair = Field((46.5, 35.3), description="A = diag(A₁, A₂) of (3.1)")
+    P1: PositivePair = Field((112.0, 253.0), description="P₁ of (3.10)")
+    P2: NonNegativePair = Field((0.0523, 1.05), description="P₂ of (3.10), switching gain")
+    Q: PositivePair = Field((5.64, 166.0), description="Q of Δ = Qχ̄ + r/(2π²)")
+    attenuation: Positive = Field(1.17, description="attenuation level π of Δ")
     network: NetworkSettings = Field(default_factory=NetworkSettings)
     derivative: DerivativeSettings = Field(default_factory=DerivativeSettings)
     switching: SwitchingSettings = Field(default_factory=SwitchingSettings)
 
 
 class NTSMCSettings(_Settings):
-    """Gains of the nonsingular terminal sliding mode baseline (Feng, Yu, Man 2002)."""
+    """Gains of the nonsingular terminal sliding mode baseline (Feng, Yu, Man 2002).
+
+    The defaults are the gains tuned for the ``paper`` scenario (see fosmc.experiments.tuning).
+    """
 
     beta: PositivePair = Field((1.0, 1.0), description="β of s = χ̄ + β⁻¹ sig(χ̄̇)^{p/q}")
-    p: Annotated[int, Field(ge=1)] = 5
-    q: Annotated[int, Field(ge=1)] = 3
+    p: Annotated[int, Field(ge=1)] = 7
+    q: Annotated[int, Field(ge=1)] = 5
     gain: PositivePair = Field((1.0, 1.0), description="switching gain η + ℓ per channel")
     switching: SwitchingSettings = Field(default_factory=SwitchingSettings)
 
