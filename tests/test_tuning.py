@@ -51,7 +51,9 @@ def test_tune_improves_on_the_start_and_is_deterministic():
     assert a.evaluations == 1 + 3 * 2 * 8
     assert set(a.best) >= {"ntsmc.beta.0", "ntsmc.gain.1"}
     # The chosen gains reproduce the reported score on the tuning scenario.
-    tuned = s.replace({**a.best, "seed": s.seed + 1000})
+    from fosmc.experiments.tuning import START
+
+    tuned = s.replace({**START["ntsmc"], **a.best, "seed": s.seed + 1000})
     from fosmc.simulate import simulate
 
     res = simulate(tuned, "ntsmc", record=("error", "tau"))

@@ -15,8 +15,8 @@ same procedure with the same budget, scored by the paper's own figure of merit:
    scored on. A run that stops early scores +∞. All controllers face the same torque limit.
 2. **Search.** For each structural option of the controller (the fractional order α of the
    proposed family; the exponent p/q of NTSMC), ``rounds`` rounds of ``budget`` candidates
-   drawn by a scrambled Sobol sequence in log-space inside a box around the starting gains
-   (±``span`` decades), each round re-centred on the best candidate so far with the box
+   drawn by a scrambled Sobol sequence in log-space inside a box around fixed starting gains
+   (:data:`START`, ±``span`` decades), each round re-centred on the best candidate so far with the box
    shrunk by ``shrink``. Every round is one batched simulation: the candidates run side by
    side along the batch axis.
 3. **Ablations** (``proposed_delta0``, ``proposed_integer``, ``proposed_no_nn``) are not
@@ -37,11 +37,11 @@ from typing import Callable, Sequence
 
 import numpy as np
 
-from fosmc.config import Scenario, apply_overrides, get_path
+from fosmc.config import Scenario, apply_overrides
 from fosmc.metrics import chattering, l2_norm
 from fosmc.simulate import simulate
 
-__all__ = ["CHATTERING_WEIGHT", "SEARCH_SPACES", "STRUCTURAL_OPTIONS", "TuningResult", "chattering_index", "objective",
+__all__ = ["CHATTERING_WEIGHT", "SEARCH_SPACES", "START", "STRUCTURAL_OPTIONS", "TuningResult", "chattering_index", "objective",
            "tune"]
 
 #: Gains searched for each tunable controller: dotted paths of per-channel pairs or scalars.
@@ -52,6 +52,17 @@ SEARCH_SPACES: dict[str, tuple[str, ...]] = {
         "controller.network.learning_rate",
     ),
     "ntsmc": ("ntsmc.beta.0", "ntsmc.beta.1", "ntsmc.gain.0", "ntsmc.gain.1"),
+}
+
+#: Where every search starts: the untuned hand-picked gains, fixed here so that the procedure
+#: reproduces the shipped gains whatever gains the scenario carries.
+START: dict[str, dict[str, float]] = {
+    "proposed": {
+        "controller.A.0": 2.0, "controller.A.1": 2.0, "controller.P1.0": 20.0, "controller.P1.1": 10.0,
+        "controller.P2.0": 1.0, "controller.P2.1": 1.0, "controller.Q.0": 10.0, "controller.Q.1": 10.0,
+        "controller.attenuation": 0.5, "controller.network.learning_rate": 5.0,
+    },
+    "ntsmc": {"ntsmc.beta.0": 1.0, "ntsmc.beta.1": 1.0, "ntsmc.gain.0": 1.0, "ntsmc.gain.1": 1.0},
 }
 
 #: Structural options tried for each tunable controller (each gets the full budget).
@@ -127,6 +138,7 @@ def tune(
     seed: int = 0,
     tuning_seed_offset: int = 1000,
     chattering_weight: float = CHATTERING_WEIGHT,
+    start: dict[str, float] | None = None,
     progress: Callable[[str], None] | None = None,
 ) -> TuningResult:
     """Tune ``controller``'s gains on ``scenario`` by the procedure of the module docstring.
@@ -151,6 +163,9 @@ def tune(
         Added to the scenario's seed for the tuning runs.
     chattering_weight : float
         ρ of the objective (0: the L² sum alone).
+    start : dict, optional
+        Starting gains by dotted path (default :data:`START`); the scenario's own gains are
+        not used, so the outcome does not depend on them.
     progress : callable, optional
         Called with a one-line status after each round.
 
@@ -164,10 +179,13 @@ def tune(
     if budget < 2 or rounds < 1:
         raise ValueError(f"`budget` must be >= 2 and `rounds` >= 1, got {budget} and {rounds}")
     paths = SEARCH_SPACES[controller]
-    base = apply_overrides(scenario, {"seed": scenario.seed + tuning_seed_offset})
-    start = np.array([float(get_path(base, p)) for p in paths])
-    if np.any(start <= 0):
-        raise ValueError(f"starting gains must be > 0 to search in log-space, got {dict(zip(paths, start))}")
+    start_point = dict(START[controller]) if start is None else dict(start)
+    if set(start_point) != set(paths):
+        raise ValueError(f"`start` must give exactly {', '.join(paths)}, got {', '.join(start_point)}")
+    base = apply_overrides(scenario, {"seed": scenario.seed + tuning_seed_offset, **start_point})
+    start_values = np.array([float(start_point[p]) for p in paths])
+    if np.any(start_values <= 0):
+        raise ValueError(f"starting gains must be > 0 to search in log-space, got {start_point}")
 
     limit = base.actuator.torque_limit
 
@@ -175,10 +193,10 @@ def tune(
         return objective(simulate(list(candidates), controller, record=("error", "tau")), limit, chattering_weight)
 
     initial = float(evaluate([base])[0])
-    best_score, best = initial, {p: float(v) for p, v in zip(paths, start)}
+    best_score, best = initial, {p: float(v) for p, v in zip(paths, start_values)}
     history, evaluations = [], 1
     for option_index, option in enumerate(STRUCTURAL_OPTIONS[controller]):
-        centre = np.log10(start)
+        centre = np.log10(start_values)
         half = np.full(len(paths), span)
         option_base = apply_overrides(base, option)
         for round_index in range(rounds):
