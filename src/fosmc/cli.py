@@ -92,6 +92,34 @@ def list_scenarios() -> None:
         typer.echo(f"{name:12s} {load_scenario(name).description}")
 
 
+@app.command("tune")
+def tune_command(
+    scenario: str = typer.Argument(..., help="Scenario TOML file or shipped scenario name."),
+    controller: Optional[List[str]] = typer.Option(
+        None, "--controller", "-c", help="Controller to tune (proposed, ntsmc; repeatable). Default: both."
+    ),
+    budget: int = typer.Option(64, help="Candidates per round (one batched simulation)."),
+    rounds: int = typer.Option(3, help="Rounds per structural option."),
+    shrink: float = typer.Option(0.5, help="Box shrink factor per round."),
+    seed: int = typer.Option(0, help="Seed of the Sobol scrambling."),
+) -> None:
+    """Tune gains by the documented procedure (fosmc.experiments.tuning) and print them as TOML."""
+    from fosmc.experiments.tuning import SEARCH_SPACES, tune
+
+    scn = _load(scenario)
+    names = list(controller) if controller else list(SEARCH_SPACES)
+    for name in names:
+        if name not in SEARCH_SPACES:
+            fail(f"`--controller` must be one of {', '.join(SEARCH_SPACES)}, got {name!r}")
+    for name in names:
+        result = tune(scn, name, budget=budget, rounds=rounds, shrink=shrink, seed=seed,
+                      progress=lambda line: console.print(line, highlight=False))
+        typer.echo(f"# {name}: J = {result.score:.6g} (start {result.initial_score:.6g}), "
+                   f"{result.evaluations} simulations")
+        for path, value in result.best.items():
+            typer.echo(f"{path} = {value:.3g}" if isinstance(value, float) else f"{path} = {value}")
+
+
 @app.command("simulate")
 def simulate_command(
     scenario: str = typer.Argument(..., help="Scenario TOML file, or the name of a shipped scenario (e.g. paper)."),
@@ -140,6 +168,254 @@ def simulate_command(
     console.print(f"wrote {out}/", highlight=False)
     if not all(m["success"] for m in metrics.values()):
         raise typer.Exit(1)
+
+
+# ============================================================================ reproduce (begin)
+# The paper's Table 1 and Figures 1–5: fosmc.experiments.reproduce and fosmc.report.
+@app.command("reproduce")
+def reproduce_command(
+    out: Path = typer.Option(Path("results/paper"), "--out", "-o", help="Result folder (replaced as a whole at the end)."),
+    quick: bool = typer.Option(False, "--quick", help="A short horizon and fewer checks (≤ 10 s), labelled QUICK everywhere."),
+    scenario: str = typer.Option("paper", "--scenario", "-s", help="Scenario TOML file or shipped name."),
+    workers: int = typer.Option(2, "--workers", "-j", min=1, help="Worker processes (the numbers do not depend on it)."),
+) -> None:
+    """Reproduce the paper's Table 1 and Figures 1–5, with a report that tests its claims.
+
+    Writes table1.md/.csv/.json, figure1–5.png/.pdf, report.md, a self-contained report.html,
+    report.json, scenario.toml and runs/ (the saved series). Exit code 1 if any run failed
+    (the folder is still written, marked incomplete), 2 for a bad scenario, 130 if interrupted
+    (Ctrl-C or SIGTERM: nothing written, the old folder kept).
+    """
+    import signal
+    import threading
+
+    from fosmc.config import ScenarioError
+    from fosmc.experiments.reproduce import reproduce
+
+    def terminated(signum, frame):  # SIGTERM cleans up like Ctrl-C: no half-written folder stays
+        raise KeyboardInterrupt
+
+    in_main_thread = threading.current_thread() is threading.main_thread()
+    previous = signal.signal(signal.SIGTERM, terminated) if in_main_thread else None
+    tasks: dict = {}
+    try:
+        with progress_bar() as bar:
+
+            def on_plan(specs, base) -> None:
+                for spec in specs:
+                    tasks[spec.key] = bar.add_task(f"{spec.key:26s}", total=spec.scenario(base).time.n_steps)
+
+            def on_progress(key: str, done: int, total: int) -> None:
+                if key in tasks:
+                    bar.update(tasks[key], completed=done, total=total)
+
+            rep = reproduce(out, scenario=scenario, quick=quick, workers=workers, progress=on_progress,
+                            on_plan=on_plan)
+    except ScenarioError as exc:
+        fail(str(exc))
+    except KeyboardInterrupt:
+        console.print(f"interrupted: nothing written; {out}/ is as it was", highlight=False)
+        raise typer.Exit(130)
+    except ValueError as exc:  # a scenario the reproduction cannot use (e.g. time.integrator = "rk45")
+        fail(str(exc))
+    finally:
+        if in_main_thread:
+            signal.signal(signal.SIGTERM, previous)
+    _print_reproduction(rep, quick)
+
+
+def _print_reproduction(rep, quick: bool) -> None:
+    """Table 1 and the verdicts on stdout; the folder and any failure on stderr (exit 1)."""
+    from fosmc.experiments.reproduce import PAPER_LABELS
+
+    a = rep.analysis
+    title = "Table 1: L² norm (5.1), ours beside the paper" + (" [QUICK: not the paper's horizon]" if quick else "")
+    table = Table(title=title, header_style="bold")
+    for col in ("controller", "L²[χ̄₁] (m)", "paper", "L²[χ̄₂] (rad)", "paper", "peak |τ| (N·m)", "status"):
+        table.add_column(col)
+    for row in a["table1"]:
+        table.add_row(PAPER_LABELS[row["key"]], f"{row['l2_y']:.4g}", f"{row['paper_l2_y']:.4g}",
+                      f"{row['l2_theta']:.4g}", f"{row['paper_l2_theta']:.4g}", f"{row['peak_torque']:.3g}",
+                      "ok" if row["success"] else "FAILED")
+    Console().print(table)
+    for claim in a["claims"]:
+        Console().print(f"({claim['id']}) {claim['verdict']:>13s}  {claim['claim']}", highlight=False)
+    console.print(f"wrote {rep.folder}/ (report.html, report.md, table1.*, figure1–5) in {rep.wall_time_s:.1f} s",
+                  highlight=False)
+    if not rep.complete:
+        lines = "; ".join(f"{f['key']}: {f['message']}" for f in rep.failed)
+        fail(f"{len(rep.failed)} run(s) failed, the report is marked incomplete — {lines}", code=1)
+# ============================================================================ reproduce (end)
+
+
+# ============================================================================ scale: montecarlo, sweep
+# Monte Carlo studies and parameter sweeps (fosmc.experiments.study); chunked, resumable,
+# local processes by default or Dask. Everything of this section lives between these rules.
+_EXECUTOR_HELP = "Where chunks run: serial (this process), local (processes; default) or dask."
+
+
+def _study_executor(executor: Optional[str], workers: Optional[int], scheduler: Optional[str],
+                    dask_workers: Optional[int]):
+    from fosmc.experiments.executors import EXECUTORS, make_executor
+
+    if executor is not None and executor not in EXECUTORS:
+        fail(f"`--executor` must be one of {', '.join(EXECUTORS)}, got {executor!r}")
+    if scheduler is not None and dask_workers is not None:
+        fail("give either `--scheduler` (an existing Dask cluster) or `--dask-workers` (a local one), not both")
+    if scheduler is not None or dask_workers is not None:
+        if executor not in (None, "dask"):
+            fail(f"`--scheduler` / `--dask-workers` need the dask executor, got `--executor {executor}`")
+        if workers is not None:
+            fail("`--workers` is for the local executor; size a local Dask cluster with `--dask-workers`")
+        executor = "dask"
+    name = executor or "local"
+    for option, value in (("--workers", workers), ("--dask-workers", dask_workers)):
+        if value is not None and value < 1:
+            fail(f"`{option}` must be >= 1, got {value}")
+    if name == "serial" and workers not in (None, 1):
+        fail("the serial executor runs one chunk at a time; drop `--workers` or use `--executor local`")
+    try:
+        return make_executor(name, workers=dask_workers if dask_workers is not None else workers, scheduler=scheduler)
+    except ValueError as exc:
+        fail(str(exc))
+
+
+def _run_study_command(study_kwargs: dict, scenario: str, grid: list[str], out: Optional[Path], default_out: str,
+                       chunk_size: Optional[int], executor, force: bool, plot: bool) -> None:
+    from concurrent.futures.process import BrokenProcessPool
+
+    from fosmc.config import ScenarioError
+    from fosmc.experiments.executors import ExecutorError
+    from fosmc.experiments.store import StudyFolderError
+    from fosmc.experiments.study import Study, StudyInterrupted, command_line, plan_study, run_study
+    from fosmc.experiments.sweep import parse_grid
+
+    scn = _load(scenario)
+    if chunk_size is not None and chunk_size < 1:
+        fail(f"`--chunk-size` must be >= 1, got {chunk_size}")
+    try:
+        axes = tuple(parse_grid(spec, scn) for spec in grid)
+        study = Study(scenario=scn, grid=axes, **study_kwargs)
+        plan = plan_study(study)  # every run validated before anything runs
+    except (ScenarioError, ValueError) as exc:
+        fail(str(exc))
+    folder = out if out is not None else Path("results") / f"{default_out}-{scn.name}"
+    if study.kind == "montecarlo" and scn.uncertainty is None:
+        console.print(f"note: scenario {scn.name!r} has no \\[uncertainty] table; the runs differ only in their seeds "
+                      "(disturbance and sensor noise)", highlight=False)
+    n_points = len({r.point for r in plan.runs})
+    what = (f"{study.runs} runs" if study.kind == "montecarlo" else f"{n_points} grid points × {max(study.runs, 1)} run(s)")
+    console.print(f"{study.kind} of {scn.name!r}: {what} × {len(study.controllers)} controller(s) "
+                  f"= {plan.n_tasks} simulations on {executor.name} → {folder}/", highlight=False)
+    try:
+        with progress_bar() as bar:
+            task = bar.add_task(f"{study.kind:10s}", total=plan.n_tasks)
+            result = run_study(study, folder, executor, chunk_size=chunk_size, force=force, plot=plot,
+                               command=command_line(), plan=plan,
+                               progress=lambda done, total: bar.update(task, completed=done))
+    except StudyInterrupted as exc:
+        fail(str(exc), code=130)
+    except StudyFolderError as exc:
+        fail(str(exc))
+    except ExecutorError as exc:
+        fail(str(exc), code=1)
+    except BrokenProcessPool as exc:
+        fail(f"a worker process died ({exc}); out of memory? Finished chunks are saved in {folder}: rerun with a "
+             "smaller --chunk-size or fewer --workers to resume", code=1)
+    if result.resumed:
+        console.print(f"resumed: {result.runs_skipped} of {plan.n_tasks} simulations were already saved",
+                      highlight=False)
+    _print_study_table(result)
+    console.print(f"wrote {folder}/ (runs.csv, summary.md, summary.csv{', figures/' if plot else ''})",
+                  highlight=False)
+
+
+def _print_study_table(result) -> None:
+    import numpy as np
+
+    from fosmc.experiments.summary import group_columns, groups
+
+    study = result.plan.study
+    columns = group_columns(result.plan)
+    several = max(study.runs, 1) > 1
+    table = Table(title=f"{study.scenario.name}: {study.kind}, L² (5.1) over successful runs", header_style="bold")
+    stats = ["L²y mean (m)", "p95", "L²Θ mean (rad)", "p95"] if several else ["L²y (m)", "L²Θ (rad)"]
+    for col in columns + ["runs", "failed"] + stats:
+        table.add_column(col.removeprefix("grid."))
+    for head, part in groups(result.table, result.plan):
+        ok = part["success"].to_numpy(dtype=bool)
+        cells = []
+        for metric in ("l2_y", "l2_theta"):
+            v = part[metric].to_numpy(dtype=float)[ok] if metric in part else np.array([])
+            v = v[np.isfinite(v)]
+            values = [v.mean(), np.quantile(v, 0.95)] if v.size else [None, None]
+            cells += ["—" if x is None else f"{x:.4g}" for x in (values if several else values[:1])]
+        table.add_row(*[str(head[c]) for c in columns], str(len(part)), str(int((~ok).sum())), *cells)
+    Console().print(table)
+
+
+_SCENARIO_ARG = "Scenario TOML file, or the name of a shipped scenario (e.g. paper)."
+_CONTROLLER_HELP = "Controller to run (repeatable); default: the scenario's `controllers`."
+_CHUNK_HELP = "Runs per simulate call (default: about 2 chunks per worker, at most 500). Results do not depend on it."
+
+
+@app.command("montecarlo")
+def montecarlo_command(
+    scenario: str = typer.Argument(..., help=_SCENARIO_ARG),
+    runs: int = typer.Option(100, "--runs", "-n", min=1, help="Number of Monte Carlo runs."),
+    seed: Optional[int] = typer.Option(None, "--seed", min=0, help="Master seed (default: the scenario's `seed`)."),
+    controller: Optional[List[str]] = typer.Option(None, "--controller", "-c", help=_CONTROLLER_HELP),
+    out: Optional[Path] = typer.Option(None, "--out", "-o", help="Output folder (default results/montecarlo-NAME)."),
+    chunk_size: Optional[int] = typer.Option(None, "--chunk-size", help=_CHUNK_HELP),
+    executor: Optional[str] = typer.Option(None, "--executor", help=_EXECUTOR_HELP),
+    workers: Optional[int] = typer.Option(None, "--workers", "-j", help="Local worker processes (default: CPUs)."),
+    scheduler: Optional[str] = typer.Option(None, "--scheduler", help="Run on the Dask cluster at tcp://HOST:PORT."),
+    dask_workers: Optional[int] = typer.Option(None, "--dask-workers", help="Start a local Dask cluster of N workers."),
+    save_series: bool = typer.Option(False, "--save-series", help="Keep the time series (series/*.npz)."),
+    plot: bool = typer.Option(True, "--plot/--no-plot", help="Write the figures."),
+    force: bool = typer.Option(False, "--force", help="Discard a different study found in the output folder."),
+) -> None:
+    """Monte Carlo: RUNS draws from the scenario's uncertainty table, every controller on each.
+
+    Writes OUT/runs.csv (one row per run and controller), summary.md, summary.csv and figures/.
+
+    Each finished chunk is saved at once; rerunning the same command resumes and skips finished runs.
+
+    Exits 0 even when runs diverge (they are results, listed in summary.md), 130 when interrupted.
+    """
+    ex = _study_executor(executor, workers, scheduler, dask_workers)
+    _run_study_command(dict(kind="montecarlo", controllers=tuple(controller or ()), runs=runs, seed=seed,
+                            save_series=save_series), scenario, [], out, "montecarlo", chunk_size, ex, force, plot)
+
+
+@app.command("sweep")
+def sweep_command(
+    scenario: str = typer.Argument(..., help=_SCENARIO_ARG),
+    grid: List[str] = typer.Option(..., "--grid", "-g", help="PATH=lo:hi:n, PATH=lo:hi:n:log, PATH=a,b,c or PATH=value "
+                                   "(repeatable: the Cartesian product), e.g. controller.alpha=0.1:0.9:9."),
+    runs: int = typer.Option(0, "--runs", "-n", min=0, help="Monte Carlo draws per grid point (0: the scenario as written)."),
+    seed: Optional[int] = typer.Option(None, "--seed", min=0, help="Master seed of the draws (default: the scenario's)."),
+    controller: Optional[List[str]] = typer.Option(None, "--controller", "-c", help=_CONTROLLER_HELP),
+    out: Optional[Path] = typer.Option(None, "--out", "-o", help="Output folder (default results/sweep-NAME)."),
+    chunk_size: Optional[int] = typer.Option(None, "--chunk-size", help=_CHUNK_HELP),
+    executor: Optional[str] = typer.Option(None, "--executor", help=_EXECUTOR_HELP),
+    workers: Optional[int] = typer.Option(None, "--workers", "-j", help="Local worker processes (default: CPUs)."),
+    scheduler: Optional[str] = typer.Option(None, "--scheduler", help="Run on the Dask cluster at tcp://HOST:PORT."),
+    dask_workers: Optional[int] = typer.Option(None, "--dask-workers", help="Start a local Dask cluster of N workers."),
+    save_series: bool = typer.Option(False, "--save-series", help="Keep the time series (series/*.npz)."),
+    plot: bool = typer.Option(True, "--plot/--no-plot", help="Write the figures."),
+    force: bool = typer.Option(False, "--force", help="Discard a different study found in the output folder."),
+) -> None:
+    """Parameter sweep: every combination of the --grid values, each validated before anything runs.
+
+    A grid names any scenario field by its dotted path: controller.alpha, mismatch.mass, disturbance.terms.0.amplitude.1.
+
+    Output as for montecarlo, with the grid values as columns, per-point statistics and a line plot or heatmaps.
+    """
+    ex = _study_executor(executor, workers, scheduler, dask_workers)
+    _run_study_command(dict(kind="sweep", controllers=tuple(controller or ()), runs=runs, seed=seed,
+                            save_series=save_series), scenario, list(grid), out, "sweep", chunk_size, ex, force, plot)
+# ============================================================================ end of scale section
 
 
 def run() -> None:  # pragma: no cover - console entry point wrapper

@@ -26,6 +26,7 @@ __all__ = [
     "figure_position_tracking",
     "figure_velocity_tracking",
     "figure_torques",
+    "figure_derivative_check",
     "paper_figures",
     "quicklook",
     "save_figure",
@@ -64,6 +65,11 @@ def _style(name: str) -> dict:
     return STYLES.get(name, {})
 
 
+def _title(number: int, note: str | None) -> str:
+    title = f"Figure {number}. {FIGURE_CAPTIONS[number]}"
+    return f"{title}\n[{note}]" if note else title
+
+
 def _two_panels(title: str, ylabels: tuple[str, str]):
     fig, axes = plt.subplots(2, 1, figsize=(7.0, 5.2), sharex=True, constrained_layout=True)
     for ax, label in zip(axes, ylabels):
@@ -74,9 +80,9 @@ def _two_panels(title: str, ylabels: tuple[str, str]):
     return fig, axes
 
 
-def figure_position_errors(results: Mapping[str, Result], run: int = 0):
+def figure_position_errors(results: Mapping[str, Result], run: int = 0, note: str | None = None):
     """Figure 1: χ̄₁ = y_d − y (m) and χ̄₂ = Θ_d − Θ (rad) for each controller."""
-    fig, axes = _two_panels(f"Figure 1. {FIGURE_CAPTIONS[1]}", ("χ̄₁ = y_d − y (m)", "χ̄₂ = Θ_d − Θ (rad)"))
+    fig, axes = _two_panels(_title(1, note), ("χ̄₁ = y_d − y (m)", "χ̄₂ = Θ_d − Θ (rad)"))
     for name, res in results.items():
         for k, ax in enumerate(axes):
             ax.plot(res.t, res["error"][:, run, k], label=_label(name), **_style(name))
@@ -84,9 +90,9 @@ def figure_position_errors(results: Mapping[str, Result], run: int = 0):
     return fig
 
 
-def figure_velocity_errors(results: Mapping[str, Result], run: int = 0):
+def figure_velocity_errors(results: Mapping[str, Result], run: int = 0, note: str | None = None):
     """Figure 2: χ̄̇₁ (m/s) and χ̄̇₂ (rad/s) for each controller."""
-    fig, axes = _two_panels(f"Figure 2. {FIGURE_CAPTIONS[2]}", ("χ̄̇₁ = ẏ_d − ẏ (m/s)", "χ̄̇₂ = Θ̇_d − Θ̇ (rad/s)"))
+    fig, axes = _two_panels(_title(2, note), ("χ̄̇₁ = ẏ_d − ẏ (m/s)", "χ̄̇₂ = Θ̇_d − Θ̇ (rad/s)"))
     for name, res in results.items():
         for k, ax in enumerate(axes):
             ax.plot(res.t, res["error_rate"][:, run, k], label=_label(name), **_style(name))
@@ -106,17 +112,17 @@ def _tracking(results, run, actual, desired, title, ylabels):
     return fig
 
 
-def figure_position_tracking(results: Mapping[str, Result], run: int = 0):
+def figure_position_tracking(results: Mapping[str, Result], run: int = 0, note: str | None = None):
     """Figure 3: y against y_d and Θ against Θ_d."""
-    return _tracking(results, run, "chi", "chi_d", f"Figure 3. {FIGURE_CAPTIONS[3]}", ("y (m)", "Θ (rad)"))
+    return _tracking(results, run, "chi", "chi_d", _title(3, note), ("y (m)", "Θ (rad)"))
 
 
-def figure_velocity_tracking(results: Mapping[str, Result], run: int = 0):
+def figure_velocity_tracking(results: Mapping[str, Result], run: int = 0, note: str | None = None):
     """Figure 4: ẏ against ẏ_d and Θ̇ against Θ̇_d."""
-    return _tracking(results, run, "chi_dot", "chi_d_dot", f"Figure 4. {FIGURE_CAPTIONS[4]}", ("ẏ (m/s)", "Θ̇ (rad/s)"))
+    return _tracking(results, run, "chi_dot", "chi_d_dot", _title(4, note), ("ẏ (m/s)", "Θ̇ (rad/s)"))
 
 
-def figure_torques(results: Mapping[str, Result], run: int = 0):
+def figure_torques(results: Mapping[str, Result], run: int = 0, note: str | None = None):
     """Figure 5: wheel torques τ_R and τ_L of each controller (one row per controller)."""
     n = len(results)
     fig, axes = plt.subplots(n, 1, figsize=(7.0, 1.9 * n + 0.9), sharex=True, squeeze=False, constrained_layout=True)
@@ -128,19 +134,47 @@ def figure_torques(results: Mapping[str, Result], run: int = 0):
         ax.grid(True, alpha=0.3)
     axes[0, 0].legend(fontsize=8, loc="upper right")
     axes[-1, 0].set_xlabel("time t (s)")
-    fig.suptitle(f"Figure 5. {FIGURE_CAPTIONS[5]}", fontsize=11)
+    fig.suptitle(_title(5, note), fontsize=11)
     return fig
 
 
-def paper_figures(results: Mapping[str, Result], run: int = 0) -> dict[int, "plt.Figure"]:
-    """Figures 1–5 of the paper, keyed by number."""
+def paper_figures(results: Mapping[str, Result], run: int = 0, note: str | None = None) -> dict[int, "plt.Figure"]:
+    """Figures 1–5 of the paper, keyed by number; ``note`` is appended to every title (e.g. "QUICK")."""
     return {
-        1: figure_position_errors(results, run),
-        2: figure_velocity_errors(results, run),
-        3: figure_position_tracking(results, run),
-        4: figure_velocity_tracking(results, run),
-        5: figure_torques(results, run),
+        1: figure_position_errors(results, run, note),
+        2: figure_velocity_errors(results, run, note),
+        3: figure_position_tracking(results, run, note),
+        4: figure_velocity_tracking(results, run, note),
+        5: figure_torques(results, run, note),
     }
+
+
+def figure_derivative_check(results: Mapping[str, Result], run: int = 0, window: float = 0.5, note: str | None = None):
+    """The proposed controller with each initial form of D^{α+1}: commanded torque and χ̄ early on.
+
+    ``results`` maps a label (e.g. "raw GL") to a Result holding ``tau_command`` and ``error``;
+    the first ``window`` seconds are shown, where the raw Grünwald–Letnikov sum carries its
+    χ̄(0)·t^(−α−1) spike.
+    """
+    fig, axes = plt.subplots(3, 1, figsize=(7.0, 6.4), sharex=True, constrained_layout=True)
+    styles = ({"color": "tab:red", "linestyle": "-"}, {"color": "tab:green", "linestyle": "--"})
+    for (label, res), st in zip(results.items(), styles):
+        n = int(np.searchsorted(res.t, res.t[0] + window, side="right"))
+        t = res.t[:n]
+        axes[0].plot(t, np.max(np.abs(res["tau_command"][:n, run]), axis=-1), label=label, **st)
+        axes[1].plot(t, res["error"][:n, run, 0], label=label, **st)
+        axes[2].plot(t, res["error"][:n, run, 1], label=label, **st)
+    axes[0].set_yscale("log")
+    axes[0].set_ylabel("max |τ commanded| (N·m)")
+    axes[1].set_ylabel("χ̄₁ (m)")
+    axes[2].set_ylabel("χ̄₂ (rad)")
+    for ax in axes:
+        ax.grid(True, alpha=0.3)
+    axes[0].legend(fontsize=8)
+    axes[-1].set_xlabel("time t (s)")
+    title = f"Proposed controller: raw GL vs initial-corrected D^(α+1), first {window:g} s"
+    fig.suptitle(f"{title}\n[{note}]" if note else title, fontsize=11)
+    return fig
 
 
 def quicklook(results: Mapping[str, Result], run: int = 0):
@@ -170,6 +204,11 @@ def save_figure(fig, path: str | Path, formats: tuple[str, ...] = ("png", "pdf")
     """Save ``fig`` as ``path.<fmt>`` for each format, atomically; close it; return the paths."""
     path = Path(path)
     written = []
+    if fig.get_layout_engine() is not None and len(formats) > 1:
+        # Lay the figure out once and freeze it: every format then shares the same positions
+        # (in figure fractions), and constrained layout, the costliest step, runs once.
+        fig.draw_without_rendering()
+        fig.set_layout_engine("none")
     for fmt in formats:
         buffer = io.BytesIO()
         fig.savefig(buffer, format=fmt, dpi=dpi, metadata={"CreationDate": None} if fmt == "pdf" else {"Software": None})

@@ -1,0 +1,332 @@
+"""Executors: where the chunks of a study run — in process, in local processes, or on Dask.
+
+**Contract.** An :class:`Executor` is a context manager; inside ``with executor:`` call
+``executor.map_unordered(fn, items, keys)``, which applies the picklable, top-level function
+``fn`` to every item and yields ``(index, fn(items[index]))`` *as each one finishes*, in
+completion order. It guarantees:
+
+* every index is yielded at most once (a chunk Dask retries after losing a worker is still
+  one result);
+* an exception raised by ``fn`` is re-raised by the iterator, and the remaining work is
+  cancelled;
+* closing the iterator early (``break``, an exception in the consumer, Ctrl-C) cancels
+  what has not started; leaving the ``with`` block releases every worker. After a
+  ``KeyboardInterrupt`` the workers are stopped at once rather than waited for.
+
+Results must not depend on the executor: ``fn`` must be a pure function of its item. The
+study code (:mod:`fosmc.experiments.study`) relies on this for bit-for-bit invariance.
+
+**Registry** (:data:`EXECUTORS`, :func:`make_executor`):
+
+``serial``
+    In this process, one item after another. Nothing to start; for tests and debugging
+    (breakpoints and tracebacks work).
+``local``
+    A :class:`concurrent.futures.ProcessPoolExecutor` with ``workers`` processes (default:
+    the CPUs this process may use). Processes are *spawned*, not forked: forking a process
+    that already runs threads (Dask's, BLAS's) can deadlock, and spawned workers start with
+    a clean state.
+``dask``
+    A :class:`distributed.Client` connected to ``scheduler`` (``tcp://HOST:PORT``), or to a
+    :class:`distributed.LocalCluster` of ``workers`` single-threaded worker processes on
+    loopback (``processes=True, threads_per_worker=1``, no dashboard) started and stopped
+    by the executor. Tasks carry deterministic keys (the chunk ids) and ``retries`` (default
+    1) so that a worker lost mid-chunk costs a recomputation, never a duplicate. Workers on
+    a remote cluster must have the same ``fosmc`` installed; this is checked on connect.
+
+**Threads.** Each worker is one process running single-threaded BLAS
+(``OPENBLAS_NUM_THREADS=OMP_NUM_THREADS=MKL_NUM_THREADS=1``): the simulation's small
+matrices gain nothing from BLAS threads, and on a 2-core machine two processes each
+running multi-threaded OpenBLAS stall. The variables are set in the environment the local
+workers are started with (the driver's own environment is restored on exit); a remote Dask
+cluster's workers are configured by whoever starts them.
+"""
+
+from __future__ import annotations
+
+import logging
+import multiprocessing
+import os
+from abc import ABC, abstractmethod
+from typing import Any, Callable, ClassVar, Iterator, Sequence
+
+__all__ = ["EXECUTORS", "DaskExecutor", "Executor", "ExecutorError", "LocalExecutor", "SerialExecutor",
+           "default_workers", "make_executor"]
+
+#: Environment of every local worker process (see the module docstring).
+WORKER_ENV = {"OPENBLAS_NUM_THREADS": "1", "OMP_NUM_THREADS": "1", "MKL_NUM_THREADS": "1"}
+
+
+class ExecutorError(RuntimeError):
+    """An executor cannot start: no scheduler at the address, workers without fosmc, ..."""
+
+
+def default_workers() -> int:
+    """The number of CPUs this process may run on."""
+    try:
+        return max(1, len(os.sched_getaffinity(0)))
+    except AttributeError:  # pragma: no cover - not Linux
+        return max(1, os.cpu_count() or 1)
+
+
+def _check_workers(workers: int | None) -> int:
+    if workers is None:
+        return default_workers()
+    if int(workers) != workers or workers < 1:
+        raise ValueError(f"`workers` must be an integer >= 1, got {workers!r}")
+    return int(workers)
+
+
+class Executor(ABC):
+    """Runs ``fn`` over items and yields results as they finish (see the module docstring)."""
+
+    name: ClassVar[str] = ""
+
+    def __enter__(self) -> "Executor":
+        self.start()
+        return self
+
+    def __exit__(self, exc_type, exc, tb) -> None:
+        self.close(interrupted=exc_type is not None and issubclass(exc_type, KeyboardInterrupt))
+
+    def start(self) -> None:
+        """Acquire the workers (called by ``__enter__``)."""
+
+    def close(self, interrupted: bool = False) -> None:
+        """Release the workers (called by ``__exit__``); stop them at once if ``interrupted``."""
+
+    @property
+    @abstractmethod
+    def workers(self) -> int:
+        """How many items can run at the same time (a hint for chunk sizes)."""
+
+    @abstractmethod
+    def map_unordered(
+        self, fn: Callable[[Any], Any], items: Sequence[Any], keys: Sequence[str] | None = None
+    ) -> Iterator[tuple[int, Any]]:
+        """Yield ``(index, fn(items[index]))`` for every item, in completion order.
+
+        ``keys`` (unique strings, one per item) name the tasks where the executor can use
+        names (Dask); default ``item-<index>``.
+        """
+
+    def describe(self) -> dict:
+        """JSON-compatible description (for logs and benchmarks)."""
+        return {"name": self.name, "workers": self.workers}
+
+
+class SerialExecutor(Executor):
+    """Everything in this process, in order."""
+
+    name = "serial"
+
+    @property
+    def workers(self) -> int:
+        return 1
+
+    def map_unordered(self, fn, items, keys=None):
+        for index, item in enumerate(items):
+            yield index, fn(item)
+
+
+class _Environment:
+    """Set variables now, restore them on :meth:`restore`."""
+
+    def __init__(self, values: dict[str, str]):
+        self._saved = {k: os.environ.get(k) for k in values}
+        os.environ.update(values)
+
+    def restore(self) -> None:
+        for key, value in self._saved.items():
+            if value is None:
+                os.environ.pop(key, None)
+            else:
+                os.environ[key] = value
+
+
+class LocalExecutor(Executor):
+    """A pool of ``workers`` spawned processes on this machine."""
+
+    name = "local"
+
+    def __init__(self, workers: int | None = None, start_method: str = "spawn"):
+        self._workers = _check_workers(workers)
+        if start_method not in multiprocessing.get_all_start_methods():
+            raise ValueError(f"`start_method` must be one of {', '.join(multiprocessing.get_all_start_methods())}, "
+                             f"got {start_method!r}")
+        self._start_method = start_method
+        self._pool = None
+        self._env: _Environment | None = None
+
+    @property
+    def workers(self) -> int:
+        return self._workers
+
+    def start(self) -> None:
+        from concurrent.futures import ProcessPoolExecutor
+
+        # Workers are spawned on demand while tasks are submitted; they inherit this
+        # environment, which is restored when the executor closes.
+        self._env = _Environment(WORKER_ENV)
+        self._pool = ProcessPoolExecutor(max_workers=self._workers,
+                                         mp_context=multiprocessing.get_context(self._start_method))
+
+    def close(self, interrupted: bool = False) -> None:
+        pool, self._pool = self._pool, None
+        try:
+            if pool is not None:
+                if interrupted:
+                    # Do not wait for chunks in flight: their results would be discarded anyway.
+                    for process in list(getattr(pool, "_processes", {}).values()):
+                        process.terminate()
+                pool.shutdown(wait=True, cancel_futures=True)
+        finally:
+            if self._env is not None:
+                self._env.restore()
+                self._env = None
+
+    def map_unordered(self, fn, items, keys=None):
+        from concurrent.futures import as_completed
+
+        if self._pool is None:
+            raise RuntimeError("use the executor inside `with executor:`")
+        futures = {self._pool.submit(fn, item): index for index, item in enumerate(items)}
+        try:
+            for future in as_completed(futures):
+                yield futures[future], future.result()
+        finally:
+            for future in futures:
+                future.cancel()
+
+
+def _worker_probe() -> str:
+    import fosmc
+
+    return fosmc.__version__
+
+
+class DaskExecutor(Executor):
+    """Chunks as tasks of a Dask distributed cluster (remote, or a LocalCluster we start)."""
+
+    name = "dask"
+
+    def __init__(self, scheduler: str | None = None, workers: int | None = None, retries: int = 1,
+                 timeout: float = 30.0):
+        if scheduler is not None and workers is not None:
+            raise ValueError("give either `scheduler` (an existing cluster) or `workers` (a LocalCluster), not both")
+        if scheduler is not None and not (isinstance(scheduler, str) and "://" in scheduler):
+            raise ValueError(f"`scheduler` must be an address such as tcp://HOST:PORT, got {scheduler!r}")
+        self._scheduler = scheduler
+        self._n = None if scheduler is not None else _check_workers(workers)
+        if int(retries) != retries or retries < 0:
+            raise ValueError(f"`retries` must be an integer >= 0, got {retries!r}")
+        self._retries = int(retries)
+        self._timeout = float(timeout)
+        self._client = None
+        self._cluster = None
+
+    @property
+    def workers(self) -> int:
+        if self._client is None:
+            return self._n or 1
+        info = self._client.scheduler_info()
+        return max(1, sum(w.get("nthreads", 1) for w in info.get("workers", {}).values()))
+
+    def start(self) -> None:
+        from distributed import Client, LocalCluster
+
+        if self._scheduler is None:
+            self._cluster = LocalCluster(
+                n_workers=self._n, threads_per_worker=1, processes=True, dashboard_address=None,
+                host="127.0.0.1", silence_logs=logging.ERROR, env=dict(WORKER_ENV),
+            )
+            try:
+                self._client = Client(self._cluster, timeout=self._timeout)
+            except BaseException:
+                self.close()
+                raise
+            return
+        try:
+            self._client = Client(self._scheduler, timeout=self._timeout)
+        except (OSError, TimeoutError) as exc:
+            raise ExecutorError(f"cannot reach the Dask scheduler at {self._scheduler}: {exc}") from None
+        try:
+            versions = self._client.run(_worker_probe)
+        except Exception as exc:  # a worker that cannot import fosmc fails to unpickle the probe
+            self.close()
+            raise ExecutorError(f"the Dask workers at {self._scheduler} cannot run fosmc "
+                                f"({type(exc).__name__}: {exc}); install the same fosmc on every worker") from None
+        import fosmc
+
+        wrong = {w: v for w, v in versions.items() if v != fosmc.__version__}
+        if not versions:
+            self.close()
+            raise ExecutorError(f"the Dask scheduler at {self._scheduler} has no workers")
+        if wrong:
+            self.close()
+            raise ExecutorError(f"Dask workers run another fosmc version than this one ({fosmc.__version__}): {wrong}")
+
+    def close(self, interrupted: bool = False) -> None:
+        client, cluster = self._client, self._cluster
+        self._client = self._cluster = None
+        try:
+            if client is not None:
+                client.close()
+        finally:
+            if cluster is not None:
+                cluster.close()
+
+    def map_unordered(self, fn, items, keys=None):
+        from distributed import as_completed
+
+        if self._client is None:
+            raise RuntimeError("use the executor inside `with executor:`")
+        keys = list(keys) if keys is not None else [f"item-{i}" for i in range(len(items))]
+        if len(set(keys)) != len(keys) or len(keys) != len(items):
+            raise ValueError("`keys` must hold one unique key per item")
+        futures = [self._client.submit(fn, item, key=f"fosmc-{key}", pure=False, retries=self._retries)
+                   for item, key in zip(items, keys)]
+        index = {f.key: i for i, f in enumerate(futures)}
+        seen: set[int] = set()
+        try:
+            for future in as_completed(futures):
+                i = index[future.key]
+                if i in seen:  # pragma: no cover - as_completed yields each future once
+                    continue
+                seen.add(i)
+                value = future.result()
+                future.release()  # the driver has the result; let the cluster forget it
+                yield i, value
+        finally:
+            pending = [f for f in futures if not f.done()]
+            if pending and self._client is not None:
+                self._client.cancel(pending)
+
+    def describe(self) -> dict:
+        out = super().describe()
+        out["scheduler"] = self._scheduler or "LocalCluster"
+        return out
+
+
+#: Executor classes by name.
+EXECUTORS: dict[str, type[Executor]] = {"serial": SerialExecutor, "local": LocalExecutor, "dask": DaskExecutor}
+
+
+def make_executor(name: str = "local", *, workers: int | None = None, scheduler: str | None = None,
+                  **options) -> Executor:
+    """An executor by registry name.
+
+    ``serial`` takes no options; ``local`` takes ``workers``; ``dask`` takes ``scheduler``
+    *or* ``workers`` (LocalCluster size) and ``retries``.
+    """
+    if name not in EXECUTORS:
+        raise ValueError(f"`executor` must be one of {', '.join(EXECUTORS)}, got {name!r}")
+    if name == "serial":
+        if scheduler is not None:
+            raise ValueError("`scheduler` needs the dask executor")
+        return SerialExecutor()
+    if name == "local":
+        if scheduler is not None:
+            raise ValueError("`scheduler` needs the dask executor")
+        return LocalExecutor(workers=workers, **options)
+    return DaskExecutor(scheduler=scheduler, workers=workers, **options)

@@ -1,0 +1,349 @@
+"""What a finished study says: statistics per controller (and grid point), ``summary.md``, figures.
+
+**Statistics** (:func:`statistics`) are computed per group — a controller, and in a sweep a
+controller at one grid point — over the runs that reached the final time: ``mean``,
+``median``, ``p95`` (linear interpolation between order statistics, numpy's default) and
+``worst`` (the largest value: every metric of :data:`fosmc.metrics.METRICS` is
+smaller-is-better). Failed runs are counted in ``failed``, never averaged: their metrics are
+NaN (see :mod:`fosmc.metrics`). A settling time that never settles is ``inf`` and
+propagates into the mean, p95 and worst as ``inf``.
+
+**Files** (:func:`write_outputs`, all written atomically): ``runs.csv`` (the table),
+``summary.csv`` (the statistics, long format), ``summary.md`` (overview tables and the
+failure messages), and with ``plot`` the figures in ``figures/``:
+
+* ``l2_distribution.png`` — histograms of L²[χ̄₁] and L²[χ̄₂] per controller;
+* ``l2_ecdf.png`` — their empirical distribution functions;
+* ``sweep_l2.png`` (1-D grid) — median L² against the grid value per controller, with the
+  5–95 % band when there are several runs per point;
+* ``sweep_l2_<controller>.png`` (2-D grid) — heatmaps of the mean L², failed cells marked ×.
+
+A grid of three or more axes gets the tables but no sweep figure.
+"""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+from typing import TYPE_CHECKING
+
+import numpy as np
+import pandas as pd
+
+from fosmc.result import atomic_write_text
+
+if TYPE_CHECKING:
+    from fosmc.experiments.store import StudyStore
+    from fosmc.experiments.study import Plan
+
+__all__ = ["statistics", "summary_markdown", "write_outputs", "STATISTICS"]
+
+STATISTICS = ("mean", "median", "p95", "worst")
+_HEADLINE = ("l2_y", "l2_theta", "peak_torque")
+_MAX_FAILURES_LISTED = 20
+
+
+def metric_columns(table: pd.DataFrame, plan: "Plan") -> list[str]:
+    """The metric columns of a study table (everything after the leading columns but the status)."""
+    return [c for c in table.columns if c not in plan.leading and c not in ("success", "message")]
+
+
+def group_keys(plan: "Plan") -> list[str]:
+    """Columns that identify a group: the controller, and the grid point in a sweep."""
+    return ["controller", "point"] if plan.study.grid else ["controller"]
+
+
+def group_columns(plan: "Plan") -> list[str]:
+    """The group keys and, in a sweep, the grid values of the point."""
+    return group_keys(plan) + ([f"grid.{a.path}" for a in plan.study.grid] if plan.study.grid else [])
+
+
+def groups(table: pd.DataFrame, plan: "Plan"):
+    """Yield ``(columns, part)`` per group, in table order: ``columns`` maps :func:`group_columns` to values.
+
+    Grouping is by the controller and the point number only, so grid values that are not
+    valid group keys (``none``, read back as NaN) are carried along rather than dropped.
+    """
+    keys = group_keys(plan)
+    cols = group_columns(plan)
+    for _, part in table.groupby(keys, sort=False):
+        first = part.iloc[0]
+        yield {c: first[c] for c in cols}, part
+
+
+def _stats(values: np.ndarray) -> dict[str, float]:
+    values = values[~np.isnan(values)]
+    if values.size == 0:
+        return {s: math.nan for s in STATISTICS}
+    with np.errstate(invalid="ignore"):  # inf − inf between two never-settling runs
+        p95 = float(np.quantile(values, 0.95))
+    if math.isnan(p95):
+        p95 = math.inf
+    return {"mean": float(np.mean(values)), "median": float(np.median(values)), "p95": p95,
+            "worst": float(np.max(values))}
+
+
+def statistics(table: pd.DataFrame, plan: "Plan") -> pd.DataFrame:
+    """Long table: group columns, ``metric``, ``runs``, ``failed``, mean, median, p95, worst."""
+    metrics = metric_columns(table, plan)
+    rows = []
+    for head, part in groups(table, plan):
+        ok = part["success"].to_numpy(dtype=bool)
+        for metric in metrics:
+            values = part[metric].to_numpy(dtype=float)[ok]
+            rows.append({**head, "metric": metric, "runs": len(part), "failed": int((~ok).sum()), **_stats(values)})
+    return pd.DataFrame(rows, columns=group_columns(plan) + ["metric", "runs", "failed", *STATISTICS])
+
+
+# ---------------------------------------------------------------------------- markdown
+def _fmt(value) -> str:
+    if isinstance(value, str):
+        return value
+    if value is None or (isinstance(value, float) and math.isnan(value)):
+        return "—"
+    if isinstance(value, (bool, np.bool_)):
+        return str(bool(value))
+    if isinstance(value, (int, np.integer)):
+        return str(int(value))
+    return f"{float(value):.4g}"
+
+
+def _cell(value) -> str:
+    return _fmt(value).replace("|", "\\|")
+
+
+def _table(header: list[str], rows: list[list]) -> list[str]:
+    out = ["| " + " | ".join(_cell(h) for h in header) + " |", "|" + "|".join("---" for _ in header) + "|"]
+    out += ["| " + " | ".join(_cell(v) for v in row) + " |" for row in rows]
+    return out
+
+
+def _describe_uncertainty(scenario) -> str:
+    unc = scenario.uncertainty
+    if unc is None:
+        return "none declared: runs differ only in their seeds (disturbance noise, sensor noise)"
+    parts = []
+    for name in type(unc).model_fields:
+        dist = getattr(unc, name)
+        if dist is None:
+            continue
+        lo, hi = dist.range
+        if dist.kind == "uniform":
+            parts.append(f"`{name}` ~ U[{lo:g}, {hi:g}]")
+        else:
+            parts.append(f"`{name}` ~ N({dist.mean:g}, {dist.std:g}²) on [{lo:g}, {hi:g}]")
+    return ", ".join(parts) if parts else "an empty table: runs differ only in their seeds"
+
+
+def summary_markdown(table: pd.DataFrame, stats: pd.DataFrame, plan: "Plan") -> str:
+    """The text of ``summary.md``."""
+    from fosmc._version import __version__
+    from fosmc.metrics import METRICS
+
+    study = plan.study
+    scn = study.scenario
+    n_points = len({r.point for r in plan.runs})
+    runs_per_point = max(study.runs, 1)
+    metrics = metric_columns(table, plan)
+    label = lambda m: METRICS[m].label if m in METRICS else m  # noqa: E731
+    unit = lambda m: METRICS[m].unit if m in METRICS else ""  # noqa: E731
+    lines = []
+    if study.kind == "montecarlo":
+        lines.append(f"# Monte Carlo: `{scn.name}` — {study.runs} runs × {len(study.controllers)} controller(s)")
+    else:
+        lines.append(f"# Sweep: `{scn.name}` — {n_points} grid points × {runs_per_point} run(s) × "
+                     f"{len(study.controllers)} controller(s)")
+    lines.append("")
+    lines.append(f"Controllers: {', '.join(f'`{c}`' for c in study.controllers)}. Horizon {scn.time.final:g} s, "
+                 f"h = {scn.time.step:g} s. Master seed {study.seed}.")
+    if study.grid:
+        shown = lambda v: "none" if v is None else _fmt(v)  # noqa: E731
+        lines.append("Grid: " + "; ".join(f"`{a.path}` ∈ {{{', '.join(shown(v) for v in a.values)}}}"
+                                          for a in study.grid)
+                     + ".")
+    if study.runs:
+        lines.append(f"Uncertainty (per run): {_describe_uncertainty(scn)}.")
+    else:
+        lines.append("One run per grid point: the scenario as written (no Monte Carlo draws).")
+    lines.append("")
+    lines.append(f"Statistics are over the runs that reached the final time; failed runs are counted, not averaged. "
+                 f"p95 is the 95th percentile, worst the largest value (every metric is smaller-is-better). "
+                 f"Every run is a row of `runs.csv` ({len(table)} rows); every statistic of every metric is in "
+                 f"`summary.csv`. fosmc {__version__}.")
+    lines.append("")
+    headline = [m for m in _HEADLINE if m in metrics]
+    keys = group_keys(plan)
+    lookup = {tuple(r[k] for k in keys) + (r["metric"],): r for r in stats.to_dict("records")}
+    counts = []  # (group columns, runs, failed), from the table: present even when no metric could be computed
+    for head, part in groups(table, plan):
+        counts.append((head, len(part), int((~part["success"].to_numpy(dtype=bool)).sum())))
+
+    def stat(head: dict, metric: str, name: str):
+        row = lookup.get(tuple(head[k] for k in keys) + (metric,))
+        return None if row is None else row[name]
+
+    if not study.grid:
+        lines.append("## Overview")
+        lines.append("")
+        header = ["controller", "runs", "failed"]
+        for m in headline:
+            header += [f"{label(m)} mean ({unit(m)})", "median", "p95", "worst"]
+        rows = [[head["controller"], n, failed] + [stat(head, m, s) for m in headline for s in STATISTICS]
+                for head, n, failed in counts]
+        lines += _table(header, rows)
+        lines.append("")
+        for head, n, failed in counts:
+            lines.append(f"## `{head['controller']}` — {n} runs, {failed} failed")
+            lines.append("")
+            lines += _table(["metric", "unit", *STATISTICS],
+                            [[label(m), unit(m), *[stat(head, m, s) for s in STATISTICS]] for m in metrics])
+            lines.append("")
+    else:
+        stat_names = ("mean", "p95", "worst") if runs_per_point > 1 else ("mean",)
+        for controller in study.controllers:
+            part = [c for c in counts if c[0]["controller"] == controller]
+            if not part:
+                continue
+            lines.append(f"## `{controller}`")
+            lines.append("")
+            header = ["point", *[a.path for a in study.grid], "runs", "failed"]
+            for m in headline:
+                header += [f"{label(m)} {s}" for s in stat_names]
+            rows = [[head["point"], *[head[f"grid.{a.path}"] for a in study.grid], n, failed]
+                    + [stat(head, m, s) for m in headline for s in stat_names] for head, n, failed in part]
+            lines += _table(header, rows)
+            lines.append("")
+        if headline:
+            lines.append("Units: " + ", ".join(f"{label(m)} in {unit(m)}" for m in headline) + ".")
+            lines.append("")
+
+    failed = table[~table["success"].astype(bool)] if len(table) else table
+    lines.append(f"## Failures ({len(failed)})")
+    lines.append("")
+    if len(failed) == 0:
+        lines.append("Every run reached the final time.")
+    for r in failed.head(_MAX_FAILURES_LISTED).itertuples(index=False):
+        where = f"point {getattr(r, 'point')}, " if study.grid else ""
+        lines.append(f"- `{r.controller}` {where}run {r.run} (seed {r.seed}): {r.message}")
+    if len(failed) > _MAX_FAILURES_LISTED:
+        lines.append(f"- ... and {len(failed) - _MAX_FAILURES_LISTED} more (see `runs.csv`)")
+    lines.append("")
+    return "\n".join(lines)
+
+
+# ---------------------------------------------------------------------------- figures
+def _successful(table: pd.DataFrame, controller: str, metric: str) -> np.ndarray:
+    part = table[(table["controller"] == controller) & table["success"].astype(bool)]
+    values = part[metric].to_numpy(dtype=float) if metric in part else np.array([])
+    return values[np.isfinite(values)]
+
+
+def _figures(table: pd.DataFrame, plan: "Plan", folder: Path) -> list[Path]:
+    from fosmc.plots import LABELS, STYLES, plt, save_figure
+
+    study = plan.study
+    channels = [("l2_y", "L²[χ̄₁] (m)"), ("l2_theta", "L²[χ̄₂] (rad)")]
+    if not all(m in table for m, _ in channels):
+        return []
+    written: list[Path] = []
+    colour = lambda c: STYLES.get(c, {}).get("color")  # noqa: E731
+    name = lambda c: LABELS.get(c, c)  # noqa: E731
+
+    if study.runs > 1 or not study.grid:
+        fig, axes = plt.subplots(1, 2, figsize=(9.0, 3.6), constrained_layout=True)
+        for ax, (metric, text) in zip(axes, channels):
+            for c in study.controllers:
+                values = _successful(table, c, metric)
+                if values.size:
+                    ax.hist(values, bins=min(40, max(5, values.size // 5)), histtype="step", linewidth=1.4,
+                            color=colour(c), label=f"{name(c)} (n = {values.size})")
+            ax.set_xlabel(text)
+            ax.set_ylabel("runs")
+            ax.grid(True, alpha=0.3)
+        axes[0].legend(fontsize=7)
+        fig.suptitle(f"{plan.study.scenario.name}: L² distribution over the successful runs", fontsize=10)
+        written += save_figure(fig, folder / "l2_distribution", formats=("png",))
+
+        fig, axes = plt.subplots(1, 2, figsize=(9.0, 3.6), constrained_layout=True)
+        for ax, (metric, text) in zip(axes, channels):
+            for c in study.controllers:
+                values = np.sort(_successful(table, c, metric))
+                if values.size:
+                    ax.step(values, np.arange(1, values.size + 1) / values.size, where="post", color=colour(c),
+                            label=name(c))
+            ax.set_xlabel(text)
+            ax.set_ylabel("fraction of runs ≤ x")
+            ax.set_ylim(0, 1.02)
+            ax.grid(True, alpha=0.3)
+        axes[0].legend(fontsize=7)
+        fig.suptitle(f"{plan.study.scenario.name}: empirical CDF of L² (failed runs excluded)", fontsize=10)
+        written += save_figure(fig, folder / "l2_ecdf", formats=("png",))
+
+    if len(study.grid) == 1:
+        axis = study.grid[0]
+        numeric = all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in axis.values)
+        xs = np.array(axis.values, dtype=float) if numeric else np.arange(len(axis.values))
+        fig, axes = plt.subplots(1, 2, figsize=(9.0, 3.6), constrained_layout=True)
+        for ax, (metric, text) in zip(axes, channels):
+            for c in study.controllers:
+                med, lo, hi = [], [], []
+                for p in range(len(axis.values)):
+                    part = table[(table["controller"] == c) & (table["point"] == p) & table["success"].astype(bool)]
+                    v = part[metric].to_numpy(dtype=float)
+                    v = v[np.isfinite(v)]
+                    med.append(np.median(v) if v.size else np.nan)
+                    lo.append(np.quantile(v, 0.05) if v.size else np.nan)
+                    hi.append(np.quantile(v, 0.95) if v.size else np.nan)
+                ax.plot(xs, med, marker="o", color=colour(c), label=name(c))
+                if study.runs > 1:
+                    ax.fill_between(xs, lo, hi, color=colour(c), alpha=0.15, linewidth=0)
+            ax.set_xlabel(axis.path)
+            ax.set_ylabel(f"median {text}")
+            if not numeric:
+                ax.set_xticks(xs, [str(v) for v in axis.values])
+            ax.grid(True, alpha=0.3)
+        axes[0].legend(fontsize=7)
+        band = ", 5–95 % band" if study.runs > 1 else ""
+        fig.suptitle(f"{plan.study.scenario.name}: L² against {axis.path} (failed runs excluded{band})", fontsize=10)
+        written += save_figure(fig, folder / "sweep_l2", formats=("png",))
+    elif len(study.grid) == 2:
+        a0, a1 = study.grid
+        for c in study.controllers:
+            fig, axes = plt.subplots(1, 2, figsize=(10.0, 4.0), constrained_layout=True)
+            for ax, (metric, text) in zip(axes, channels):
+                grid = np.full((len(a0.values), len(a1.values)), np.nan)
+                failed = np.zeros_like(grid, dtype=bool)
+                for i in range(len(a0.values)):
+                    for j in range(len(a1.values)):
+                        p = i * len(a1.values) + j
+                        part = table[(table["controller"] == c) & (table["point"] == p)]
+                        ok = part["success"].to_numpy(dtype=bool)
+                        v = part[metric].to_numpy(dtype=float)[ok]
+                        v = v[np.isfinite(v)]
+                        grid[i, j] = np.mean(v) if v.size else np.nan
+                        failed[i, j] = bool((~ok).any())
+                image = ax.imshow(grid, origin="lower", aspect="auto", cmap="viridis")
+                fig.colorbar(image, ax=ax, label=f"mean {text}")
+                for i, j in zip(*np.nonzero(failed)):
+                    ax.text(j, i, "×", ha="center", va="center", color="red", fontsize=12)
+                ax.set_xticks(range(len(a1.values)), [_fmt(v) for v in a1.values], rotation=45, fontsize=7)
+                ax.set_yticks(range(len(a0.values)), [_fmt(v) for v in a0.values], fontsize=7)
+                ax.set_xlabel(a1.path)
+                ax.set_ylabel(a0.path)
+            fig.suptitle(f"{name(c)}: mean L² over the grid (× = a run failed)", fontsize=10)
+            written += save_figure(fig, folder / f"sweep_l2_{c}", formats=("png",))
+    return written
+
+
+def write_outputs(plan: "Plan", store: "StudyStore", table: pd.DataFrame, plot: bool = True) -> list[Path]:
+    """Write ``runs.csv``, ``summary.csv``, ``summary.md`` and (``plot``) the figures; return their paths."""
+    from fosmc.experiments.store import FIGURES
+
+    stats = statistics(table, plan)
+    paths = [store.write_table("runs.csv", table), store.write_table("summary.csv", stats)]
+    path = store.root / "summary.md"
+    atomic_write_text(path, summary_markdown(table, stats, plan))
+    paths.append(path)
+    if plot and len(table):
+        paths += _figures(table, plan, store.root / FIGURES)
+    return paths

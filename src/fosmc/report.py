@@ -1,0 +1,486 @@
+"""Tables and reports of the reproduction, in Markdown, CSV, JSON and self-contained HTML.
+
+The report is built once as a list of blocks (headings, paragraphs, lists, tables, figures)
+from the analysis dict of :func:`fosmc.experiments.reproduce.analyse`, then rendered twice:
+to ``report.md`` (figures linked) and to ``report.html`` (figures embedded as base64 PNG,
+inline CSS, no external resources). Both therefore say exactly the same thing.
+
+Inline markup inside block text: ``**bold**``, ```code```, ``[text](href)``.
+"""
+
+from __future__ import annotations
+
+import base64
+import csv
+import html
+import io
+import json
+import math
+import re
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Sequence
+
+from fosmc.result import atomic_write_text
+
+__all__ = ["Block", "build_report", "render_markdown", "render_html", "table1_markdown", "table1_csv", "write_report"]
+
+DOCS = "docs/reproduction.md"
+PAPER = ("N. Kumar, K. S. Chaudhary, \"Position tracking control of nonholonomic mobile robots via H∞-based "
+         "adaptive fractional-order sliding mode controller\", Mathematical Modelling and Control 5(1):121–130, "
+         "2025, [doi:10.3934/mmc.2025009](https://doi.org/10.3934/mmc.2025009)")
+
+
+# ============================================================================ numbers
+def num(x: Any, digits: int = 4) -> str:
+    """A number for a table: ``digits`` significant digits; NaN → "—", inf → "∞"."""
+    if x is None or isinstance(x, str):
+        x = float("nan") if x in (None, "NaN") else float(x)
+    x = float(x)
+    if math.isnan(x):
+        return "—"
+    if math.isinf(x):
+        return "∞" if x > 0 else "−∞"
+    if x != 0 and (abs(x) >= 10 ** (digits + 2) or abs(x) < 1e-4):
+        return f"{x:.{digits - 1}e}"
+    return f"{x:.{digits}g}"
+
+
+def pct(x: Any) -> str:
+    x = float("nan") if x is None or x == "NaN" else float(x)
+    return "—" if math.isnan(x) else f"{100 * x:.3g} %"
+
+
+def _secs(x: Any) -> str:
+    x = float("nan") if x is None or x == "NaN" else float(x)
+    return "—" if math.isnan(x) else f"{x:.1f} s"
+
+
+# ============================================================================ blocks
+@dataclass
+class Block:
+    """One piece of the report: ``kind`` in h, p, ul, table, figure, note."""
+
+    kind: str
+    text: str = ""
+    level: int = 2
+    items: list = field(default_factory=list)
+    headers: list = field(default_factory=list)
+    rows: list = field(default_factory=list)
+    src: str = ""
+
+
+def H(level: int, text: str) -> Block:
+    return Block("h", text, level=level)
+
+
+def P(text: str) -> Block:
+    return Block("p", text)
+
+
+def UL(items: Sequence[str]) -> Block:
+    return Block("ul", items=list(items))
+
+
+def T(headers: Sequence[str], rows: Sequence[Sequence[Any]]) -> Block:
+    return Block("table", headers=list(headers), rows=[[str(c) for c in r] for r in rows])
+
+
+def FIG(src: str, caption: str) -> Block:
+    return Block("figure", caption, src=src)
+
+
+def NOTE(text: str) -> Block:
+    return Block("note", text)
+
+
+# ============================================================================ rendering
+def _md_cell(text: str) -> str:
+    return text.replace("|", "\\|").replace("\n", " ")
+
+
+def render_markdown(blocks: Sequence[Block]) -> str:
+    """GitHub-flavoured Markdown; figures as relative image links."""
+    out: list[str] = []
+    for b in blocks:
+        if b.kind == "h":
+            out.append("#" * b.level + " " + b.text)
+        elif b.kind == "p":
+            out.append(b.text)
+        elif b.kind == "note":
+            out.append("> " + b.text.replace("\n", "\n> "))
+        elif b.kind == "ul":
+            out.append("\n".join(f"- {item}" for item in b.items))
+        elif b.kind == "table":
+            lines = ["| " + " | ".join(_md_cell(h) for h in b.headers) + " |",
+                     "|" + "|".join("---" for _ in b.headers) + "|"]
+            lines += ["| " + " | ".join(_md_cell(c) for c in row) + " |" for row in b.rows]
+            out.append("\n".join(lines))
+        elif b.kind == "figure":
+            out.append(f"![{b.text}]({b.src})\n\n*{b.text}*")
+        else:  # pragma: no cover
+            raise ValueError(f"unknown block kind {b.kind!r}")
+    return "\n\n".join(out) + "\n"
+
+
+_INLINE = [
+    (re.compile(r"\*\*(.+?)\*\*"), r"<strong>\1</strong>"),
+    (re.compile(r"`([^`]+)`"), r"<code>\1</code>"),
+    (re.compile(r"\[([^\]]+)\]\(([^)\s]+)\)"), r'<a href="\2">\1</a>'),
+    (re.compile(r"(?<![\w*])\*([^*\s][^*]*?)\*(?![\w*])"), r"<em>\1</em>"),
+]
+
+
+def _inline(text: str) -> str:
+    s = html.escape(text, quote=False)
+    for pattern, repl in _INLINE:
+        s = pattern.sub(repl, s)
+    return s
+
+
+_CSS = """
+body{font-family:-apple-system,"Segoe UI",Helvetica,Arial,sans-serif;max-width:60rem;margin:2rem auto;padding:0 1rem;
+line-height:1.5;color:#1b1b1b}
+h1{font-size:1.6rem;border-bottom:2px solid #ddd;padding-bottom:.3rem}h2{font-size:1.3rem;margin-top:2rem;
+border-bottom:1px solid #eee}h3{font-size:1.1rem}
+table{border-collapse:collapse;margin:.8rem 0;font-size:.9rem}th,td{border:1px solid #ccc;padding:.25rem .5rem;
+text-align:left;vertical-align:top}th{background:#f3f3f3}tr:nth-child(even) td{background:#fafafa}
+code{background:#f2f2f2;padding:0 .2rem;border-radius:3px;font-size:.9em}
+blockquote{border-left:4px solid #d9822b;background:#fff7ee;margin:1rem 0;padding:.5rem 1rem}
+figure{margin:1rem 0}figure img{max-width:100%;border:1px solid #eee}figcaption{font-style:italic;font-size:.9rem}
+"""
+
+
+def render_html(blocks: Sequence[Block], folder: Path, title: str) -> str:
+    """A self-contained HTML page: inline CSS, figures embedded as base64 PNG."""
+    out = ["<!DOCTYPE html>", '<html lang="en"><head><meta charset="utf-8">',
+           '<meta name="viewport" content="width=device-width, initial-scale=1">',
+           f"<title>{html.escape(title)}</title><style>{_CSS}</style></head><body>"]
+    for b in blocks:
+        if b.kind == "h":
+            out.append(f"<h{b.level}>{_inline(b.text)}</h{b.level}>")
+        elif b.kind == "p":
+            out.append(f"<p>{_inline(b.text)}</p>")
+        elif b.kind == "note":
+            out.append(f"<blockquote>{_inline(b.text)}</blockquote>")
+        elif b.kind == "ul":
+            out.append("<ul>" + "".join(f"<li>{_inline(i)}</li>" for i in b.items) + "</ul>")
+        elif b.kind == "table":
+            head = "".join(f"<th>{_inline(h)}</th>" for h in b.headers)
+            body = "".join("<tr>" + "".join(f"<td>{_inline(c)}</td>" for c in row) + "</tr>" for row in b.rows)
+            out.append(f"<table><thead><tr>{head}</tr></thead><tbody>{body}</tbody></table>")
+        elif b.kind == "figure":
+            path = folder / b.src
+            if path.is_file():
+                data = base64.b64encode(path.read_bytes()).decode("ascii")
+                img = f'<img alt="{html.escape(b.text)}" src="data:image/png;base64,{data}">'
+            else:
+                img = f"<p>(figure {html.escape(b.src)} missing)</p>"
+            out.append(f"<figure>{img}<figcaption>{_inline(b.text)}</figcaption></figure>")
+    out.append("</body></html>")
+    return "\n".join(out) + "\n"
+
+
+# ============================================================================ Table 1
+def _banner(analysis: dict) -> list[str]:
+    lines = []
+    s = analysis["scenario"]
+    if analysis["mode"] == "quick":
+        lines.append(f"QUICK MODE: a {s['final_s']:g} s horizon with fewer checks (a smoke test, not the "
+                     f"reproduction; run `fosmc reproduce` without `--quick` for the full horizon).")
+    if not analysis["complete"]:
+        failed = "; ".join(f"`{f['key']}`: {f['message']}" for f in analysis["failed"])
+        lines.append(f"INCOMPLETE: {len(analysis['failed'])} run(s) failed — {failed}. Their rows show —.")
+    return lines
+
+
+def table1_markdown(analysis: dict) -> str:
+    """``table1.md``: our Table 1 beside the paper's, plus peak torque, energy and chattering."""
+    from fosmc.experiments.reproduce import TABLE_COLUMNS
+
+    s = analysis["scenario"]
+    out = [f"# Table 1. L²-norm for position tracking errors{' (QUICK)' if analysis['mode'] == 'quick' else ''}", ""]
+    out += [f"> {line}" for line in _banner(analysis)]
+    if _banner(analysis):
+        out.append("")
+    out.append(f"Scenario `{s['name']}`, horizon {s['final_s']:g} s, h = {s['step_s'] * 1e3:g} ms, "
+               f"{s['integrator'].upper()}, D^(α+1) {s['derivative_form']} (α = {s['alpha']:g}), torque limit "
+               f"{num(s['torque_limit'])} N·m. L² is eq. (5.1), an RMS over the horizon.")
+    out.append("")
+    headers = ["Controller", "L²[χ̄₁] (m)", "paper (m)", "L²[χ̄₂] (rad)", "paper (rad)"]
+    headers += [f"{label} ({unit})" for key, label, unit in TABLE_COLUMNS[2:]] + ["status"]
+    rows = []
+    for r in analysis["table1"]:
+        rows.append([r["label"], num(r["l2_y"]), num(r["paper_l2_y"]), num(r["l2_theta"]), num(r["paper_l2_theta"])]
+                    + [num(r[key]) for key, _, _ in TABLE_COLUMNS[2:]]
+                    + ["ok" if r["success"] else f"FAILED: {r['message']}"])
+    out.append(render_markdown([T(headers, rows)]).strip())
+    out.append("")
+    return "\n".join(out)
+
+
+def table1_csv(analysis: dict) -> str:
+    """``table1.csv``: one row per controller, full-precision numbers (``repr`` of the float)."""
+    from fosmc.experiments.reproduce import TABLE_COLUMNS
+
+    buffer = io.StringIO()
+    writer = csv.writer(buffer, lineterminator="\n")
+    units = {"l2_y": "m", "l2_theta": "rad"} | {k: u for k, _, u in TABLE_COLUMNS}
+    cols = [k for k, _, _ in TABLE_COLUMNS]
+    writer.writerow(["controller", "label", *cols, "paper_l2_y", "paper_l2_theta", "success", "mode", "message"])
+    writer.writerow(["", "unit", *[units[c] for c in cols], "m", "rad", "", "", ""])
+    for r in analysis["table1"]:
+        writer.writerow([r["key"], r["label"], *[repr(float(r[c])) for c in cols], repr(r["paper_l2_y"]),
+                         repr(r["paper_l2_theta"]), str(bool(r["success"])).lower(), analysis["mode"], r["message"]])
+    return buffer.getvalue()
+
+
+# ============================================================================ the report
+def _verdict_text(v: str) -> str:
+    return {"holds": "**holds**", "does not hold": "**does not hold**", "partly": "**partly holds**",
+            "not evaluated": "**not evaluated** (a run failed)"}.get(v, v)
+
+
+def build_report(analysis: dict) -> list[Block]:
+    """The report's blocks (see the module docstring)."""
+    from fosmc.experiments.reproduce import TABLE_COLUMNS
+    from fosmc.plots import FIGURE_CAPTIONS
+
+    s = analysis["scenario"]
+    quick = analysis["mode"] == "quick"
+    b: list[Block] = [H(1, analysis["title"] + (" — QUICK" if quick else ""))]
+    b += [NOTE(line) for line in _banner(analysis)]
+    b.append(P(f"This report sets the results of `fosmc` {analysis['fosmc_version']} beside {PAPER}. The paper "
+               "leaves its robot parameters, trajectory, gains, α, network settings, initial conditions and "
+               "disturbance unstated (\"taken from [24]\"); every choice made here is listed below, with its reason, "
+               f"and explained in `{DOCS}`. The paper's ordering of the controllers is a claim to test, not a "
+               "result to arrange: all controllers face the same scenario and torque limit, and their gains come "
+               "from one documented procedure."))
+
+    # ------------------------------------------------------------------ in short
+    claims = analysis["claims"]
+    counts = {v: sum(c["verdict"] == v for c in claims) for v in ("holds", "partly", "does not hold", "not evaluated")}
+    verb = lambda n, one, many: f"{n} {one if n == 1 else many}"  # noqa: E731
+    summary = (f"Of the paper's {len(claims)} claims tested here, {verb(counts['holds'], 'holds', 'hold')}, "
+               f"{verb(counts['partly'], 'holds partly', 'hold partly')} and "
+               f"{verb(counts['does not hold'], 'does not', 'do not')}")
+    summary += f" ({counts['not evaluated']} could not be evaluated)." if counts["not evaluated"] else "."
+    b.append(H(2, "In short"))
+    b.append(P(summary + " Table 1 and the details are in §2 and §4."))
+    b.append(UL([f"({c['id']}) {c['claim']} — {_verdict_text(c['verdict'])}" for c in claims]))
+
+    # ------------------------------------------------------------------ 1. what was run
+    b.append(H(2, "1. What was run"))
+    b.append(UL([
+        f"Scenario `{s['name']}`" + (f" ({s['source']})" if s["source"] != s["name"] else "") + f": {s['description']}",
+        f"Horizon T = {s['final_s']:g} s, control period h = {s['step_s'] * 1e3:g} ms, plant integrator "
+        f"{s['integrator'].upper()} per control period (zero-order hold), seed {s['seed']}.",
+        f"Fractional order α = {s['alpha']:g}; D^(α+1) by Grünwald–Letnikov (`{s['derivative_method']}` memory), "
+        f"initial form **{s['derivative_form']}** for Table 1 and Figures 1–5 (the other form is a check in §5.1).",
+        f"Torque limit {num(s['torque_limit'])} N·m per wheel, the same for every controller.",
+        "Series and metrics of every run are saved under `runs/` (`.npz` + `.json`, "
+        "`fosmc.result.Result.load`); every number below is recomputed from them.",
+    ]))
+    tm = analysis.get("timing", {})
+    b.append(P(f"The runs, each a separate deterministic simulation, spread over {tm.get('workers', '?')} worker "
+               "process(es) (the numbers do not depend on how many):"))
+    b.append(T(["run", "controller", "purpose", "T (s)", "h (ms)", "integrator", "D^(α+1)", "status"],
+               [[f"`{r['key']}`", r["controller"], r["group"], f"{r['final_s']:g}", f"{r['step_s'] * 1e3:g}",
+                 r["integrator"].upper(), r["derivative"], "ok" if r["success"] else f"FAILED: {r['message']}"]
+                for r in analysis["runs"]]))
+    if analysis["choices"]:
+        b.append(H(3, "Choices where the paper is silent"))
+        b.append(P(f"Every value of the scenario file, with the one-line reason given there (— where the file "
+                   f"gives none on that line; the section's reason then applies); `{DOCS}` explains them."))
+        b.append(T(["setting", "value", "reason"],
+                   [[f"`{c['path']}`", c["value"], c["reason"] or "—"] for c in analysis["choices"]]))
+        notes = analysis.get("scenario_notes") or []
+        if notes:
+            b.append(P("Notes in the scenario file:"))
+            b.append(UL([(f"before `[{n['section']}]`: " if n["section"] else "") + n["text"] for n in notes]))
+
+    # ------------------------------------------------------------------ 2. Table 1
+    b.append(H(2, "2. Table 1, beside the paper"))
+    headers = ["Controller", "L²[χ̄₁] ours (m)", "L²[χ̄₁] paper (m)", "L²[χ̄₂] ours (rad)", "L²[χ̄₂] paper (rad)"]
+    headers += [f"{label} ({unit})" for key, label, unit in TABLE_COLUMNS[2:]]
+    b.append(T(headers, [[r["label"], num(r["l2_y"]), num(r["paper_l2_y"]), num(r["l2_theta"]),
+                          num(r["paper_l2_theta"])] + [num(r[k]) for k, _, _ in TABLE_COLUMNS[2:]]
+                         for r in analysis["table1"]]))
+    order_ours = _ordering(analysis["table1"], "l2_y"), _ordering(analysis["table1"], "l2_theta")
+    order_paper = _ordering(analysis["table1"], "paper_l2_y"), _ordering(analysis["table1"], "paper_l2_theta")
+    b.append(P(f"L² is eq. (5.1), the RMS of each error channel over [0, T]. Ranking by L²[χ̄₁]: ours "
+               f"{order_ours[0]}; the paper's {order_paper[0]}. By L²[χ̄₂]: ours {order_ours[1]}; the paper's "
+               f"{order_paper[1]}. Peak |τ| is the largest applied wheel torque, ∫‖τ‖² dt the control energy, "
+               "TV the total variation Σ|τ_(n+1) − τ_n| of each wheel torque (a chattering index; it depends on h, "
+               "so compare runs on the same grid only). The absolute values cannot be expected to match the "
+               "paper's digits, since its scenario is not given; the ordering and the claims are what can be "
+               "tested."))
+
+    # ------------------------------------------------------------------ 3. figures
+    b.append(H(2, "3. Figures 1–5"))
+    b.append(P("Existing controller (NTSMC) dashed blue, proposed with Δ = 0 dash-dotted orange, proposed solid "
+               "green; the desired signals in grey. Captions are the paper's."))
+    figures = analysis.get("figures", {})
+    for n in range(1, 6):
+        if str(n) in figures:
+            b.append(FIG(f"figure{n}.png", f"Figure {n}. {FIGURE_CAPTIONS[n]}"))
+        else:
+            b.append(P(f"Figure {n} was not drawn: no main run completed."))
+
+    # ------------------------------------------------------------------ 4. claims
+    b.append(H(2, "4. The paper's claims, one by one"))
+    b.append(P("Each claim is turned into a measurable check, stated before the numbers. A verdict is **holds** "
+               "when every comparison goes the paper's way, **partly holds** when some do, **does not hold** "
+               "when none does."))
+    b.append(T(["", "claim", "where", "verdict"],
+               [[f"({c['id']})", c["claim"], c["source"], _verdict_text(c["verdict"])] for c in analysis["claims"]]))
+    for c in analysis["claims"]:
+        b.append(H(3, f"({c['id']}) {c['claim']}"))
+        b.append(P(f"Verdict: {_verdict_text(c['verdict'])}. Source: {c['source']}. Measure: {c['measure']}"))
+        b.append(UL(c["evidence"]))
+    if analysis["explanations"]:
+        b.append(H(3, "What may explain the claims that do not hold here"))
+        b.append(UL(analysis["explanations"]))
+
+    # ------------------------------------------------------------------ 5. checks
+    ck = analysis["checks"]
+    b.append(H(2, "5. Further checks"))
+    d = ck["derivative"]
+    b.append(H(3, "5.1 Raw Grünwald–Letnikov versus the initial-corrected (Caputo) derivative"))
+    b.append(P(f"With χ̄(0) ≠ 0 the raw GL sum of order γ = α + 1 carries χ̄(0)·t^(−γ)/Γ(1−γ), which on the "
+               f"grid puts a term of order h^(−γ)·χ̄(0) into r at the first samples. The initial-corrected form "
+               f"applies GL to χ̄ − χ̄(0) − t·χ̄̇(0) (the Caputo derivative) and has no such term. The scenario uses "
+               f"**{d['scenario_form']}**; the proposed controller was also run with the {d['other_form']} form."))
+    b.append(T(["proposed, D^(α+1)", "L²[χ̄₁] (m)", "L²[χ̄₂] (rad)", "peak |τ| applied (N·m)",
+                "peak |τ| commanded (N·m)", "samples saturated", "‖r(0)‖", "∫‖τ‖² dt", "H∞ (3.9) left/right"],
+               [[row["form"], num(row["l2_y"]), num(row["l2_theta"]), num(row["peak_torque"]),
+                 num(row["peak_command"]), pct(row["saturated"]), num(row["r0"]), num(row["control_energy"]),
+                 num(row["hinf_ratio"])] for row in d["rows"]]))
+    if "0" in figures:
+        b.append(FIG("check_derivative.png", "The proposed controller with each derivative form over the first "
+                     "half second: largest commanded wheel torque (log scale) and the errors."))
+
+    b.append(H(3, "5.2 Ablations"))
+    b.append(P("Same gains, one piece removed (the paper reports only Δ = 0): the integer-order surface r = χ̄̇ + Aχ̄ "
+               "(no D^(α+1)), and Ĥ ≡ 0 (no RBF network)." + (" Quick mode runs no further ablations." if quick else "")))
+    b.append(T(["controller", "L²[χ̄₁] (m)", "L²[χ̄₂] (rad)", "peak |τ| (N·m)", "∫‖τ‖² dt", "TV[τ_R]", "TV[τ_L]"],
+               [[a["label"], num(a["l2_y"]), num(a["l2_theta"]), num(a["peak_torque"]), num(a["control_energy"]),
+                 num(a["chattering_right"]), num(a["chattering_left"])] for a in ck["ablations"]]))
+
+    b.append(H(3, "5.3 Time step: h against h/2"))
+    tol = ck["step_tolerance"]
+    passes = [t["passes"] for t in ck["timestep"]]
+    b.append(P(f"Each controller run again with the control period halved (the GL derivative, the controller and "
+               f"the plant all on the finer grid). The check passes when both L² values agree within "
+               f"{100 * tol:g} %." + (" Quick mode checks the proposed controller only." if quick else "")))
+    b.append(T(["controller", "L²[χ̄₁] h", "L²[χ̄₁] h/2", "rel. diff.", "L²[χ̄₂] h", "L²[χ̄₂] h/2", "rel. diff.",
+                f"within {100 * tol:g} %"],
+               [[t["label"], num(t["l2_y_h"]), num(t["l2_y_h2"]), pct(t["rel_y"]), num(t["l2_theta_h"]),
+                 num(t["l2_theta_h2"]), pct(t["rel_theta"]),
+                 "yes" if t["passes"] else ("no" if t["passes"] is False else "—")] for t in ck["timestep"]]))
+    if any(p is False for p in passes):
+        b.append(P("Where the check fails, the result depends on the grid: a sampled-data sign(r) switching law "
+                   "chatters with an amplitude set by h, and with the raw GL derivative the first-sample term "
+                   "scales as h^(−α−1), so the start-up torque changes with h."))
+
+    integ = ck["integrator"]
+    if integ:
+        b.append(H(3, "5.4 RK4 against RK45"))
+        horizon = ("the whole horizon" if integ["full_horizon"] else
+                   f"the first {integ['horizon_s']:g} s only (RK45 on the whole horizon would not fit the time budget; "
+                   "an RK4 run on the same short horizon is the reference)")
+        b.append(P(f"The proposed controller with the plant advanced by fixed-step RK4 and by scipy's RK45 "
+                   f"(Dormand–Prince, the paper's ODE45; rtol = {integ['rtol']:g}, atol = {integ['atol']:g}; restarted "
+                   f"every control period because the torque is held constant between samples), over {horizon}."))
+        b.append(T(["integrator", "L²[χ̄₁] (m)", "L²[χ̄₂] (rad)", "wall time"],
+                   [["RK4", num(integ["l2_y_rk4"], 8), num(integ["l2_theta_rk4"], 8), _secs(integ["wall_rk4_s"])],
+                    ["RK45", num(integ["l2_y_rk45"], 8), num(integ["l2_theta_rk45"], 8), _secs(integ["wall_rk45_s"])]]))
+        b.append(P(f"Relative L² differences {pct(integ['rel_y'])} (χ̄₁) and {pct(integ['rel_theta'])} (χ̄₂); "
+                   f"largest pointwise |y_RK4 − y_RK45| = {num(integ['max_chi_diff'][0])} m, |Θ_RK4 − Θ_RK45| = "
+                   f"{num(integ['max_chi_diff'][1])} rad, |τ_RK4 − τ_RK45| = {num(integ['max_tau_diff'])} N·m."))
+
+    b.append(H(3, "5.5 The H∞ inequality (3.9)"))
+    b.append(P("(3.9): ∫₀ᵀ χ̄ᵀPχ̄ dt ≤ rᵀ(0)M̄(0)r(0) + χ̄ᵀ(0)Qχ̄(0) + π²∫₀ᵀ‖g₃‖² dt, evaluated on the recorded "
+               "series with P = QA/2 (from QA = 2P in the proof of Theorem 4.1), Q, A and π (the attenuation level) "
+               "of the scenario, M̄(0) = TᵀMT of the true robot at the initial heading, r(0) the recorded sliding "
+               "variable at t = 0, and g₃(t) = ‖τ̄_gd(t)‖ = ‖Tᵀτ_d‖ on the recorded heading. The Δ = 0 row "
+               "(no H∞ term, same P, Q, π) is a contrast, not a claim of the paper."))
+    labels = {"proposed": f"proposed ({d['scenario_form']})", d["other_key"]: f"proposed ({d['other_form']})",
+              "proposed_delta0": f"proposed, Δ = 0 ({d['scenario_form']})"}
+    rows = []
+    for key, h in ck["hinf"].items():
+        rows.append([labels.get(key, key), num(h["lhs"]), num(h["r_term"]), num(h["chi_term"]),
+                     num(h["disturbance_term"]), num(h["rhs"]), num(h["ratio"]),
+                     "yes" if h["holds"] else ("no" if not _isnan(h["lhs"]) else "—")])
+    b.append(T(["run", "left ∫χ̄ᵀPχ̄", "rᵀ(0)M̄(0)r(0)", "χ̄ᵀ(0)Qχ̄(0)", "π²∫‖g₃‖²", "right", "left/right", "holds"],
+               rows))
+    hp, ho = ck["hinf"].get("proposed"), ck["hinf"].get(d["other_key"])
+    if hp and ho and not _isnan(hp["rhs"]) and not _isnan(ho["rhs"]):
+        raw, cap = (hp, ho) if d["scenario_initial"] == "none" else (ho, hp)
+        b.append(P(f"With the raw GL derivative the term rᵀ(0)M̄(0)r(0) is {num(raw['r_term'])} "
+                   f"({pct(_share(raw))} of the right side), against {num(cap['r_term'])} with the initial-corrected "
+                   f"form ({pct(_share(cap))}): the h^(−α−1)χ̄(0) term in r(0) inflates the bound, so (3.9) is "
+                   "easier to satisfy with the raw derivative for a reason that has nothing to do with "
+                   "disturbance attenuation. The initial-corrected row is the more telling test."))
+
+    # ------------------------------------------------------------------ 6. timing
+    tm = analysis.get("timing", {})
+    b.append(H(2, "6. Timing"))
+    ph = tm.get("phases_s", {})
+    b.append(P(f"Wall time of the whole command up to this report: {_secs(tm.get('total_s'))} "
+               f"({tm.get('workers', '?')} worker process(es) on {tm.get('cpu_count', '?')} CPU(s)): simulations and "
+               f"figures (drawn in a worker as soon as the main runs are saved) "
+               f"{_secs(ph.get('simulations and figures'))}, analysis of the saved series "
+               f"{_secs(ph.get('analysis'))}. Budget: ≤ 60 s for the full command, ≤ 10 s for `--quick`. Run wall "
+               "times are measured inside the worker processes and include saving the series."))
+    b.append(T(["run", "wall time", "CPU time"], [[f"`{r['key']}`", _secs(r["wall_time_s"]), _secs(r.get("cpu_time_s"))]
+                                                for r in analysis["runs"]]))
+    cpu = sum(float(r.get("cpu_time_s") or 0.0) for r in analysis["runs"] if not _isnan(r.get("cpu_time_s")))
+    b.append(P(f"The runs used {_secs(cpu)} of CPU in all; wall times above CPU times mean the workers shared the "
+               "cores with other processes."))
+
+    # ------------------------------------------------------------------ 7. files
+    b.append(H(2, "7. Files"))
+    b.append(UL([
+        "`table1.md`, `table1.csv`, `table1.json` — Table 1 with control effort (CSV/JSON at full precision)",
+        "`figure1.png` … `figure5.png` and `.pdf` — Figures 1–5; `check_derivative.png/.pdf` — §5.1",
+        "`report.md`, `report.html` (self-contained), `report.json` (every number of this report)",
+        "`scenario.toml` — the exact scenario of Table 1 (read back with `fosmc.config.load_scenario`)",
+        "`runs/<run>.npz` + `.json` — the saved series of every run",
+    ]))
+    b.append(P(f"Regenerate with `fosmc reproduce{' --quick' if quick else ''}`; the choices are explained in "
+               f"`{DOCS}`."))
+    return b
+
+
+def _isnan(x) -> bool:
+    return x is None or x == "NaN" or (isinstance(x, float) and math.isnan(x))
+
+
+def _share(h: dict) -> float:
+    return h["r_term"] / h["rhs"] if h["rhs"] else float("nan")
+
+
+def _ordering(rows: Sequence[dict], key: str) -> str:
+    vals = [(float(r[key]), r["key"]) for r in rows]
+    if any(math.isnan(v) for v, _ in vals):
+        return "(incomplete)"
+    short = {"ntsmc": "existing", "proposed_delta0": "Δ = 0", "proposed": "proposed"}
+    return " < ".join(short.get(k, k) for _, k in sorted(vals))
+
+
+def _jsonable(obj):
+    from fosmc.experiments.reproduce import _jsonable as convert
+
+    return convert(obj)
+
+
+def write_report(folder: str | Path, analysis: dict) -> list[Path]:
+    """Write ``report.md``, ``report.html`` and ``report.json`` into ``folder`` (atomically each)."""
+    folder = Path(folder)
+    blocks = build_report(analysis)
+    paths = [folder / "report.json", folder / "report.md", folder / "report.html"]
+    atomic_write_text(paths[0], json.dumps(_jsonable(analysis), indent=2, ensure_ascii=False) + "\n")
+    atomic_write_text(paths[1], render_markdown(blocks))
+    atomic_write_text(paths[2], render_html(blocks, folder, analysis["title"]))
+    return paths

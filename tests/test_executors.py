@@ -1,0 +1,160 @@
+"""Executors: the map_unordered contract, and bit-for-bit identical studies on serial, local and Dask."""
+
+import math
+import operator
+import os
+import signal
+import subprocess
+import sys
+import time
+
+import pandas as pd
+import pytest
+
+from fosmc.config import parse_scenario
+from fosmc.experiments.executors import (
+    WORKER_ENV,
+    DaskExecutor,
+    ExecutorError,
+    LocalExecutor,
+    SerialExecutor,
+    make_executor,
+)
+from fosmc.experiments.study import Study, StudyInterrupted, run_study
+
+BASE = {
+    "name": "executor-test",
+    "seed": 8,
+    "controllers": ["proposed", "ntsmc"],
+    "time": {"final": 0.4},
+    "mismatch": {"mass": 0.2, "inertia": 0.2},
+    "friction": {"viscous_v": 1.0, "coulomb_omega": 0.1},
+    "actuator": {"torque_limit": 10.0},
+    "disturbance": {"terms": [
+        {"kind": "sinusoid", "amplitude": [1.0, 1.0, 0.5], "frequency": [0.5, 0.5, 0.5], "phase": [0.0, 1.57, 0.0]},
+        {"kind": "noise", "std": [0.3, 0.3, 0.15], "cutoff": 5.0},
+    ]},
+    "uncertainty": {"mass": [-0.2, 0.3], "viscous_v": [0.0, 2.0], "disturbance_scale": [0.5, 1.5],
+                    "disturbance_phase": [0.0, 6.283185307179586], "initial_error_y": [0.0, 0.4],
+                    "noise_chi_theta": [0.0, 0.002]},
+}
+STUDY = Study(kind="montecarlo", scenario=parse_scenario(BASE), runs=10, seed=21)
+
+
+@pytest.fixture(scope="module")
+def serial(tmp_path_factory):
+    folder = tmp_path_factory.mktemp("serial") / "out"
+    result = run_study(STUDY, folder, SerialExecutor(), chunk_size=1, plot=False)
+    return result.table, (folder / "runs.csv").read_bytes()
+
+
+# ---------------------------------------------------------------------------- the contract
+@pytest.mark.parametrize("make", [SerialExecutor, lambda: LocalExecutor(2)], ids=["serial", "local"])
+def test_map_unordered_yields_every_index_once_and_propagates_errors(make):
+    items = [4.0, 9.0, 16.0, 25.0, 36.0]
+    with make() as ex:
+        got = dict(ex.map_unordered(math.sqrt, items))
+        assert got == {0: 2.0, 1: 3.0, 2: 4.0, 3: 5.0, 4: 6.0}
+        with pytest.raises(ValueError, match="math domain error"):
+            list(ex.map_unordered(math.sqrt, [1.0, -1.0, 4.0]))
+
+
+def test_local_workers_run_single_threaded_blas_and_the_driver_environment_is_restored():
+    before = {k: os.environ.get(k) for k in WORKER_ENV}
+    with LocalExecutor(2) as ex:
+        got = [v for _, v in ex.map_unordered(os.getenv, list(WORKER_ENV))]
+    assert got == ["1", "1", "1"]
+    assert {k: os.environ.get(k) for k in WORKER_ENV} == before
+
+
+def test_bad_executor_options():
+    with pytest.raises(ValueError, match="`executor` must be one of serial, local, dask, got 'mpi'"):
+        make_executor("mpi")
+    with pytest.raises(ValueError, match="`workers` must be an integer >= 1, got 0"):
+        LocalExecutor(0)
+    with pytest.raises(ValueError, match="`scheduler` must be an address such as tcp://HOST:PORT"):
+        DaskExecutor(scheduler="localhost")
+    with pytest.raises(ValueError, match="give either `scheduler`"):
+        DaskExecutor(scheduler="tcp://127.0.0.1:1", workers=2)
+    with pytest.raises(ExecutorError, match="cannot reach the Dask scheduler at tcp://127.0.0.1:1"):
+        with DaskExecutor(scheduler="tcp://127.0.0.1:1", timeout=1.0):
+            pass
+
+
+# ---------------------------------------------------------------------------- invariance
+@pytest.mark.parametrize("workers, chunk_size", [(1, 4), (2, 3)])
+def test_local_processes_give_the_serial_table_bit_for_bit(serial, tmp_path, workers, chunk_size):
+    table, data = serial
+    result = run_study(STUDY, tmp_path / "out", LocalExecutor(workers), chunk_size=chunk_size, plot=False)
+    pd.testing.assert_frame_equal(result.table, table, check_exact=True)
+    assert (tmp_path / "out" / "runs.csv").read_bytes() == data
+
+
+def test_dask_local_cluster_gives_the_serial_table_bit_for_bit(serial, tmp_path):
+    table, data = serial
+    result = run_study(STUDY, tmp_path / "out", DaskExecutor(workers=2), chunk_size=3, plot=False)
+    pd.testing.assert_frame_equal(result.table, table, check_exact=True)
+    assert (tmp_path / "out" / "runs.csv").read_bytes() == data
+
+
+def test_dask_scheduler_address_and_resume_across_executors(serial, tmp_path):
+    """Start on local processes, get interrupted, finish on a Dask cluster reached by its address."""
+    import logging
+
+    from distributed import LocalCluster
+
+    table, data = serial
+    folder = tmp_path / "out"
+
+    def interrupt(n, job, output):
+        if n == 1:
+            raise KeyboardInterrupt
+
+    with pytest.raises(StudyInterrupted):
+        run_study(STUDY, folder, LocalExecutor(2), chunk_size=5, plot=False, on_chunk=interrupt)
+    saved = len(list((folder / "chunks").glob("*.csv")))
+    assert saved >= 1 and not (folder / "runs.csv").exists()
+    with LocalCluster(n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None, host="127.0.0.1",
+                      silence_logs=logging.ERROR) as cluster:
+        ex = DaskExecutor(scheduler=cluster.scheduler_address)
+        result = run_study(STUDY, folder, ex, chunk_size=2, plot=False)
+    assert result.resumed and result.runs_skipped == 5 * saved
+    assert (folder / "runs.csv").read_bytes() == data
+    pd.testing.assert_frame_equal(result.table, table, check_exact=True)
+
+
+def test_ctrl_c_on_the_command_line_leaves_a_consistent_folder_that_resumes(serial, tmp_path):
+    """A real SIGINT to `fosmc montecarlo`: exit 130, whole chunk files only, then resume to the same table."""
+    table, data = serial
+    scn = tmp_path / "scn.toml"
+    scn.write_text(STUDY.scenario.to_toml())
+    folder = tmp_path / "out"
+    cmd = [sys.executable, "-m", "fosmc.cli", "montecarlo", str(scn), "--runs", "10", "--seed", "21",
+           "--out", str(folder), "--executor", "serial", "--chunk-size", "1", "--no-plot"]
+    proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    try:
+        deadline = time.monotonic() + 60
+        while time.monotonic() < deadline and not list((folder / "chunks").glob("*.csv")):
+            time.sleep(0.05)
+        proc.send_signal(signal.SIGINT)
+        _, err = proc.communicate(timeout=60)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.communicate()
+    assert proc.returncode == 130, err
+    assert "run the same command again to resume" in " ".join(err.split())
+    chunks = list((folder / "chunks").glob("*.csv"))
+    assert 1 <= len(chunks) < 20 and not list((folder / "chunks").glob(".*"))
+    assert not (folder / "runs.csv").exists()
+    result = run_study(STUDY, folder, SerialExecutor(), chunk_size=7, plot=False)
+    assert result.resumed and result.runs_skipped == len(chunks)
+    assert (folder / "runs.csv").read_bytes() == data
+
+
+def test_operator_functions_round_trip_through_dask():
+    with DaskExecutor(workers=1) as ex:
+        assert ex.workers == 1
+        assert sorted(ex.map_unordered(operator.neg, [1, 2, 3], keys=["a", "b", "c"])) == [(0, -1), (1, -2), (2, -3)]
+        with pytest.raises(ValueError, match="one unique key per item"):
+            list(ex.map_unordered(operator.neg, [1, 2], keys=["a", "a"]))
