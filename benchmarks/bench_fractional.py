@@ -52,6 +52,15 @@ def _prefill(d: fr.StreamingDerivative, n: int, C: int, rng) -> str:
             d.update_block(chunk[: min(len(chunk), m - d.n)])
         d.n = n
         return "last samples pushed, counter set"
+    if d.method == "fast" and C > 1:
+        # the state of "fast" is bounded (modes, window, block) and its cost per update does
+        # not depend on n or on the values: push 2e4 samples (1250 blocks, every mode filled)
+        # instead of 1e9 channel-samples (~40 s), then set the counter
+        m = min(n, 20000)
+        while d.n < m:
+            d.update_block(chunk[: min(len(chunk), m - d.n)])
+        d.n = n
+        return "2e4 samples pushed, counter set"
     while d.n < n:
         d.update_block(chunk[: min(len(chunk), n - d.n)])
     return "pushed"
@@ -92,18 +101,19 @@ def _finite_check_cost() -> str:
 
 def _soe_table() -> str:
     rows = []
+    block = fr.StreamingDerivative(ORDER, H, (1000,), method="fast").block
     for order in (0.3, 0.5, 0.9, 1.2, 1.5, 1.9):
         fr._soe_tail_cached.cache_clear()
         t0 = time.perf_counter()
         s = fr.soe_tail(order, 8, 1e-9, 10**7)
         dt = time.perf_counter() - t0
         rows.append(
-            f"| {order} | 8 | 64 / 16 | {s.p} | {s.n_nodes} | {s.l1_error:.2e} | {s.error_bound:.2e} "
+            f"| {order} | 8 | {block} | {s.p} | {s.n_nodes} | {s.l1_error:.2e} | {s.error_bound:.2e} "
             f"| {s.l1_error_10x:.1e} | {s.beyond_horizon:.1e} | {dt * 1e3:.0f} |"
         )
     return "\n".join(
         [
-            "| order | L (exact lags) | K (block, 1 ch / 1000 ch) | p (exponentials) | trapezoid nodes "
+            "| order | L (exact lags) | K (block) | p (exponentials) | trapezoid nodes "
             "| l1 error to 1e7 | error_bound | l1 error to 1e8 | beyond_horizon (any n) | build ms |",
             "|---|---|---|---|---|---|---|---|---|---|",
         ]
@@ -148,7 +158,7 @@ def run() -> str:
         "",
         f"Order {ORDER}, h = {H:g} s. Defaults: `short` tol 1e-6 → window {d_short.window} "
         f"(error_bound {d_short.error_bound:.2e}); `fast` tol 1e-9, horizon 1e7 → L = {d_fast1.window} exact lags, "
-        f"p = {d_fast1.p} exponentials, block K = {d_fast1.block} (1 channel) / {d_fastC.block} (1000 channels), "
+        f"p = {d_fast1.p} exponentials, block K = {d_fast1.block} (any number of channels: {d_fastC.block} at 1000), "
         f"error_bound {d_fast1.error_bound:.2e}. Error unit: tol · h^-order · max|f|.",
         "",
         "### Cost of one `update` after n samples (median of repeats)",
@@ -287,9 +297,40 @@ def run() -> str:
         _target("`fast`, 1000 channels, per channel-sample", fC * 1e6, TARGET_FAST_PER_CH_US, "µs"),
         _target("offline `gl_derivative`, n = 1e5", t_gl * 1e3, TARGET_OFFLINE_MS, "ms"),
         "",
+        "Spread of the `fast` rows at n = 1e6 over four runs on 2026-12-12 (load average 0.5-2.5, "
+        "other jobs sharing the two cores): 1 channel 2.95-4.9 µs, 1000 channels 44-90 ns/ch; best of 11 "
+        "repeats on a quiet machine 2.6-3.7 µs and 34-39 ns/ch. The exact (fixed-order) sums are more "
+        "sensitive to a loaded machine than the former BLAS calls, so the 1000-channel target is met on an "
+        "idle machine and missed under load (before: 7-11 ns/ch).",
+        "",
         f"Ratios at n = 1e6, 1 channel: full/fast = {costs['full', 1, 10**6] / f1:.0f}×, short/fast = "
         f"{costs['short', 1, 10**6] / f1:.1f}×; 1000 channels: short/fast = "
         f"{costs['short', 1000, 10**6] / costs['fast', 1000, 10**6]:.0f}×.",
+        "",
+        "### Batch-size independence (bit for bit)",
+        "",
+        "A run computed inside a batch of B runs must equal the same run computed alone to the last bit "
+        "(order 1.5, `initial=\"caputo\"` with per-run rates; runs 0, B/2 and B-1 compared over every step). "
+        "Every sum over time or over the exponential modes uses a summation order fixed by construction "
+        "per channel instead of BLAS: `full`/`short` store the history channel-major and sum each "
+        "channel by numpy's pairwise summation along the time axis; `fast` stores it time-major and sums "
+        "row after row; the FFT paths of `update_block` transform one channel at a time.",
+        "",
+        _batch_exactness(),
+        "",
+        "### Cost of exactness: per-update time, previous BLAS implementation → now",
+        "",
+        "The previous implementation reduced with BLAS `dot`/`gemv`/`gemm` (fused multiply-add, cache "
+        "blocking) and differed by ~1e-15 relative between batch sizes; the fixed-order sums are numpy "
+        "elementwise products plus a separate summation pass, about 2× the work and memory traffic, and "
+        "numpy's small-array overhead on top. Recorded once, not re-measured by this run: both versions "
+        "timed alternately, configuration by configuration, in one process (best of 3 rounds; "
+        f"{_EXACTNESS_COST_DATE}); the numpy version suffers more from a loaded machine than BLAS "
+        "(`fast`, 1000 channels: 34-39 ns/ch, best of 11, when the machine was quiet). `fast` now uses one block length K = 16 for every "
+        "channel count (before: 64 up to 16 channels, else 16; the block decides which lags are exact, so "
+        "a channel-dependent default made results depend on the batch size).",
+        "",
+        _cost_of_exactness(),
         "",
         "### Sum-of-exponentials tail, tol 1e-9, horizon 1e7",
         "",
@@ -300,6 +341,69 @@ def run() -> str:
         _finite_check_cost(),
     ]
     return "\n".join(out)
+
+
+# Cost of exactness, measured once: per-update time in µs of the previous implementation
+# (reductions through BLAS dot/gemv/gemm, results differing by ~1e-15 between batch sizes)
+# and of this one, timed alternately configuration by configuration in one process with this
+# module's _update_cost (best of 3 rounds each; BLAS threads 1), so that both saw the same
+# machine load. Keys (method, channels); values per n = 1e4, 1e5, 1e6: (before, now).
+_EXACTNESS_COST_DATE = "2026-12-12 08:42 UTC, load average 0.9-2.5 during the run"
+_EXACTNESS_COST = {
+    ("full", 1): ((5.092, 12.39), (23.32, 63.94), (244.4, 1203)),
+    ("full", 1000): ((4797, 1.043e+04), (4.277e+04, 7.981e+04), (math.nan, math.nan)),
+    ("short", 1): ((3.179, 8.385), (2.861, 6.14), (3.164, 7.031)),
+    ("short", 1000): ((1558, 4812), (1639, 4593), (1593, 3747)),
+    ("fast", 1): ((1.733, 3.333), (1.872, 3.692), (1.682, 3.372)),
+    ("fast", 1000): ((8.66, 49.77), (7.068, 48.71), (7.575, 43.8)),
+}
+
+
+def _batch_exactness() -> str:
+    """Largest difference between run b inside a batch of B runs and run b alone."""
+    rng = np.random.default_rng(3)
+    rows = []
+    for method in ("full", "short", "fast"):
+        for B, n in ((7, 2000), (64, 2000), (1000, 200)):
+            f = 1.0 + rng.standard_normal((n, B, 2)).cumsum(axis=0) * 1e-2
+            rate = rng.standard_normal((B, 2))
+            worst = {}
+            t0 = time.perf_counter()
+            for how in ("update", "update_block"):
+                def stream(shape, x, r):
+                    d = fr.StreamingDerivative(ORDER, H, shape, method=method, initial="caputo", initial_rate=r)
+                    if how == "update":
+                        return np.array([d.update(v) for v in x])
+                    cuts = [0, 1, 40, n // 3, n]
+                    return np.concatenate([d.update_block(x[a:b]) for a, b in zip(cuts[:-1], cuts[1:])])
+
+                y = stream((B, 2), f, rate)
+                worst[how] = max(float(np.max(np.abs(y[:, b: b + 1] - stream((1, 2), f[:, b: b + 1], rate[b: b + 1]))))
+                                 for b in (0, B // 2, B - 1))
+            dt = time.perf_counter() - t0
+            rows.append(f"| {method} | {B} | {n} | {worst['update']:.1e} | {worst['update_block']:.1e} | {dt:.1f} s |")
+    return "\n".join(
+        ["| method | B (runs, 2 channels each) | steps | max abs diff, `update` | max abs diff, `update_block` (chunks 1, 39, …) | check time |",
+         "|---|---|---|---|---|---|"] + rows
+    )
+
+
+def _cost_of_exactness() -> str:
+    rows = []
+    for method in ("full", "short", "fast"):
+        for C in CHANNELS:
+            cells = []
+            for old, new in _EXACTNESS_COST[method, C]:
+                if math.isnan(old) or math.isnan(new):
+                    cells.append("—")
+                elif C == 1:
+                    cells.append(f"{old:.3g} → {new:.3g} µs ({new / old:.1f}×)")
+                else:
+                    cells.append(f"{old / C * 1e3:.3g} → {new / C * 1e3:.3g} ns/ch ({new / old:.1f}×)")
+            rows.append(f"| {method} | {C} | " + " | ".join(cells) + " |")
+    return "\n".join(
+        ["| method | channels | n = 1e4 | n = 1e5 | n = 1e6 |", "|---|---|---|---|---|"] + rows
+    )
 
 
 def _target(name: str, value: float, limit: float, unit: str) -> str:

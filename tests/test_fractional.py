@@ -20,6 +20,7 @@ from scipy.special import binom, gamma, rgamma
 from fosmc.fractional import (
     StreamingDerivative,
     _gl_weight_at,
+    _rows_dot,
     gl_derivative,
     gl_weights,
     lubich_weights,
@@ -434,7 +435,7 @@ def test_fast_over_a_million_steps_against_offline_fft(order):
     assert d.error_bound <= 1e-9
     assert np.all(err <= d.error_bound * h**-order * running_max + fft_noise)
     assert err.max() > 10 * fft_noise
-    assert d.memory == d.window + d.block + 2 * d.p  # bounded, independent of n
+    assert d.memory == d.p + d.window - 1 + d.block  # bounded, independent of n
 
 
 @pytest.mark.parametrize("order", [0.5, 1.5])
@@ -489,6 +490,155 @@ def test_batch_shapes_are_independent_channels(method, shape):
                                 block=d.block)
         ys = s.update_block(flat[:, c])
         np.testing.assert_allclose(y[:, c], ys, rtol=0, atol=1e-12 * 1e3**1.5 * 4)
+
+
+# ------------------------------------------------------- batch-size independence (exact)
+# A Monte Carlo run computed inside a batch of B runs must equal the same run computed alone
+# to the last bit, for any B, sample shape, method, initial form, update or update_block.
+
+_CUTS = (0, 1, 8, 15, 47, 300, 2100)  # update_block chunks: 1, 7, 7, 32, 253, 1800 samples
+
+
+def _outputs(d, X, how):
+    if how == "update":
+        return _run(d, X)
+    cuts = [c for c in _CUTS if c < len(X)] + [len(X)]
+    return np.concatenate([d.update_block(X[a:b]) for a, b in zip(cuts[:-1], cuts[1:])])
+
+
+def _stream(method, initial, shape, x0, rate, order=1.5, **kw):
+    if method == "short":
+        kw.setdefault("window", 40)
+    return StreamingDerivative(order, 1e-3, shape, method=method, initial=initial,
+                               initial_value=x0 if initial == "caputo" else None,
+                               initial_rate=rate, **kw)
+
+
+def _batch_signal(rng, n, B):
+    f = 1.0 + rng.standard_normal((n, B, 2)).cumsum(axis=0) * 1e-2
+    x0 = f[0] + 0.1 * rng.standard_normal((B, 2))  # per-run f(0), not the first sample
+    rate = rng.standard_normal((B, 2))
+    return f, x0, rate
+
+
+@pytest.mark.parametrize("how", ["update", "update_block"])
+@pytest.mark.parametrize("initial", ["none", "caputo"])
+@pytest.mark.parametrize("method", ["full", "short", "fast"])
+def test_batched_runs_equal_single_runs_bit_for_bit(method, initial, how):
+    # 2100 steps: across the 1024 and 2048 history doublings of "full", 131 blocks of "fast";
+    # the update_block chunks take every branch (direct, lag loop and FFT for "short" with
+    # window 40, update loop, direct and FFT for "full", partial and whole blocks for "fast")
+    rng = np.random.default_rng(21)
+    n = 2100
+    f, x0, rate = _batch_signal(rng, n, 64)
+    checked = (0, 1, 2, 6, 15, 63)
+    alone = {b: _outputs(_stream(method, initial, (1, 2), x0[b: b + 1], rate[b: b + 1]), f[:, b: b + 1], how)
+             for b in checked}
+    for B in (1, 2, 3, 7, 16, 64):
+        y = _outputs(_stream(method, initial, (B, 2), x0[:B], rate[:B]), f[:, :B], how)
+        assert y.shape == (n, B, 2)
+        for b in checked:
+            if b < B:
+                assert np.array_equal(y[:, b: b + 1], alone[b]), f"B={B}, run {b}"
+        if B == 7:
+            y7 = y
+    # the same channels grouped differently: flat (14,), one run (2,), one scalar channel ()
+    flat = _outputs(_stream(method, initial, (14,), x0[:7].ravel(), rate[:7].ravel()), f[:, :7].reshape(n, 14), how)
+    assert np.array_equal(flat.reshape(n, 7, 2), y7)
+    pair = _outputs(_stream(method, initial, (2,), x0[2], rate[2]), f[:, 2], how)
+    assert np.array_equal(pair, alone[2][:, 0])
+    scalar = _outputs(_stream(method, initial, (), x0[6, 1], rate[6, 1]), f[:, 6, 1], how)
+    assert np.array_equal(scalar, alone[6][:, 0, 1])
+
+
+@pytest.mark.parametrize("method", ["full", "short", "fast"])
+def test_thousand_runs_equal_single_runs_bit_for_bit(method):
+    # B = 1000 (2000 channels): "fast" then broadcasts its weights instead of storing them
+    # at full width, and update_block goes sample by sample; the bits must not change
+    rng = np.random.default_rng(22)
+    n, B = 150, 1000
+    f, x0, rate = _batch_signal(rng, n, B)
+    for how in ("update", "update_block"):
+        y = _outputs(_stream(method, "caputo", (B, 2), x0, rate), f, how)
+        for b in (0, 517, 999):
+            one = _outputs(_stream(method, "caputo", (1, 2), x0[b: b + 1], rate[b: b + 1]), f[:, b: b + 1], how)
+            assert np.array_equal(y[:, b: b + 1], one), f"{how}, run {b}"
+
+
+@pytest.mark.parametrize("how", ["update", "update_block"])
+def test_short_default_window_batch_exact(how):
+    # window 4303 > steps: per-row sums of update(), the per-step path of update_block, FFT
+    rng = np.random.default_rng(23)
+    n = 700
+    f, x0, rate = _batch_signal(rng, n, 9)
+    y = _outputs(StreamingDerivative(1.5, 1e-3, (9, 2), method="short"), f, how)
+    for b in (0, 8):
+        one = _outputs(StreamingDerivative(1.5, 1e-3, (2,), method="short"), f[:, b], how)
+        assert np.array_equal(y[:, b], one)
+
+
+@pytest.mark.parametrize(
+    "order, window, block",
+    [(0.3, 8, 16), (1.0, 8, 16), (1.9, 2, 1), (1.2, 5, 7), (0.7, 12, 40), (0.9, 12, 3)],
+)
+def test_fast_parameters_batch_exact_and_block_equals_update(order, window, block):
+    # B = 8 is the first batch (16 channels) where update_block switches from vectorised
+    # whole blocks to the per-sample path; B = 600 broadcasts the weights; block < window - 1
+    # overlaps the rows kept for the next block
+    rng = np.random.default_rng(24)
+    n, h = 400, 1e-3
+    f, x0, rate = _batch_signal(rng, n, 600)
+    kw = dict(order=order, window=window, block=block)
+    ref = {how: _outputs(_stream("fast", "none", (1, 2), None, None, **kw), f[:, 3:4], how)
+           for how in ("update", "update_block")}
+    # with initial="none" update_block performs the operations of update(): same bits
+    assert np.array_equal(ref["update"], ref["update_block"])
+    # and it is the GL derivative to the stated bound
+    d = _stream("fast", "none", (1, 2), None, None, **kw)
+    exact = gl_derivative(f[:, 3:4], order, h)
+    running_max = np.maximum.accumulate(np.abs(f[:, 3]).max(axis=1))
+    assert np.all(np.abs(ref["update"] - exact).reshape(n, -1).max(axis=1)
+                  <= d.error_bound * h**-order * running_max + 1e-13 * h**-order * np.abs(f[:, 3]).max())
+    for B in (5, 8, 600):
+        for how in ("update", "update_block"):
+            y = _outputs(_stream("fast", "none", (B, 2), None, None, **kw), f[:, :B], how)
+            assert np.array_equal(y[:, 3:4], ref[how]), f"B={B}, {how}"
+
+
+def test_fast_order_one_stays_a_backward_difference_after_the_first_block():
+    # regression: with p = 0 exponentials the rows that held tail read-outs kept old samples
+    rng = np.random.default_rng(25)
+    f = rng.standard_normal(200)
+    expect = np.diff(f, prepend=0.0) / 0.1
+    d = StreamingDerivative(1.0, 0.1, (), method="fast")
+    assert d.p == 0
+    np.testing.assert_allclose(_run(d, f), expect, rtol=1e-13, atol=1e-12)
+    d.reset()
+    np.testing.assert_allclose(d.update_block(f), expect, rtol=1e-13, atol=1e-12)
+
+
+def test_numpy_reductions_relied_on_are_row_independent():
+    """The two numpy behaviours the exactness rests on (fail here first if numpy changes)."""
+    rng = np.random.default_rng(26)
+    # pairwise sums along a contiguous last axis are per row: a row alone gives the same bits
+    for n in (1, 7, 9, 128, 129, 4303, 10**5 + 3):
+        A = rng.standard_normal((5, n + 3))[:, :n]
+        w = rng.standard_normal(n)
+        scratch = np.empty(max(1 << 18, 5 * n))
+        y = _rows_dot(A, w, scratch)
+        for r in range(5):
+            assert y[r] == _rows_dot(A[r: r + 1].copy(), w, scratch)[0]
+    # sums along axis 0 of a C-contiguous array with >= 2 trailing elements add rows in order,
+    # starting from +0; a running sum from a leading +0 (one channel) performs the same additions
+    for shape in ((40, 2), (40, 3), (40, 1000), (17, 22, 2), (17, 3, 5)):
+        a = rng.standard_normal(shape)
+        seq = np.zeros(shape[1:])
+        for row in a:
+            seq = seq + row
+        assert np.array_equal(np.add.reduce(a, axis=0), seq)
+        col = np.concatenate([[0.0], a.reshape(shape[0], -1)[:, 0]])
+        assert np.add.accumulate(col)[-1] == seq.reshape(-1)[0]
+    assert np.copysign(1.0, np.add.reduce(np.full((3, 2), -0.0), axis=0)).tolist() == [1.0, 1.0]
 
 
 @pytest.mark.parametrize("method", ["full", "short", "fast"])

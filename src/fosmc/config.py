@@ -14,7 +14,6 @@ Shipped scenarios live in ``fosmc/scenarios/*.toml`` and are reachable by name
 
 from __future__ import annotations
 
-import copy
 import difflib
 import math
 import tomllib
@@ -530,22 +529,36 @@ def load_scenario(source: str | Path) -> Scenario:
 
 
 # ---------------------------------------------------------------------------- dotted paths
+def _plain(value):
+    """A settings value in the JSON-compatible form of :meth:`Scenario.to_dict`."""
+    if isinstance(value, BaseModel):
+        return value.model_dump(mode="json")
+    if isinstance(value, (list, tuple)):
+        return [_plain(v) for v in value]
+    return value
+
+
 def get_path(scenario: Scenario, path: str) -> Any:
-    """The value at a dotted path such as ``controller.alpha`` or ``controller.A.0``."""
-    node: Any = scenario.to_dict()
+    """The value at a dotted path such as ``controller.alpha`` or ``controller.A.0``.
+
+    Tables come back as dicts and pairs as lists, as in :meth:`Scenario.to_dict`.
+    """
+    node: Any = scenario
     for part in path.split("."):
-        if isinstance(node, list):
+        if isinstance(node, BaseModel):
+            fields = type(node).model_fields
+            if part not in fields:
+                hint = difflib.get_close_matches(part, list(fields), n=1)
+                tip = f"; did you mean `{hint[0]}`?" if hint else ""
+                raise ScenarioError(f"`{path}` is not a field of the scenario{tip}")
+            node = getattr(node, part)
+        elif isinstance(node, (list, tuple)):
             if not part.isdigit() or int(part) >= len(node):
                 raise ScenarioError(f"`{path}`: {part!r} is not an index of a list of length {len(node)}")
             node = node[int(part)]
-        elif isinstance(node, dict) and part in node:
-            node = node[part]
         else:
-            known = list(node) if isinstance(node, dict) else []
-            hint = difflib.get_close_matches(part, known, n=1)
-            tip = f"; did you mean `{hint[0]}`?" if hint else ""
-            raise ScenarioError(f"`{path}` is not a field of the scenario{tip}")
-    return node
+            raise ScenarioError(f"`{path}` is not a field of the scenario")
+    return _plain(node)
 
 
 def apply_overrides(scenario: Scenario, overrides: dict[str, Any]) -> Scenario:
@@ -554,7 +567,7 @@ def apply_overrides(scenario: Scenario, overrides: dict[str, Any]) -> Scenario:
     Paths reach into tables and lists: ``controller.alpha``, ``controller.A.0``,
     ``disturbance.terms.1.amplitude``. A path that does not exist is an error (no new keys).
     """
-    data = copy.deepcopy(scenario.to_dict())
+    data = scenario.to_dict()  # a fresh dict: safe to edit
     for path, value in overrides.items():
         parts = path.split(".")
         node: Any = data

@@ -51,6 +51,17 @@ terminal ``t = 0`` that the paper states. For a signal with ``f(0) != 0`` it car
 ``f - f(0) - t f'(0)`` (the rate term only for order > 1), which is the Caputo derivative
 and stays bounded at ``t = 0``.
 
+Batch-size independence
+-----------------------
+:class:`StreamingDerivative` treats every element of its sample shape as an independent
+channel, and a channel's output is identical to the last bit whatever the other channels
+are and how many there are: a Monte Carlo run computed inside a batch of ``B`` runs equals
+the same run computed alone. Every sum over time (and over the exponential modes of
+``"fast"``) uses a summation order fixed by construction per channel instead of BLAS, whose
+blocking depends on the array shape; see the notes of :class:`StreamingDerivative`.
+:meth:`~StreamingDerivative.update_block` agrees with repeated
+:meth:`~StreamingDerivative.update` to rounding (and is batch-size independent as well).
+
 References
 ----------
 .. [1] N. Kumar, K. S. Chaudhary, "Position tracking control of nonholonomic mobile robots
@@ -788,8 +799,9 @@ class StreamingDerivative:
         2e-4 at 1e8 steps. At any step count the total error is at most
         ``error_bound + soe.beyond_horizon`` (see :class:`SOETail`).
     block : int, optional
-        ``"fast"`` only: number of steps between mode updates ``K`` (default 64 for up to 16
-        channels, else 16).
+        ``"fast"`` only: number of steps between mode updates ``K`` (default 16, whatever the
+        number of channels: the phase within a block decides which lags are exact, so a
+        channel-dependent default would make results depend on the batch size).
     max_window : int, optional
         ``"short"`` only: cap for the automatic window (default 2**20).
     initial_value : array_like, optional
@@ -806,8 +818,9 @@ class StreamingDerivative:
         Number of samples pushed since the last reset.
     memory : int
         Floats of history/state stored per channel (excluding shared constants such as the
-        weights): ``"full"`` the history capacity (>= n), ``"short"`` the window buffer,
-        ``"fast"`` ``window + block + 2 p`` (sample buffer with read-out rows, modes, scratch).
+        weights and the scratch for the fixed-order sums, see *Cost*): ``"full"`` the history
+        capacity (>= n), ``"short"`` the window buffer, ``"fast"`` ``p + window - 1 + block``
+        (modes, last samples of the previous block, current block).
     error_bound : float
         Dimensionless bound ``B``: ``|this - full GL| <= B h^{-order} max_{k<=n} |g_k|`` at
         every step ``n`` (``n <= horizon`` for ``"fast"``) and every channel. 0 for
@@ -820,20 +833,39 @@ class StreamingDerivative:
     Notes
     -----
     *Return values.* :meth:`update` returns a fresh array of ``shape`` each call (it is
-    produced by the dot product anyway, so this costs nothing extra); :meth:`update_block`
+    produced by the final sum anyway, so this costs nothing extra); :meth:`update_block`
     returns a fresh array of ``(K, *shape)``.
 
-    *Cost.* One numpy call is ~0.2-0.5 us here; ``update`` uses four: the finite check
-    ``math.isfinite(x @ x)`` (NaN and inf propagate through ``x . x`` without raising
-    floating-point warnings; ~0.35 us against ~2 us for ``np.isfinite(x).all()``; finite
-    samples beyond ~1e154 in magnitude overflow it and are rejected too), the store into the
-    history buffer, and one dot product that yields local part plus tail read-out. Every
-    ``block`` steps the modes advance with two small matrix products,
-    ``S <- lam^K S + E X`` with ``E`` of shape (p, K), and the next block's tail read-outs
-    ``R = F S`` with ``F`` of shape (K, p). See ``BENCHMARKS.md`` for measured numbers.
+    *Batch-size independence.* Every channel is computed with a summation order fixed by
+    construction, so a channel's output is bit-for-bit the same whatever the other channels
+    are, how many there are and how the sample shape groups them (``(7, 2)``, ``(1, 2)``,
+    ``(14,)``, ``()``), for :meth:`update` and for :meth:`update_block` alike: run ``b`` of a
+    Monte Carlo batch equals the same run computed alone. No sum goes through BLAS (whose
+    ``dot``/``gemv``/``gemm`` blocking depends on the shape). ``"full"`` and ``"short"``
+    store the history channel-major and sum each channel's products by numpy's pairwise
+    summation along the contiguous time axis (the order depends only on the length);
+    ``"fast"`` stores it time-major and sums row after row along axis 0 (a sequential sum
+    per channel; one channel is padded to two columns internally so numpy does not switch
+    to pairwise summation); the FFT paths of ``update_block`` transform one channel at a
+    time. The tests check this with ``np.array_equal`` for batch sizes 1 to 1000.
+
+    *Cost.* One numpy call is ~0.2-0.5 us here; ``update`` of ``"fast"`` uses four: the
+    finite check ``math.isfinite(x @ x)`` (NaN and inf propagate through ``x . x`` without
+    raising floating-point warnings; ~0.35 us against ~2 us for ``np.isfinite(x).all()``;
+    finite samples beyond ~1e154 in magnitude overflow it and are rejected too; the check
+    does not touch the result), the store into the buffer, and one elementwise multiply and
+    one row-by-row sum over the ``p`` modes and the ``window + phase`` exact lags. Every
+    ``block`` steps the modes advance, ``S <- lam^K S + sum_i lam^(K-1-i) x_i``, by one
+    elementwise product of shape (K, p, channels) and one sum over its first axis. The
+    fixed-order sums cost more than BLAS did (no fused multiply-add, one extra pass over the
+    products): ``"fast"`` about 2x per update on one channel and 4-7x per channel at 1000
+    channels (more on a loaded machine), ``"full"``/``"short"`` 2-5x; see ``BENCHMARKS.md``.
+    Scratch: ``"full"`` and ``"short"`` up to 2 MiB of products; ``"fast"`` keeps its weights
+    broadcast to the channel count (about 950 floats per channel, up to 1024 channels) and
+    (K + 1) p floats per channel of products.
 
     *Why the blocked "fast" scheme is exact to the stated bound.* At phase ``m`` of a block
-    the local dot product covers lags ``0 .. window - 1 + m`` with exact weights and the
+    the local sum covers lags ``0 .. window - 1 + m`` with exact weights and the
     modes hold all older samples, so the approximation error is
     ``sum_{k >= window + m} (w_hat_k - w_k) g_{n-k}``, bounded by the l1 tail error of the
     SOE from lag ``window`` on.
@@ -1007,7 +1039,11 @@ class StreamingDerivative:
     def update_block(self, samples) -> np.ndarray:  # pragma: no cover - overridden
         """Push ``K`` samples, shape ``(K, *shape)``; return the ``K`` derivatives.
 
-        Equal (to rounding) to ``K`` calls of :meth:`update`, vectorised.
+        Equal to ``K`` calls of :meth:`update` up to rounding, vectorised (``"full"`` and
+        ``"short"`` use FFT convolution for long blocks; ``initial="caputo"`` shifts the block
+        in one go instead of accumulating the offset step by step). For ``"fast"`` with
+        ``initial="none"`` the bits are those of :meth:`update`. Either way each channel's
+        result does not depend on the batch size (see the class notes).
         """
         raise NotImplementedError
 
@@ -1051,8 +1087,8 @@ class StreamingDerivative:
 # --------------------------------------------------------------------------------------------
 # fixed-order reductions: results that do not depend on the batch size
 # --------------------------------------------------------------------------------------------
-#: Products formed per chunk of rows by :func:`_rows_dot` (512 KiB of scratch, fits in L2).
-_ROW_CHUNK = 1 << 16
+#: Products formed per chunk of rows by :func:`_rows_dot` (2 MiB of scratch).
+_ROW_CHUNK = 1 << 18
 
 
 def _rows_dot(A: np.ndarray, w: np.ndarray, scratch: np.ndarray) -> np.ndarray:
@@ -1064,7 +1100,8 @@ def _rows_dot(A: np.ndarray, w: np.ndarray, scratch: np.ndarray) -> np.ndarray:
     therefore gives the same bits whatever the other rows are, how many there are and where
     the row sits in memory -- unlike BLAS ``dot``/``gemv``, whose blocking (and the choice
     between ``dot`` and ``gemv``) depends on the shape. Rows are processed in chunks of about
-    ``_ROW_CHUNK`` products; ``scratch`` must hold ``max(_ROW_CHUNK, A.shape[1])`` floats.
+    ``_ROW_CHUNK`` products; ``scratch`` must hold ``min(A.size, max(_ROW_CHUNK, A.shape[1]))``
+    floats.
     """
     R, n = A.shape
     step = max(1, _ROW_CHUNK // n)
@@ -1117,8 +1154,8 @@ class _FullMemory(StreamingDerivative):
         self._wrev = (gl_weights(self.order, self._cap) * self._scale)[::-1].copy()
         self._build_views()
 
-    def _build_views(self):
-        self._tmp = np.empty(max(_ROW_CHUNK, self._cap))  # product scratch of _rows_dot
+    def _build_views(self):  # product scratch of _rows_dot
+        self._tmp = np.empty(min(self._C * self._cap, max(_ROW_CHUNK, self._cap)))
 
     @property
     def memory(self) -> int:
@@ -1212,9 +1249,9 @@ class _ShortMemory(StreamingDerivative):
         self._pos = self.window - 1
         self._build_views()
 
-    def _build_views(self):
+    def _build_views(self):  # product scratch of _rows_dot
         W = self.window
-        self._tmp = np.empty(max(_ROW_CHUNK, W))  # product scratch of _rows_dot
+        self._tmp = np.empty(min(self._C * W, max(_ROW_CHUNK, W)))
 
     def update(self, sample):
         x = np.asarray(sample, dtype=np.float64)
@@ -1284,17 +1321,24 @@ class _ShortMemory(StreamingDerivative):
 #: Default ``block`` of ``method="fast"``. It decides which lags are exact at each step, so it
 #: must not depend on the number of channels (results would then depend on the batch size).
 _FAST_BLOCK = 16
-#: Up to this many (padded) channels the per-phase weights of "fast" are stored broadcast to
-#: the channel count (a contiguous multiply is about twice as fast as a broadcasting one);
-#: beyond it they are broadcast on the fly. The products, hence the results, are identical.
-_FAST_WIDE_WEIGHTS = 4096
+#: Up to this many (padded) channels the weights of "fast" are stored broadcast to the channel
+#: count (about 950 floats per channel; a contiguous multiply is faster than a broadcasting
+#: one while everything stays in cache); beyond it they are broadcast on the fly. The
+#: products, hence the results, are the same either way.
+_FAST_WIDE_WEIGHTS = 1024
+#: ``update_block`` of "fast": below this many (padded) channels whole blocks are vectorised
+#: over the block axis (``_full_blocks``, chunks of about ``_FAST_CHUNK`` products, 2 MiB),
+#: from it on the samples go through the operations of ``update`` one by one. Both give the
+#: bits of ``update``.
+_FAST_FEW = 16
+_FAST_CHUNK = 1 << 18
 
 
 class _FastSOE(StreamingDerivative):
     """Exact local window + blocked sum-of-exponentials tail (``method="fast"``).
 
     One time-major buffer ``_Z`` (channels along the contiguous last axis) with
-    ``p + L + K`` rows: rows ``0 .. p-1`` hold the modes ``S_j`` (all samples older than the
+    ``p + L - 1 + K`` rows: rows ``0 .. p-1`` hold the modes ``S_j`` (all samples older than the
     exact window, as of the block start), rows ``p .. p+L-2`` the last ``L - 1`` samples of
     the previous block (zeros before ``t = 0``), and the sample of phase ``m`` goes to row
     ``p + L - 1 + m``. At phase ``m`` one weighted sum of rows ``0 .. p + L - 1 + m`` with
@@ -1310,7 +1354,8 @@ class _FastSOE(StreamingDerivative):
     switch to pairwise summation. No BLAS call is involved.
     """
 
-    _VIEW_ATTRS = ("_slot", "_zv", "_pv", "_Q")
+    # views and scratch, and the weights broadcast to the channel count: rebuilt, not pickled
+    _VIEW_ATTRS = ("_slot", "_zv", "_pv", "_Q", "_wv", "_Et", "_adv", "_w1", "_z1", "_p1")
 
     def _configure(self, tol=None, window=None, horizon=None, block=None, **_):
         self.tol = _check_tol(tol, 1e-9)
@@ -1330,52 +1375,61 @@ class _FastSOE(StreamingDerivative):
         self._muK = np.exp(K * logl)[:, None]  # (p, 1)
         for a in (E, self._muK, F):
             a[np.abs(a) < 1e-290] = 0.0  # no denormals (slow)
-        self._Et = E[:, :, None]  # (K, p, 1)
+        self._E1 = E[:, :, None]  # (K, p, 1)
         # Tz[r, m] = weight of buffer row r at phase m (zero beyond row p + L - 1 + m)
         Tz = np.zeros((p + L - 1 + K, K, 1))
         for m in range(K):
             Tz[:p, m, 0] = F[:, m]
             Tz[p: p + L + m, m, 0] = wrev[K - 1 - m:]
         self._Tz = Tz
-        wv = [Tz[: p + L + m, m] for m in range(K)]  # (rows, 1) columns
-        if Cp <= _FAST_WIDE_WEIGHTS:
-            wv = [np.repeat(c, Cp, axis=1) for c in wv]
-        else:
-            wv = [c.copy() for c in wv]
-        self._wv = wv
 
     @property
     def memory(self) -> int:
-        return (self.window + self.block) + 2 * self.p
+        return self.p + self.window - 1 + self.block
 
     def _reset_state(self):
         L, K, p, Cp = self.window, self.block, self.p, self._Cp
-        self._Z = np.zeros((p + L + K, Cp))
-        self._U = np.zeros((p, Cp))
+        self._Z = np.zeros((p + L - 1 + K, Cp))
         self._m = 0
         self._build_views()
 
     def _build_views(self):
         L, K, p, Cp, C = self.window, self.block, self.p, self._Cp, self._C
+        if "_wv" not in self.__dict__:  # after construction or unpickling, not on reset
+            wide = Cp <= _FAST_WIDE_WEIGHTS
+            cols = [self._Tz[: p + L + m, m] for m in range(K)]  # (rows, 1): phase m's weights
+            self._wv = [np.repeat(c, Cp, axis=1) if wide else c.copy() for c in cols]
+            self._Et = np.repeat(self._E1, Cp, axis=2) if wide else self._E1
+            self._w1 = [c[:, 0].copy() for c in cols]
         Z = self._Z
+        if C == 1:
+            # one channel: products of column 0 into P1[1:], P1[0] = +0 stays; a running sum
+            # (np.add.accumulate, sequential by definition) from that +0 performs the same
+            # additions as the row-by-row sum of the padded array, in one inner loop
+            self._z1 = [Z[: p + L + m, 0] for m in range(K)]
+            P1 = np.zeros(p + L + K)
+            self._p1 = [(P1[1: p + L + m + 1], P1[: p + L + m + 1]) for m in range(K)]
         self._slot = [Z[p + L - 1 + m, :C] for m in range(K)]
         self._zv = [Z[: p + L + m] for m in range(K)]
-        P = np.empty((p + L + K, Cp))  # scratch: products of update()
+        P = np.empty((p + L - 1 + K, Cp))  # scratch: products of update()
         self._pv = [P[: p + L + m] for m in range(K)]
-        # scratch: products of the mode update and of update_block's sums
-        self._Q = np.empty(max(K * p, (p + L - 1 + K) * K) * Cp)
+        # scratch: products of the mode update (and of _partial_block's sums)
+        per_channel = (K + 1) * p if Cp >= _FAST_FEW else max((K + 1) * p, (p + L - 1 + K) * K)
+        self._Q = np.empty(per_channel * Cp)
+        prod = self._Q[: (K + 1) * p * Cp].reshape(K + 1, p, Cp)
+        # _advance: products, leaving samples, modes, and the rows kept for the next block
+        self._adv = (prod, prod[:K], prod[K], Z[p: p + K, None, :], Z[:p],
+                     Z[p: p + L - 1], Z[p + K:])
 
     def _advance(self):
-        K, L, p, Cp = self.block, self.window, self.p, self._Cp
-        Z = self._Z
-        if p:
-            # U_j = sum_i lam_j^(K-1-i) x_i over the K samples leaving the window, in order
-            prod = np.multiply(self._Et, Z[p: p + K, None, :], out=self._Q[: K * p * Cp].reshape(K, p, Cp))
-            np.add.reduce(prod, axis=0, out=self._U)
-            S = Z[:p]
-            S *= self._muK
-            S += self._U
-        Z[p: p + L - 1] = Z[p + K: p + K + L - 1]
+        prod, prod_x, prod_s, leaving, S, kept, last = self._adv
+        if self.p:
+            # S <- sum_i lam^(K-1-i) x_i + lam^K S: the K samples leaving the window, in order,
+            # then the decayed modes, summed slice after slice
+            np.multiply(self._Et, leaving, out=prod_x)
+            np.multiply(S, self._muK, out=prod_s)
+            np.add.reduce(prod, axis=0, out=S)
+        kept[...] = last  # the last L - 1 samples (overlapping copy handled by numpy)
         if self._mode == 2:
             self._exact_offset()
 
@@ -1400,46 +1454,123 @@ class _FastSOE(StreamingDerivative):
                 np.subtract(xf, self._off, out=slot)
                 self._off += self._hr
         # modes and exact window, weighted for phase m and summed row after row
-        y = np.add.reduce(np.multiply(self._wv[m], self._zv[m], out=self._pv[m]), axis=0)
+        if self._C == 1:
+            prod, run = self._p1[m]
+            np.multiply(self._w1[m], self._z1[m], out=prod)
+            y = np.add.accumulate(run)[-1:]
+        else:
+            y = np.add.reduce(np.multiply(self._wv[m], self._zv[m], out=self._pv[m]), axis=0)
         self.n += 1
         m += 1
         if m == self.block:
             self._advance()
             m = 0
         self._m = m
-        if self._Cp != self._C:
-            y = y[:1]
         return y if self._flat else y.reshape(self.shape)
+
+    def _partial_block(self, Y: np.ndarray, out: np.ndarray):
+        """Push ``len(Y) <= K - m`` samples of the current block; sums into ``out``."""
+        K, L, p, C, Cp = self.block, self.window, self.p, self._C, self._Cp
+        Z, Tz = self._Z, self._Tz
+        m0 = self._m
+        take = Y.shape[0]
+        m1 = m0 + take
+        J = p + L - 1 + m1
+        Z[p + L - 1 + m0: p + L - 1 + m1, :C] = Y
+        # the sums of update() for `take` phases at once: rows beyond a phase's last row have
+        # weight 0 and add exact zeros at the end (a sum started from +0 is never -0, so the
+        # bits are those of update())
+        prod = self._Q[: J * take * Cp].reshape(J, take, Cp)
+        np.multiply(Tz[:J, m0:m1], Z[:J, None, :], out=prod)
+        np.add.reduce(prod, axis=0, out=out)
+        self.n += take
+        if m1 == K:
+            self._advance()
+            self._m = 0
+        else:
+            self._m = m1
+
+    def _full_blocks(self, Y: np.ndarray, out: np.ndarray):
+        """Push ``nb`` whole blocks (phase 0 on entry), ``Y`` of shape ``(nb K, C)``; few channels.
+
+        The same operations as ``nb K`` calls of :meth:`update`, in the same order per
+        channel, vectorised over the blocks: the windows of all blocks are strided views of
+        one sample array, the mode inputs ``U_b`` of all blocks and the outputs of all phases
+        are summed at once (block axis last, so that numpy's inner loops run over blocks, not
+        over two channels), and only the recursion ``S_b = U_b + lam^K S_{b-1}`` of
+        :meth:`_advance` runs block by block."""
+        K, L, p, C, Cp = self.block, self.window, self.p, self._C, self._Cp
+        nb = Y.shape[0] // K
+        Z, Tz = self._Z, self._Tz
+        G = np.zeros((L - 1 + nb * K, Cp))
+        G[: L - 1] = Z[p: p + L - 1]
+        G[L - 1:, :C] = Y
+        s0, s1 = G.strides
+        win = np.lib.stride_tricks.as_strided(G, (nb, L - 1 + K, Cp), (K * s0, s0, s1),
+                                              writeable=False)
+        rows = np.empty((p + L - 1 + K, Cp, nb))  # [r, c, b]: modes at the start of block b, window
+        rows[p:] = win.transpose(1, 2, 0)
+        if p:
+            U = np.add.reduce(np.multiply(self._Et[..., None], rows[p: p + K, None]), axis=0)
+            U = U.transpose(2, 0, 1).copy()  # (nb, p, Cp)
+            Sall = np.empty((nb + 1, p, Cp))
+            Sall[0] = Z[:p]
+            tmp = np.empty((p, Cp))
+            for b in range(nb):  # the sums of _advance(): U_b, then + lam^K S
+                np.multiply(Sall[b], self._muK, out=tmp)
+                np.add(U[b], tmp, out=Sall[b + 1])
+            Z[:p] = Sall[nb]
+            rows[:p] = Sall[:nb].transpose(1, 2, 0)
+        # phase m's weights on rows 0 .. p+L-1+m, zeros beyond: exact zeros added at the end
+        # (a sum started from +0 is never -0), so the bits are those of update()
+        y = np.add.reduce(np.multiply(Tz[..., None], rows[:, None]), axis=0)  # (K, Cp, nb)
+        out.reshape(nb, K, Cp)[...] = y.transpose(2, 0, 1)
+        Z[p: p + L - 1] = G[G.shape[0] - (L - 1):]
+        self.n += nb * K
+
+    def _phase_loop(self, Y: np.ndarray, out: np.ndarray):
+        """Push ``Y`` (shape ``(k, C)``) with exactly the operations of :meth:`update`; many
+        channels (each step's arrays are large enough to hide the call overhead)."""
+        K = self.block
+        m = self._m
+        for i in range(Y.shape[0]):
+            self._slot[m][...] = Y[i]
+            prod = np.multiply(self._wv[m], self._zv[m], out=self._pv[m])
+            np.add.reduce(prod, axis=0, out=out[i])
+            m += 1
+            if m == K:
+                self.n += K - self._m
+                self._m = 0
+                self._advance()
+                m = 0
+        self.n += m - self._m
+        self._m = m
 
     def update_block(self, samples):
         X = self._validate_block(samples)
         Kb = X.shape[0]
-        C, Cp = self._C, self._Cp
+        C, Cp, K = self._C, self._Cp, self.block
         if Kb == 0:
             return np.empty((0,) + self.shape)
         out = np.empty((Kb, Cp))
         Y = self._shift_block(X)
-        K, L, p = self.block, self.window, self.p
-        Z, Tz = self._Z, self._Tz
-        i = 0
-        while i < Kb:
-            m0 = self._m
-            take = min(K - m0, Kb - i)
-            m1 = m0 + take
-            J = p + L - 1 + m1
-            Z[p + L - 1 + m0: p + L - 1 + m1, :C] = Y[i: i + take]
-            # the sums of update() for `take` phases at once: rows beyond a phase's last row
-            # have weight 0 and add exact zeros at the end (a sum started from +0 is never -0,
-            # so the bits are those of update())
-            prod = np.multiply(Tz[:J, m0:m1], Z[:J, None, :], out=self._Q[: J * take * Cp].reshape(J, take, Cp))
-            np.add.reduce(prod, axis=0, out=out[i: i + take])
-            i += take
-            self.n += take
-            if m1 == K:
-                self._advance()
-                self._m = 0
-            else:
-                self._m = m1
+        if Cp >= _FAST_FEW:
+            self._phase_loop(Y, out)
+        else:
+            i = 0
+            if self._m:  # finish the current block
+                take = min(K - self._m, Kb)
+                self._partial_block(Y[:take], out[:take])
+                i = take
+            # whole blocks in chunks of about _FAST_CHUNK products (memory only: the sums
+            # of each channel do not depend on the chunking)
+            nb_chunk = max(1, _FAST_CHUNK // ((self.p + self.window - 1 + K) * K * Cp))
+            while Kb - i >= K:
+                nb = min(nb_chunk, (Kb - i) // K)
+                self._full_blocks(Y[i: i + nb * K], out[i: i + nb * K])
+                i += nb * K
+            if i < Kb:
+                self._partial_block(Y[i:], out[i:])
         if self._mode == 2:
             self._exact_offset()
         if Cp != C:
