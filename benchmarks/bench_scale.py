@@ -11,8 +11,8 @@
    processes (process start excluded, reported apart), 2 s horizon, median of repeats.
 3. **Overheads**: planning per run, local-pool and Dask LocalCluster start, Dask against local.
 
-The paper scenario has no ``[uncertainty]`` table, so the benchmark adds :data:`UNCERTAINTY`
-(the cost of a run does not depend on the drawn values). ``run()`` returns a markdown
+The paper scenario's shipped ``[uncertainty]`` table is what the runs draw from
+(the cost of a run hardly depends on the drawn values). ``run()`` returns a markdown
 section; see ``benchmarks/run.py``.
 """
 
@@ -33,17 +33,8 @@ RUNS = 1000
 BATCHES = (1, 10, 100, 1000)
 WORKERS = (1, 2)
 THROUGHPUT_HORIZON = 2.0
-UNCERTAINTY = {
-    "mass": [-0.2, 0.3], "inertia": [-0.2, 0.3], "wheel_radius": [-0.03, 0.03],
-    "viscous_v": [0.0, 2.0], "viscous_omega": [0.0, 0.4], "coulomb_v": [0.0, 1.0], "coulomb_omega": [0.0, 0.2],
-    "disturbance_scale": [0.5, 1.5], "disturbance_frequency_scale": [0.8, 1.2],
-    "disturbance_phase": [0.0, 2 * math.pi], "initial_error_y": [0.0, 0.4], "initial_error_theta": [0.0, 0.4],
-}
-
-
 def scenario(final: float | None = None):
-    base = load_scenario("paper").to_dict()
-    base["uncertainty"] = UNCERTAINTY
+    base = load_scenario("paper").to_dict()  # with its shipped [uncertainty] table
     if final is not None:
         base["time"]["final"] = final
     return parse_scenario(base, source="(benchmark)")
@@ -91,11 +82,10 @@ def _throughput(executor, batch: int, workers: int, repeats: int) -> tuple[float
 def run() -> str:
     out = ["## scale — Monte Carlo and sweeps (`fosmc.experiments`)", ""]
     out += [
-        "Paper scenario (`fosmc/scenarios/paper.toml` as of this run) plus an `[uncertainty]` table on mass, "
-        "inertia, wheel radius, all four friction coefficients, disturbance amplitude/frequency/phase and both "
-        "initial errors; controller `proposed`, derivative `fast`, RK4, h = 1 ms. Workers are spawned processes "
-        "with single-threaded BLAS. Measured after the lead's simulator optimisations that were in the working "
-        "tree at the time of the run (see the date above).",
+        "Paper scenario (`fosmc/scenarios/paper.toml` as of this run) with its shipped `[uncertainty]` table "
+        "(mass, inertia, wheel radius, all four friction coefficients, disturbance amplitude/frequency/phase, "
+        "both initial errors); controller `proposed`, derivative `fast`, RK4, h = 1 ms. Workers are spawned "
+        "processes with single-threaded BLAS.",
         "",
     ]
 

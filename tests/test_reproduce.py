@@ -87,7 +87,7 @@ def test_figures_are_valid_images_and_report_is_self_contained(quick):
         assert f"(figure{n}.png)" in report
     assert "QUICK" in report and "QUICK" in (quick / "table1.md").read_text(encoding="utf-8")
     for claim in json.loads((quick / "report.json").read_text(encoding="utf-8"))["claims"]:
-        assert claim["verdict"] in ("holds", "partly", "does not hold")
+        assert claim["verdict"] in ("holds", "partly", "does not hold", "no measurable difference")
         assert f"({claim['id']})" in report
 
 
@@ -223,6 +223,11 @@ def test_verdicts():
     assert rp._verdict([False, False]) == "does not hold"
     assert rp._verdict([True, None]) == "not evaluated"
     assert rp._less(1.0, 2.0) is True and rp._less(2.0, 1.0) is False and rp._less(math.nan, 1.0) is None
+    # Within 1 %: indistinguishable, which never supports a claim.
+    assert rp._less(1.0, 1.005) == rp.TIE and rp._less(1.005, 1.0) == rp.TIE
+    assert rp._verdict([rp.TIE, rp.TIE]) == "no measurable difference"
+    assert rp._verdict([True, rp.TIE]) == "partly"
+    assert rp._verdict([False, rp.TIE]) == "does not hold"
 
 
 def test_plan_covers_the_checks():

@@ -238,6 +238,7 @@ def table1_csv(analysis: dict) -> str:
 # ============================================================================ the report
 def _verdict_text(v: str) -> str:
     return {"holds": "**holds**", "does not hold": "**does not hold**", "partly": "**partly holds**",
+            "no measurable difference": "**no measurable difference** (not supported)",
             "not evaluated": "**not evaluated** (a run failed)"}.get(v, v)
 
 
@@ -259,11 +260,14 @@ def build_report(analysis: dict) -> list[Block]:
 
     # ------------------------------------------------------------------ in short
     claims = analysis["claims"]
-    counts = {v: sum(c["verdict"] == v for c in claims) for v in ("holds", "partly", "does not hold", "not evaluated")}
+    counts = {v: sum(c["verdict"] == v for c in claims)
+              for v in ("holds", "partly", "does not hold", "no measurable difference", "not evaluated")}
     verb = lambda n, one, many: f"{n} {one if n == 1 else many}"  # noqa: E731
-    summary = (f"Of the paper's {len(claims)} claims tested here, {verb(counts['holds'], 'holds', 'hold')}, "
-               f"{verb(counts['partly'], 'holds partly', 'hold partly')} and "
-               f"{verb(counts['does not hold'], 'does not', 'do not')}")
+    parts = [verb(counts["holds"], "holds", "hold"), verb(counts["partly"], "holds partly", "hold partly"),
+             verb(counts["does not hold"], "does not", "do not")]
+    if counts["no measurable difference"]:
+        parts.append(verb(counts["no measurable difference"], "shows", "show") + " no measurable difference")
+    summary = f"Of the paper's {len(claims)} claims tested here, " + ", ".join(parts[:-1]) + " and " + parts[-1]
     summary += f" ({counts['not evaluated']} could not be evaluated)." if counts["not evaluated"] else "."
     b.append(H(2, "In short"))
     b.append(P(summary + " Table 1 and the details are in §2 and §4."))
@@ -331,7 +335,9 @@ def build_report(analysis: dict) -> list[Block]:
     b.append(H(2, "4. The paper's claims, one by one"))
     b.append(P("Each claim is turned into a measurable check, stated before the numbers. A verdict is **holds** "
                "when every comparison goes the paper's way, **partly holds** when some do, **does not hold** "
-               "when none does."))
+               "when none does. Two numbers within 1 % of each other are *indistinguishable*: such a comparison "
+               "does not support the claim, and a claim resting only on such comparisons shows **no measurable "
+               "difference**."))
     b.append(T(["", "claim", "where", "verdict"],
                [[f"({c['id']})", c["claim"], c["source"], _verdict_text(c["verdict"])] for c in analysis["claims"]]))
     for c in analysis["claims"]:

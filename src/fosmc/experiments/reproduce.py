@@ -522,21 +522,40 @@ def hinf_inequality(result: Result, scenario: Scenario) -> dict[str, float]:
     }
 
 
-def _verdict(checks: Sequence[bool | None]) -> str:
+#: Two numbers closer than this (relative to the larger) are indistinguishable: a claim
+#: resting on such a difference is not supported, whichever way the last digits fall.
+TIE_RTOL = 0.01
+TIE = "tie"
+
+
+def _verdict(checks: Sequence[bool | str | None]) -> str:
     if not checks or any(c is None for c in checks):
         return "not evaluated"
-    if all(checks):
+    if all(c is True for c in checks):
         return "holds"
-    if not any(checks):
+    if all(c == TIE for c in checks):
+        return "no measurable difference"
+    if not any(c is True for c in checks):
         return "does not hold"
     return "partly"
 
 
-def _less(a: float, b: float) -> bool | None:
-    """a < b, or None when either is NaN (a failed run)."""
+def _less(a: float, b: float) -> bool | str | None:
+    """a < b (True/False); :data:`TIE` when they differ by at most TIE_RTOL; None when either is NaN."""
     if math.isnan(a) or math.isnan(b):
         return None
+    if abs(a - b) <= TIE_RTOL * max(abs(a), abs(b)):
+        return TIE
     return bool(a < b)
+
+
+def _word(ok: bool | str | None, yes: str, no: str) -> str:
+    """How a comparison reads in the evidence lines."""
+    if ok is None:
+        return "n/a"
+    if ok == TIE:
+        return f"indistinguishable (within {100 * TIE_RTOL:g} %)"
+    return yes if ok else no
 
 
 def _g(x: float, digits: int = 4) -> str:
@@ -567,7 +586,7 @@ def _claims(table: dict, meas: dict, hinf: dict, scenario: Scenario, derivative:
             ok = _less(L(P, ch), L(other, ch))
             checks.append(ok)
             lines.append(f"L²[{sym}]: proposed {_g(L(P, ch))} {unit} vs {SHORT_NAMES[other]} "
-                         f"{_g(L(other, ch))} {unit} — {'lower' if ok else 'not lower' if ok is False else 'n/a'}")
+                         f"{_g(L(other, ch))} {unit} — {_word(ok, 'lower', 'not lower')}")
     claims.append({"id": "a", "claim": "The proposed controller has the lowest L² norm of the position tracking "
                    "errors, in both channels.", "source": "Table 1 and the text around it",
                    "measure": "L² norm (5.1) of χ̄₁ and χ̄₂ over the whole horizon; four comparisons.",
@@ -579,13 +598,13 @@ def _claims(table: dict, meas: dict, hinf: dict, scenario: Scenario, derivative:
         ok = _less(L(P, ch), L(D, ch))
         checks.append(ok)
         lines.append(f"L²[{sym}]: Δ = 0 {_g(L(D, ch))} {unit} vs proposed {_g(L(P, ch))} {unit} — "
-                     f"{'worse' if ok else 'not worse' if ok is False else 'n/a'}")
+                     f"{_word(ok, 'worse', 'not worse')}")
     for ch, sym, unit in chans:
         ok = _less(M(P, f"fluct_{ch}"), M(D, f"fluct_{ch}"))
         checks.append(ok)
         lines.append(f"fluctuation of {sym}̇ (RMS of the velocity error, t ≥ {_g(t_s)} s): Δ = 0 "
                      f"{_g(M(D, f'fluct_{ch}'))} vs proposed {_g(M(P, f'fluct_{ch}'))} {unit}/s — "
-                     f"{'more' if ok else 'not more' if ok is False else 'n/a'}")
+                     f"{_word(ok, 'more', 'not more')}")
     claims.append({"id": "b", "claim": "Without the H∞ term (Δ = 0) the errors are larger and fluctuate much more.",
                    "source": "Section 5, on Figures 1 and 2",
                    "measure": "L² in both channels, and fluctuation = RMS of the velocity tracking error χ̄̇ after the "
@@ -598,7 +617,7 @@ def _claims(table: dict, meas: dict, hinf: dict, scenario: Scenario, derivative:
         ok = _less(M(P, f"fluct_{ch}"), M(E, f"fluct_{ch}"))
         checks.append(ok)
         lines.append(f"fluctuation of {sym}̇ (t ≥ {_g(t_s)} s): proposed {_g(M(P, f'fluct_{ch}'))} vs existing "
-                     f"{_g(M(E, f'fluct_{ch}'))} {unit}/s — {'fewer' if ok else 'not fewer' if ok is False else 'n/a'}")
+                     f"{_g(M(E, f'fluct_{ch}'))} {unit}/s — {_word(ok, 'fewer', 'not fewer')}")
     claims.append({"id": "c", "claim": "The proposed controller's errors converge with fewer fluctuations than the "
                    "existing controller's.", "source": "Section 5, on Figures 1 and 2",
                    "measure": "fluctuation as in (b); two comparisons.", "evidence": lines, "verdict": _verdict(checks)})
@@ -611,7 +630,7 @@ def _claims(table: dict, meas: dict, hinf: dict, scenario: Scenario, derivative:
             ok = _less(M(P, f"{m}_{ch}"), M(E, f"{m}_{ch}"))
             checks.append(ok)
             lines.append(f"time at which |{sym}| {what} ±{band[k]:g} {unit}: proposed {_g(M(P, f'{m}_{ch}'))} s vs "
-                         f"existing {_g(M(E, f'{m}_{ch}'))} s — {'sooner' if ok else 'not sooner' if ok is False else 'n/a'}")
+                         f"existing {_g(M(E, f'{m}_{ch}'))} s — {_word(ok, 'sooner', 'not sooner')}")
     claims.append({"id": "d", "claim": "The proposed controller reaches the desired trajectory in less time than the "
                    "existing controller (shorter reaching time).", "source": "Section 5 on Figure 3; Section 6",
                    "measure": f"reaching time = first time |χ̄_i| ≤ band_i; settling time = time after which |χ̄_i| "
@@ -624,7 +643,7 @@ def _claims(table: dict, meas: dict, hinf: dict, scenario: Scenario, derivative:
         ok = _less(L(E, ch), L(D, ch))
         checks.append(ok)
         lines.append(f"L²[{sym}]: existing {_g(L(E, ch))} {unit} vs Δ = 0 {_g(L(D, ch))} {unit} — "
-                     f"{'lower' if ok else 'not lower' if ok is False else 'n/a'}")
+                     f"{_word(ok, 'lower', 'not lower')}")
     claims.append({"id": "e", "claim": "The existing controller has a lower L² than the proposed controller with "
                    "Δ = 0 (Table 1's middle row is its worst).", "source": "Table 1",
                    "measure": "L² in both channels; two comparisons.", "evidence": lines, "verdict": _verdict(checks)})
@@ -632,7 +651,7 @@ def _claims(table: dict, meas: dict, hinf: dict, scenario: Scenario, derivative:
     # (f) Section 3.3: the H∞ term gives less chattering.
     ok = _less(M(P, "tv_total"), M(D, "tv_total"))
     lines = [f"total variation of the wheel torques, TV[τ_R] + TV[τ_L]: proposed {_g(M(P, 'tv_total'))} N·m vs "
-             f"Δ = 0 {_g(M(D, 'tv_total'))} N·m — {'less' if ok else 'not less' if ok is False else 'n/a'}",
+             f"Δ = 0 {_g(M(D, 'tv_total'))} N·m — {_word(ok, 'less', 'not less')}",
              f"(for reference, existing controller: {_g(M(E, 'tv_total'))} N·m)"]
     claims.append({"id": "f", "claim": "The H∞ term gives less chattering in the control input.",
                    "source": "Section 3.3", "measure": "total variation Σ|τ_{n+1} − τ_n| of both wheel torques over "
@@ -666,7 +685,7 @@ def _explanations(table: dict, meas: dict, derivative: dict, scenario: Scenario,
     """Plain remarks on what may explain claims that do not hold (computed from the runs and gains)."""
     notes = []
     verdicts = {c["id"]: c["verdict"] for c in claims}
-    failing = [k for k, v in verdicts.items() if v in ("does not hold", "partly")]
+    failing = [k for k, v in verdicts.items() if v in ("does not hold", "partly", "no measurable difference")]
     if not failing:
         return notes
     notes.append("The paper gives no gains, α, network settings, disturbance or initial errors (they are \"taken "

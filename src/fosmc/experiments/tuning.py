@@ -37,7 +37,7 @@ from typing import Callable, Sequence
 
 import numpy as np
 
-from fosmc.config import Scenario, apply_overrides
+from fosmc.config import Scenario, apply_overrides, get_path
 from fosmc.metrics import chattering, l2_norm
 from fosmc.simulate import simulate
 
@@ -106,7 +106,7 @@ class TuningResult:
     score : float
         J of the best candidate on the tuning scenario.
     initial_score : float
-        J of the starting gains (for reference).
+        J of the starting gains with the scenario's own structural options (for reference).
     history : list of dict
         One entry per round: structural option, box, best score of the round.
     evaluations : int
@@ -193,7 +193,8 @@ def tune(
         return objective(simulate(list(candidates), controller, record=("error", "tau")), limit, chattering_weight)
 
     initial = float(evaluate([base])[0])
-    best_score, best = initial, {p: float(v) for p, v in zip(paths, start_values)}
+    structural = {key: get_path(base, key) for option in STRUCTURAL_OPTIONS[controller] for key in option}
+    best_score, best = initial, {**structural, **{p: float(v) for p, v in zip(paths, start_values)}}
     history, evaluations = [], 1
     for option_index, option in enumerate(STRUCTURAL_OPTIONS[controller]):
         centre = np.log10(start_values)
