@@ -114,3 +114,13 @@ def test_overrides_by_dotted_path():
 def test_infinite_values_rejected():
     with pytest.raises(ScenarioError, match="`robot.mass` must be > 0, got inf"):
         parse_scenario({"robot": {"mass": math.inf}})
+
+
+def test_model_level_rules_name_their_table():
+    with pytest.raises(ScenarioError, match=r"`reference.y`: `amplitude`, `frequency` and `phase` must have one entry"):
+        parse_scenario({"reference": {"kind": "sinusoid", "y": {"amplitude": [1.0], "frequency": []},
+                                      "theta": {"offset": 1.5}}})
+    with pytest.raises(ScenarioError, match=r"`disturbance.terms.0`: `stop` must be > `start`, got stop = 5.0, start = 10.0"):
+        parse_scenario({"disturbance": {"terms": [{"kind": "step", "amplitude": [1, 0, 0], "start": 10.0, "stop": 5.0}]}})
+    with pytest.raises(ScenarioError, match=r"`controller.derivative.tol` must lie in \[1e-12, 1\), got 2.0"):
+        parse_scenario({"controller": {"derivative": {"tol": 2.0}}})

@@ -180,3 +180,9 @@ def test_proposed_converges_under_disturbance_and_30_percent_mass_mismatch():
 
     assert res.all_success
     assert np.all(max_abs(res, after=5.0)[0] < 5e-3)
+
+
+def test_fosmc_rejects_a_leakage_step_that_flips_the_weights():
+    with pytest.raises(ValueError, match="`leakage` × `learning_rate` × h must be <= 1"):
+        FOSMC(1e-3, learning_rate=100.0, leakage=20.0, network=None)
+    FOSMC(1e-3, learning_rate=100.0, leakage=5.0, network=None)  # 0.5: fine

@@ -152,6 +152,25 @@ def test_ctrl_c_on_the_command_line_leaves_a_consistent_folder_that_resumes(seri
     assert (folder / "runs.csv").read_bytes() == data
 
 
+def test_interrupted_dask_executor_does_not_wait_for_running_tasks():
+    """Ctrl-C inside `with DaskExecutor(...)`: pending tasks cancelled, the LocalCluster's workers stopped at once
+    (a graceful close would wait about 4 s for the running 60 s task before killing its worker)."""
+    ex = DaskExecutor(workers=1)
+    with pytest.raises(KeyboardInterrupt):
+        with ex:
+            outputs = ex.map_unordered(time.sleep, [0, 60, 60, 60], keys=["a", "b", "c", "d"])
+            assert next(outputs) == (0, None)
+            client, cluster = ex._client, ex._cluster
+            deadline = time.monotonic() + 30
+            while not any(client.processing().values()) and time.monotonic() < deadline:
+                time.sleep(0.05)
+            assert any(client.processing().values())
+            start = time.monotonic()
+            raise KeyboardInterrupt
+    assert time.monotonic() - start < 3.0
+    assert client.status == "closed" and cluster.status.name == "closed"
+
+
 def test_operator_functions_round_trip_through_dask():
     with DaskExecutor(workers=1) as ex:
         assert ex.workers == 1

@@ -271,6 +271,46 @@ def test_a_chunk_with_one_unbuildable_run_keeps_the_others_exact():
     assert out.metrics[2] == alone.metrics[0]
 
 
+def test_a_run_that_breaks_the_integrator_is_a_failed_run_not_a_crashed_study(tmp_path, monkeypatch):
+    """RK45 failing on one run (IntegrationError) fails that run only; the study completes."""
+    import fosmc.simulate as simulate_module
+    from fosmc.integrators import IntegrationError
+
+    plan = plan_study(study(runs=6, controllers=("ntsmc",)))
+    culprit = plan.runs[2].scenario.seed
+    real = simulate_module.simulate
+    calls = []
+
+    def flaky(scenarios, controller, **kwargs):
+        calls.append(len(scenarios))
+        if any(s.seed == culprit for s in scenarios):
+            raise IntegrationError("RK45 failed on [0.1, 0.101] s: Required step size is less than spacing between "
+                                   "numbers.")
+        return real(scenarios, controller, **kwargs)
+
+    monkeypatch.setattr(simulate_module, "simulate", flaky)
+    result = run_study(study(runs=6, controllers=("ntsmc",)), tmp_path / "out", SerialExecutor(), chunk_size=4,
+                       plot=False)
+    table = result.table.set_index("run")
+    assert len(table) == 6 and table["success"].sum() == 5 and not table.loc[2, "success"]
+    assert table.loc[2, "message"].startswith("raised IntegrationError: RK45 failed on [0.1, 0.101] s")
+    assert table.loc[2, ["l2_y", "l2_theta"]].isna().all()
+    assert calls[:2] == [4, 1]  # the failing batch of 4 is retried run by run (then the last chunk of 2)
+    # The other runs of the failed chunk equal the same runs of an undisturbed study, bit for bit.
+    monkeypatch.setattr(simulate_module, "simulate", real)
+    clean = run_study(study(runs=6, controllers=("ntsmc",)), tmp_path / "clean", SerialExecutor(), chunk_size=3,
+                      plot=False).table.set_index("run")
+    pd.testing.assert_frame_equal(table.drop(index=2), clean.drop(index=2), check_exact=True)
+    # A chunk of one failing run is recorded without simulating it twice.
+    calls.clear()
+    monkeypatch.setattr(simulate_module, "simulate", flaky)
+    job = ChunkJob("z", "ntsmc", ((0, 2),), (plan.runs[2].scenario,), ("error", "tau"), False)
+    out = run_chunk(job)
+    assert out.success == [False] and out.metrics == [{}] and calls == [1]
+    assert "summary.md" in {p.name for p in result.outputs}
+    assert "IntegrationError" in (tmp_path / "out" / "summary.md").read_text()
+
+
 # ---------------------------------------------------------------------------- outputs
 def test_summary_figures_and_saved_series(tmp_path):
     folder = tmp_path / "out"

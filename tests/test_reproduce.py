@@ -8,6 +8,7 @@ other tests reuse their output or run a tiny scenario.
 import csv
 import json
 import math
+import re
 import shutil
 from pathlib import Path
 
@@ -163,6 +164,8 @@ def test_failed_runs_give_exit_code_1_and_an_incomplete_report(tmp_path):
     result = CliRunner().invoke(app, ["reproduce", "--scenario", str(path), "--out", str(out), "--workers", "1"])
     assert result.exit_code == 1, result.output
     assert "failed" in result.output and "exceeded the bound" in result.output
+    # failed rows read "—" on stdout, as in the report, not "nan"
+    assert "—" in result.output and not re.search(r"\bnan\b", result.output, re.IGNORECASE)
     table = json.loads((out / "table1.json").read_text(encoding="utf-8"))
     assert table["complete"] is False and not any(r["success"] for r in table["rows"])
     assert all(r["l2_y"] == "NaN" for r in table["rows"])
@@ -228,6 +231,41 @@ def test_verdicts():
     assert rp._verdict([rp.TIE, rp.TIE]) == "no measurable difference"
     assert rp._verdict([True, rp.TIE]) == "partly"
     assert rp._verdict([False, rp.TIE]) == "does not hold"
+
+
+def test_less_with_infinite_times():
+    """A run that never settles (time = inf) is later than one that does, not a tie."""
+    inf = math.inf
+    assert rp._less(5.0, inf) is True and rp._less(inf, 5.0) is False
+    assert rp._less(-inf, inf) is True and rp._less(inf, -inf) is False
+    assert rp._less(inf, inf) == rp.TIE and rp._less(-inf, -inf) == rp.TIE  # neither gets there
+    assert rp._less(inf, math.nan) is None
+    # Claim (d): the proposed controller settles, the existing one never does.
+    meas = {"proposed": {"settle_window_s": 2.0, "reach_y": 0.5, "reach_theta": 0.4, "settle_y": 1.0,
+                         "settle_theta": 0.8},
+            "ntsmc": {"reach_y": 0.9, "reach_theta": 0.9, "settle_y": inf, "settle_theta": inf}}
+    derivative = {"scenario_form": "raw GL", "other_form": "initial-corrected (Caputo)", "other_key": None}
+    claim = next(c for c in rp._claims({}, meas, {}, derivative) if c["id"] == "d")
+    assert claim["verdict"] == "holds"
+    assert not any("indistinguishable" in line for line in claim["evidence"])
+    assert sum("∞ (never) s — sooner" in line for line in claim["evidence"]) == 2
+
+
+def test_explanations_do_not_read_a_tie_as_lower():
+    """An ablation equal to the proposed controller (to 6 digits) is not "lower in both channels"."""
+    prop = {"l2_y": 0.0123456, "l2_theta": 0.0234567}
+    derivative = {"scenario_form": "raw GL", "other_form": "initial-corrected (Caputo)", "other_key": None}
+    claims = [{"id": "d", "verdict": "does not hold"}]
+    scn = load_scenario("paper")
+
+    def notes(no_nn):
+        return " ".join(rp._explanations({"proposed": prop, "proposed_no_nn": no_nn}, {}, derivative, scn, claims))
+
+    tie = {"l2_y": 0.01234561, "l2_theta": 0.02345671}
+    assert rp._less(tie["l2_y"], prop["l2_y"]) == rp.TIE
+    assert "without the network has a lower L²" not in notes(tie)
+    assert "without the network has a lower L²" in notes({"l2_y": 0.006, "l2_theta": 0.01})
+    assert "without the network has a lower L²" not in notes({"l2_y": 0.006, "l2_theta": 0.0234567})
 
 
 def test_plan_covers_the_checks():

@@ -68,6 +68,15 @@ def test_rk4_agrees_with_rk45():
     np.testing.assert_allclose(l2_norm(a), l2_norm(b), rtol=1e-6)
 
 
+def test_rk45_runs_are_independent_of_the_batch():
+    """RK45 adapts its steps per run: a run gives the same bits alone or in a batch."""
+    a = scenario(**{"time.final": 0.05, "time.integrator": "rk45"})
+    b = apply_overrides(a, {"mismatch.mass": 0.5, "initial.error": [0.25, -0.1], "seed": 4})
+    batch = simulate([a, b], "ntsmc", record=("x",))
+    for k, run in enumerate((a, b)):
+        np.testing.assert_array_equal(batch.x[:, k], simulate(run, "ntsmc", record=("x",)).x[:, 0])
+
+
 def test_rk4_substeps_converge():
     s = scenario(**{"time.final": 1.0})
     one = simulate(s, "ntsmc", record=("x",)).x
@@ -139,7 +148,8 @@ def test_batch_equals_single_runs():
         for b, run in enumerate(runs):
             single = simulate(run, name)
             for key in ("x", "u", "tau", "error", "r"):
-                np.testing.assert_allclose(batch[key][:, b], single[key][:, 0], rtol=1e-12, atol=1e-12, err_msg=key)
+                # Bit for bit: no reduction in the loop depends on the batch size.
+                np.testing.assert_array_equal(batch[key][:, b], single[key][:, 0], err_msg=key)
 
 
 def test_batches_must_share_their_structure():
@@ -156,11 +166,16 @@ def test_replay_is_identical_and_seeds_matter():
 
 
 def test_sensor_noise_reaches_the_controller_only():
+    """The controller acts on noisy measurements; the recorded χ and χ̄ are the true ones."""
     s = scenario(**{"sensor.noise_chi": [0.001, 0.001], "sensor.noise_chi_dot": [0.01, 0.01]})
     res = simulate(s, "ntsmc")
     quiet = simulate(scenario(), "ntsmc")
-    assert np.abs(res.u - quiet.u).max() > 0
-    np.testing.assert_array_equal(res.error[0], quiet.error[0])  # the recorded error is the true one
+    assert np.abs(res.u[0] - quiet.u[0]).max() > 0  # the noise is in the first command already
+    np.testing.assert_array_equal(res.chi[0], quiet.chi[0])  # same true start, no noise in the record
+    # Recorded errors follow the true state exactly: χ̄ = χ_d − [y, Θ] of the plant state.
+    np.testing.assert_array_equal(res.error, res.chi_d - res.x[..., 1:3])
+    # With noise the first command is off by about the gains times the noise, not more.
+    assert np.abs(res.u[0] - quiet.u[0]).max() < 1.0
 
 
 def test_result_save_load_and_pandas(tmp_path):
@@ -178,3 +193,48 @@ def test_result_save_load_and_pandas(tmp_path):
     assert len(df) == res.t.shape[0]
     assert {"t", "run", "error_y", "error_theta", "tau_right", "tau_left", "x_x", "weight_norm"} <= set(df.columns)
     np.testing.assert_array_equal(df["error_y"].to_numpy(), res.error[:, 0, 0])
+
+
+def test_result_run_accepts_negative_indices_and_save_keeps_dotted_stems(tmp_path):
+    res = simulate([scenario(**{"time.final": 0.1}), scenario(**{"time.final": 0.1, "seed": 9})], "ntsmc",
+                   record=("error",))
+    np.testing.assert_array_equal(res.run(-1).error[:, 0], res.error[:, 1])
+    with pytest.raises(IndexError, match="`index` must lie in"):
+        res.run(2)
+    path = res.save(tmp_path / "alpha_0.5")
+    assert path.name == "alpha_0.5.npz" and (tmp_path / "alpha_0.5.json").exists()
+    np.testing.assert_array_equal(Result.load(tmp_path / "alpha_0.5").error, res.error)
+
+
+def test_batch_key_separates_what_a_batch_cannot_share():
+    step = dict(BASE, disturbance={"terms": [{"kind": "step", "amplitude": [1.0, 0.0, 0.0], "start": 1.0}]})
+    a = parse_scenario(step)
+    assert batch_key(a) != batch_key(apply_overrides(a, {"disturbance.terms.0.start": 2.0}))
+    assert batch_key(a) == batch_key(apply_overrides(a, {"disturbance.terms.0.amplitude": [3.0, 0.0, 0.0]}))
+    noise = parse_scenario(BASE)
+    assert batch_key(noise) != batch_key(apply_overrides(noise, {"disturbance.terms.1.cutoff": 2.0}))
+    random = apply_overrides(noise, {"controller.network.layout": "random"})
+    assert batch_key(random) != batch_key(apply_overrides(random, {"seed": 1}))  # the centres come from the seed
+    assert batch_key(noise) == batch_key(apply_overrides(noise, {"seed": 1}))
+
+
+def test_a_run_rk45_cannot_advance_stops_alone():
+    from fosmc.integrators import RK45
+
+    class Failing(RK45):
+        """RK45 that gives up on run 1 from t = 0.02 s on (as solve_ivp does on a stiff blow-up)."""
+
+        def step(self, fun, t, x, h):
+            out = super().step(fun, t, x, h)
+            if t >= 0.02:
+                out[1] = np.nan
+                self.failures.setdefault(1, "RK45 failed: step size became too small")
+            return out
+
+    s = scenario(**{"time.final": 0.05, "time.integrator": "rk45"})
+    problem = Problem.from_scenarios([s, s])
+    problem = Problem(**{**problem.__dict__, "integrator": Failing()})
+    res = simulate(problem, "ntsmc", record=("x",))
+    assert res.success.tolist() == [True, False]
+    assert "RK45 failed: step size became too small" in res.message[1]
+    assert np.all(np.isfinite(res.x[:, 0]))

@@ -44,19 +44,19 @@ def test_objective_is_the_l2_sum_plus_the_chattering_price_and_inf_on_failure():
 
 def test_tune_improves_on_the_start_and_is_deterministic():
     s = parse_scenario(SMALL)
-    a = tune(s, "ntsmc", budget=8, rounds=2)
-    b = tune(s, "ntsmc", budget=8, rounds=2)
+    a = tune(s, "proposed", budget=8, rounds=2)
+    b = tune(s, "proposed", budget=8, rounds=2)
     assert a.best == b.best and a.score == b.score
-    assert a.score <= a.initial_score
+    assert a.score < 0.9 * a.initial_score  # the search finds clearly better gains than the start
     assert a.evaluations == 1 + 3 * 2 * 8
-    assert set(a.best) >= {"ntsmc.beta.0", "ntsmc.gain.1"}
+    assert set(a.best) >= {"controller.alpha", "controller.P1.0", "controller.network.learning_rate"}
     # The chosen gains reproduce the reported score on the tuning scenario.
     from fosmc.experiments.tuning import START
 
-    tuned = s.replace({**START["ntsmc"], **a.best, "seed": s.seed + 1000})
+    tuned = s.replace({**START["proposed"], **a.best, "seed": s.seed + 1000})
     from fosmc.simulate import simulate
 
-    res = simulate(tuned, "ntsmc", record=("error", "tau"))
+    res = simulate(tuned, "proposed", record=("error", "tau"))
     np.testing.assert_allclose(objective(res, 10.0), [a.score], rtol=1e-12)
 
 

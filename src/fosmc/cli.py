@@ -227,6 +227,7 @@ def reproduce_command(
 def _print_reproduction(rep, quick: bool) -> None:
     """Table 1 and the verdicts on stdout; the folder and any failure on stderr (exit 1)."""
     from fosmc.experiments.reproduce import PAPER_LABELS
+    from fosmc.report import num  # NaN (a failed run) → "—", as in the report
 
     a = rep.analysis
     title = "Table 1: L² norm (5.1), ours beside the paper" + (" [QUICK: not the paper's horizon]" if quick else "")
@@ -234,8 +235,8 @@ def _print_reproduction(rep, quick: bool) -> None:
     for col in ("controller", "L²[χ̄₁] (m)", "paper", "L²[χ̄₂] (rad)", "paper", "peak |τ| (N·m)", "status"):
         table.add_column(col)
     for row in a["table1"]:
-        table.add_row(PAPER_LABELS[row["key"]], f"{row['l2_y']:.4g}", f"{row['paper_l2_y']:.4g}",
-                      f"{row['l2_theta']:.4g}", f"{row['paper_l2_theta']:.4g}", f"{row['peak_torque']:.3g}",
+        table.add_row(PAPER_LABELS[row["key"]], num(row["l2_y"]), num(row["paper_l2_y"]),
+                      num(row["l2_theta"]), num(row["paper_l2_theta"]), num(row["peak_torque"], 3),
                       "ok" if row["success"] else "FAILED")
     Console().print(table)
     for claim in a["claims"]:

@@ -183,6 +183,12 @@ class StepTerm(_Settings):
     start: NonNegative = 0.0
     stop: NonNegative | None = None
 
+    @model_validator(mode="after")
+    def _order(self):
+        if self.stop is not None and self.stop <= self.start:
+            raise ValueError(f"`stop` must be > `start`, got stop = {self.stop!r}, start = {self.start!r}")
+        return self
+
 
 class NoiseTerm(_Settings):
     kind: Literal["noise"]
@@ -237,7 +243,9 @@ class DerivativeSettings(_Settings):
     initial: Literal["none", "caputo"] = Field(
         "none", description="'none' = raw GL as the paper states; 'caputo' = initial-condition corrected"
     )
-    tol: Positive | None = Field(None, description="error bound for 'short'/'fast' (units of h^-γ max|f|)")
+    tol: Annotated[float, _rule(lambda v: 1e-12 <= v < 1, "must lie in [1e-12, 1)")] | None = Field(
+        None, description="error bound for 'short'/'fast' (units of h^-γ max|f|)"
+    )
 
 
 class NetworkSettings(_Settings):
@@ -469,7 +477,9 @@ def _describe(error: dict, model: type[BaseModel]) -> str:
         if message.startswith(prefix):
             message = message[len(prefix):]
     if message.startswith("`"):
-        return message  # a model-level rule that names its fields itself
+        # A model-level rule names its fields itself; say which table it is about if it does not.
+        where = _path(error["loc"])
+        return message if not where or message.startswith(f"`{where}") else f"`{where}`: {message}"
     if kind == "literal_error":
         message = message.replace("Input should be", "must be")
     elif message.startswith("Input should be"):

@@ -32,9 +32,20 @@ class IntegrationError(RuntimeError):
 
 
 class Integrator(ABC):
-    """Advance ``x' = fun(t, x)`` over one control period."""
+    """Advance ``x' = fun(t, x)`` over one control period.
+
+    A run the integrator cannot advance comes back as a NaN row, with the reason in
+    :attr:`failures` (run index → message); :meth:`reset` clears them before a simulation.
+    """
 
     name: ClassVar[str] = ""
+
+    def __init__(self) -> None:
+        self.failures: dict[int, str] = {}
+
+    def reset(self) -> None:
+        """Forget the failures of a previous simulation."""
+        self.failures = {}
 
     @abstractmethod
     def step(self, fun: RHS, t: float, x: np.ndarray, h: float) -> np.ndarray:
@@ -63,6 +74,7 @@ class RK4(Integrator):
     name = "rk4"
 
     def __init__(self, substeps: int = 1) -> None:
+        super().__init__()
         if int(substeps) != substeps or substeps < 1:
             raise ValueError(f"`substeps` must be an integer >= 1, got {substeps!r}")
         self.substeps = int(substeps)
@@ -100,8 +112,13 @@ class RK4(Integrator):
 class RK45(Integrator):
     """scipy's adaptive Dormand–Prince RK45 (MATLAB's ode45) over each control period.
 
-    The batch is integrated as one flat system, restarted at every sample because the
-    held torque jumps there.
+    Each run of the batch is integrated on its own — adaptive step sizes must not depend on
+    the other runs, so that a run gives the same bits alone or in any batch — and restarted
+    at every sample because the held torque jumps there. A run that RK45 cannot advance comes
+    back as NaN (the simulator then stops that run) and its reason is kept in
+    :attr:`failures`; the other runs go on. The batched right-hand side is evaluated for
+    the whole batch at every stage of every run, so the cost grows as B²: use RK4 for
+    large batches.
 
     Parameters
     ----------
@@ -112,6 +129,7 @@ class RK45(Integrator):
     name = "rk45"
 
     def __init__(self, rtol: float = 1e-9, atol: float = 1e-11) -> None:
+        super().__init__()
         if not (0 < rtol < 1) or not atol > 0:
             raise ValueError(f"`rtol` must lie in (0, 1) and `atol` be > 0, got {rtol!r}, {atol!r}")
         self.rtol, self.atol = float(rtol), float(atol)
@@ -119,20 +137,22 @@ class RK45(Integrator):
     def step(self, fun: RHS, t: float, x: np.ndarray, h: float) -> np.ndarray:
         from scipy.integrate import solve_ivp
 
-        shape = x.shape
-        sol = solve_ivp(
-            lambda s, y: fun(s, y.reshape(shape)).ravel(),
-            (t, t + h),
-            x.ravel(),
-            method="RK45",
-            rtol=self.rtol,
-            atol=self.atol,
-            t_eval=None,
-            dense_output=False,
-        )
-        if not sol.success:
-            raise IntegrationError(f"RK45 failed on [{t:.6g}, {t + h:.6g}] s: {sol.message}")
-        return sol.y[:, -1].reshape(shape)
+        out = np.empty_like(x)
+        full = x.copy()
+        for b in range(x.shape[0]):
+            def one(s, y, b=b):
+                # The right-hand side is batched: evaluate the whole batch with run b replaced.
+                full[b] = y
+                return fun(s, full)[b]
+
+            full[:] = x
+            sol = solve_ivp(one, (t, t + h), x[b], method="RK45", rtol=self.rtol, atol=self.atol)
+            if sol.success and np.all(np.isfinite(sol.y[:, -1])):
+                out[b] = sol.y[:, -1]
+            else:
+                out[b] = np.nan
+                self.failures.setdefault(b, f"RK45 failed on [{t:.6g}, {t + h:.6g}] s: {sol.message}")
+        return out
 
     def describe(self) -> dict:
         return {"name": self.name, "rtol": self.rtol, "atol": self.atol}

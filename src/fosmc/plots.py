@@ -21,6 +21,8 @@ from fosmc.result import Result, atomic_write_bytes  # noqa: E402
 
 __all__ = [
     "FIGURE_CAPTIONS",
+    "LABELS",
+    "SHORT_NAMES",
     "figure_position_errors",
     "figure_velocity_errors",
     "figure_position_tracking",
@@ -41,6 +43,8 @@ FIGURE_CAPTIONS = {
     5: "Control input torque.",
 }
 
+#: Legend and table labels by controller; the first three are Table 1's rows as the paper
+#: writes them (the one source for plots, the reproduction, its report and the CLI).
 LABELS = {
     "ntsmc": "Existing controller (NTSMC)",
     "proposed_delta0": "Proposed controller with Δ = 0",
@@ -48,6 +52,8 @@ LABELS = {
     "proposed_integer": "Proposed, integer-order surface",
     "proposed_no_nn": "Proposed, no neural network",
 }
+#: Short names of Table 1's controllers, for prose.
+SHORT_NAMES = {"ntsmc": "existing", "proposed_delta0": "Δ = 0", "proposed": "proposed"}
 STYLES = {
     "ntsmc": dict(color="tab:blue", linestyle="--"),
     "proposed_delta0": dict(color="tab:orange", linestyle="-."),

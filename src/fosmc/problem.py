@@ -67,10 +67,15 @@ def run_seed(seed: int, stream: int, index: int = 0) -> int:
 
 def batch_key(scenario: Scenario) -> tuple:
     """Scenarios with equal keys can be simulated in one batch (the structure agrees)."""
-    disturbance_kinds = tuple(term.kind for term in scenario.disturbance.terms)
-    noise_shape = tuple(getattr(term, "components", None) for term in scenario.disturbance.terms)
+    # Per term: its kind and the fields a batch must share (step times, noise band and size).
+    shared = {"step": ("start", "stop"), "noise": ("cutoff", "components")}
+    terms = tuple(
+        (term.kind,) + tuple(getattr(term, field) for field in shared.get(term.kind, ()))
+        for term in scenario.disturbance.terms
+    )
     values = tuple(repr(get_path(scenario, p)) for p in STRUCTURAL_PATHS)
-    return values + (disturbance_kinds, noise_shape, scenario.actuator.torque_limit is None)
+    random_centres = scenario.seed if scenario.controller.network.layout == "random" else None
+    return values + (terms, scenario.actuator.torque_limit is None, random_centres)
 
 
 def build_reference(settings) -> Reference:
@@ -95,14 +100,16 @@ def _build_disturbance(runs: Sequence[Scenario]) -> Disturbance | None:
         if first.kind == "sinusoid":
             terms.append(Sinusoid(stack("amplitude"), stack("frequency"), stack("phase")))
         elif first.kind == "step":
-            starts, stops = {t.start for t in column}, {t.stop for t in column}
+            starts, stops = sorted({t.start for t in column}), sorted({t.stop for t in column}, key=str)
             if len(starts) > 1 or len(stops) > 1:
-                raise ValueError(f"`disturbance.terms.{k}.start/stop` must be the same in every run of a batch")
+                raise ValueError(f"`disturbance.terms.{k}.start` and `.stop` must be the same in every run of a batch, "
+                                 f"got starts {starts} and stops {stops}; group runs with fosmc.problem.batch_key")
             terms.append(Step(stack("amplitude"), first.start, first.stop))
         elif first.kind == "noise":
-            cutoffs = {t.cutoff for t in column}
+            cutoffs = sorted({t.cutoff for t in column})
             if len(cutoffs) > 1:
-                raise ValueError(f"`disturbance.terms.{k}.cutoff` must be the same in every run of a batch")
+                raise ValueError(f"`disturbance.terms.{k}.cutoff` must be the same in every run of a batch, got "
+                                 f"{cutoffs}; group runs with fosmc.problem.batch_key")
             seeds = np.array([run_seed(r.seed, _STREAM_DISTURBANCE, k) for r in runs], dtype=np.int64)
             terms.append(BandLimitedNoise(stack("std"), first.cutoff, seeds, components=first.components))
         elif first.kind == "decaying":
@@ -184,7 +191,9 @@ class Problem:
                             f"`{path}` must be the same in every run of a batch, got {get_path(first, path)!r} in run 0 "
                             f"and {get_path(r, path)!r} in run {i}; group runs with fosmc.problem.batch_key"
                         )
-            raise ValueError("the runs of a batch must have the same disturbance terms and torque-limit presence")
+            raise ValueError("the runs of a batch must have the same disturbance terms (kinds, step times, noise "
+                             "band), torque-limit presence and, with random RBF centres, seed; group runs with "
+                             "fosmc.problem.batch_key")
         first = runs[0]
         B = len(runs)
         col = lambda path: np.array([get_path(r, path) for r in runs], dtype=float)  # noqa: E731
@@ -207,7 +216,7 @@ class Problem:
         ref0 = reference.sample(0.0)
         chi0 = ref0.chi - col("initial.error")
         chi_dot0 = ref0.chi_dot - col("initial.error_rate")
-        chart = ChartY(true, min_abs_sin=first.stop.min_abs_sin)
+        chart = ChartY(nominal, min_abs_sin=first.stop.min_abs_sin)  # to_state is geometry only
         try:
             x0 = chart.to_state(chi0, chi_dot0, col("initial.x"))
         except ValueError as exc:
@@ -229,7 +238,7 @@ class Problem:
             scenarios=runs,
             plant=DifferentialDrive(true),
             nominal=nominal,
-            chart=ChartY(nominal, min_abs_sin=first.stop.min_abs_sin),
+            chart=chart,
             reference=reference,
             disturbance=_build_disturbance(runs),
             sensor=sensor,

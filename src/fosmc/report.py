@@ -21,6 +21,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Sequence
 
+from fosmc.plots import SHORT_NAMES
 from fosmc.result import atomic_write_text
 
 __all__ = ["Block", "build_report", "render_markdown", "render_html", "table1_markdown", "table1_csv", "write_report"]
@@ -471,8 +472,7 @@ def _ordering(rows: Sequence[dict], key: str) -> str:
     vals = [(float(r[key]), r["key"]) for r in rows]
     if any(math.isnan(v) for v, _ in vals):
         return "(incomplete)"
-    short = {"ntsmc": "existing", "proposed_delta0": "Δ = 0", "proposed": "proposed"}
-    return " < ".join(short.get(k, k) for _, k in sorted(vals))
+    return " < ".join(SHORT_NAMES.get(k, k) for _, k in sorted(vals))
 
 
 def _jsonable(obj):

@@ -85,6 +85,11 @@ def atomic_write_text(path: str | os.PathLike, text: str) -> None:
     atomic_write_bytes(path, text.encode("utf-8"))
 
 
+def _paths(base: Path) -> tuple[Path, Path]:
+    """``<stem>.npz`` and ``<stem>.json``, appending (a stem such as ``alpha_0.5`` keeps its dot)."""
+    return base.with_name(base.name + ".npz"), base.with_name(base.name + ".json")
+
+
 def _json_default(obj: Any):
     if isinstance(obj, np.ndarray):
         return obj.tolist()
@@ -169,13 +174,14 @@ class Result:
 
     @property
     def dt(self) -> float:
-        """The control period h (the grid is uniform)."""
+        """The spacing of the recorded grid: h, or h·every when only every k-th sample was kept."""
         return float(self.t[1] - self.t[0]) if self.t.shape[0] > 1 else float("nan")
 
     def run(self, index: int) -> "Result":
         """The single run ``index`` as a Result with B = 1."""
         if not -self.batch_size <= index < self.batch_size:
-            raise IndexError(f"`index` must lie in [0, {self.batch_size}), got {index}")
+            raise IndexError(f"`index` must lie in [-{self.batch_size}, {self.batch_size}), got {index}")
+        index %= self.batch_size
         meta = dict(self.metadata)
         runs = meta.get("runs")
         if isinstance(runs, list) and len(runs) == self.batch_size:
@@ -234,10 +240,10 @@ class Result:
         base = Path(path)
         if base.suffix in (".npz", ".json"):
             base = base.with_suffix("")
+        npz, js = _paths(base)
         buffer = io.BytesIO()
         arrays = {f"series__{k}": v for k, v in self.series.items()}
         np.savez_compressed(buffer, t=self.t, success=self.success, **arrays)
-        npz = base.with_suffix(".npz")
         atomic_write_bytes(npz, buffer.getvalue())
         meta = {
             "controller": self.controller,
@@ -245,7 +251,7 @@ class Result:
             "series": list(self.series),
             "metadata": self.metadata,
         }
-        atomic_write_text(base.with_suffix(".json"), json.dumps(meta, indent=2, default=_json_default))
+        atomic_write_text(js, json.dumps(meta, indent=2, default=_json_default))
         return npz
 
     @classmethod
@@ -254,8 +260,9 @@ class Result:
         base = Path(path)
         if base.suffix in (".npz", ".json"):
             base = base.with_suffix("")
-        meta = json.loads(base.with_suffix(".json").read_text(encoding="utf-8"))
-        with np.load(base.with_suffix(".npz")) as data:
+        npz, js = _paths(base)
+        meta = json.loads(js.read_text(encoding="utf-8"))
+        with np.load(npz) as data:
             series = {k: data[f"series__{k}"] for k in meta["series"]}
             return cls(
                 t=data["t"],

@@ -56,7 +56,6 @@ class _DisturbanceTable:
     def __init__(self, disturbance, integrator, h: float, n_steps: int, batch: int, block: int = 250):
         self._fn = disturbance
         self._integrator, self._h, self._n_steps, self._block = integrator, h, n_steps, block
-        self._zero = np.zeros((batch, 3))
         self._table: dict[float, np.ndarray] = {}
         self._end = 0
         self._tabulate = disturbance is not None and integrator.stage_times(0.0, h) is not None
@@ -71,14 +70,16 @@ class _DisturbanceTable:
         self._table = dict(zip(times, values))
         self._end = end
 
-    def __call__(self, t: float) -> np.ndarray:
+    def __call__(self, t: float) -> np.ndarray | None:
         if self._fn is None:
-            return self._zero
+            return None  # the plant then skips the disturbance terms
         value = self._table.get(t)
         return self._fn(t) if value is None else value
 
 
 def _why(problem: Problem, x: np.ndarray, error: np.ndarray, b: int, t: float) -> str:
+    if b in problem.integrator.failures:
+        return f"stopped at t = {t:.4f} s: {problem.integrator.failures[b]}"
     if not np.all(np.isfinite(x[b])):
         return f"stopped at t = {t:.4f} s: the state became non-finite"
     theta = x[b, 2]
@@ -132,6 +133,9 @@ def simulate(
     -----
     The recorded χ, χ̇ and χ̄ are the true ones; the controller sees them through the sensor
     noise, if any. ``tau_command`` is the torque before the actuator limit, ``tau`` after.
+    Every series holds the sample at t_N = T too: the controller is stepped there as at any
+    sample, so u and τ at T are what it commands at the final time (they are recorded, and
+    count in the torque metrics, but no plant step follows them).
     """
     problem = scenario if isinstance(scenario, Problem) else Problem.from_scenarios(scenario)
     if controller is None:
@@ -153,6 +157,7 @@ def simulate(
     B, N, h = problem.batch_size, problem.n_steps, problem.h
     plant, chart, reference, integrator = problem.plant, problem.chart, problem.reference, problem.integrator
     disturbance = _DisturbanceTable(problem.disturbance, integrator, h, N, B)
+    integrator.reset()
     sensor = problem.sensor
     if sensor is not None:
         sensor.reset()
@@ -205,18 +210,20 @@ def simulate(
             if n % every == 0:
                 if not buffers:
                     buffers = _allocate(loop_names, n_rec, B, state)
+                    diagnostics = [(buffers[name], name) for name in buffers if name not in _LOOP_SERIES]
+                    rec_x, rec_u = buffers.get("x"), buffers.get("u")
+                    rec_tau, rec_command = buffers.get("tau"), buffers.get("tau_command")
                 k = n // every
-                for name, buf in buffers.items():
-                    if name == "x":
-                        buf[k] = x
-                    elif name == "u":
-                        buf[k] = u
-                    elif name == "tau":
-                        buf[k] = tau
-                    elif name == "tau_command":
-                        buf[k] = tau_command
-                    else:
-                        buf[k] = getattr(state, name)
+                if rec_x is not None:
+                    rec_x[k] = x
+                if rec_u is not None:
+                    rec_u[k] = u
+                if rec_tau is not None:
+                    rec_tau[k] = tau
+                if rec_command is not None:
+                    rec_command[k] = tau_command
+                for buf, name in diagnostics:
+                    buf[k] = getattr(state, name)
             if n == N:
                 break
             x_prev = x

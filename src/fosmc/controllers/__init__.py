@@ -98,7 +98,8 @@ def network_for(runs: Sequence["Scenario"]):
     """The RBF network over z = [χ̄, χ̄̇, χ_d, χ̇_d, χ̈_d], normalised by expected ranges.
 
     χ̄ and χ̄̇ use the configured ranges; the reference signals use their own range over the
-    horizon, widened by 10 % (and at least ±0.1 for a constant signal).
+    horizon, widened by 10 % and at least ±0.1 wide (so a constant or narrow signal still
+    gets a usable scale).
     """
     from fosmc.problem import build_reference
     from fosmc.rbf import RBFNetwork

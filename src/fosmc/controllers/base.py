@@ -111,19 +111,19 @@ def switching_function(kind: str, boundary: float | np.ndarray = 0.05) -> Callab
     raise ValueError(f"`kind` must be one of 'sign', 'sat', 'tanh', got {kind!r}")
 
 
-def stack_pairs(values, batch: int | None = None) -> np.ndarray:
+def stack_pairs(values, name: str = "gain") -> np.ndarray:
     """Per-channel gains as an array broadcasting against (B, 2).
 
     ``values`` is one pair (shared) or a sequence of B pairs (one per run); the result is
-    (1, 2) or (B, 2).
+    (1, 2) or (B, 2). ``name`` is the argument named in the error message.
     """
     arr = np.asarray(values, dtype=float)
     if arr.ndim == 1:
         arr = arr[None, :]
     if arr.ndim != 2 or arr.shape[1] != 2:
-        raise ValueError(f"gains must be a pair or a (B, 2) array, got shape {arr.shape}")
-    if batch is not None and arr.shape[0] not in (1, batch):
-        raise ValueError(f"gains for {arr.shape[0]} runs do not fit a batch of {batch}")
+        raise ValueError(f"`{name}` must be a pair or a (B, 2) array of per-run pairs, got shape {arr.shape}")
+    if not np.all(np.isfinite(arr)):
+        raise ValueError(f"`{name}` must be finite, got {arr.tolist()}")
     if arr.shape[0] > 1 and np.all(arr == arr[0]):
         arr = arr[:1].copy()  # shared after all: keep the cheap broadcast form
     return arr

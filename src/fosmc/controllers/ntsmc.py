@@ -67,6 +67,11 @@ class NTSMC(Controller):
         Switching function; "sign" as in Feng et al.
     boundary : float or (B,) array
         Boundary-layer width φ for "sat"/"tanh".
+
+    Notes
+    -----
+    The constructor's defaults are the untuned starting point (p/q = 5/3); the scenario
+    schema's defaults are the gains tuned for the ``paper`` scenario (p/q = 7/5).
     """
 
     name = "ntsmc"
@@ -90,8 +95,8 @@ class NTSMC(Controller):
         if not 1.0 < p / q < 2.0:
             raise ValueError(f"`p/q` must lie in (1, 2), got {p}/{q}")
         self.nominal = RobotParams() if nominal is None else nominal
-        self.beta = stack_pairs(beta)
-        self.gain = stack_pairs(gain)
+        self.beta = stack_pairs(beta, "beta")
+        self.gain = stack_pairs(gain, "gain")
         if np.any(self.beta <= 0) or np.any(self.gain <= 0):
             raise ValueError(f"`beta` and `gain` must be > 0, got {self.beta.tolist()} and {self.gain.tolist()}")
         self.p, self.q = int(p), int(q)

@@ -12,7 +12,7 @@ with π the attenuation level, and the weight update (4.1) ``dĤ/dt = Λ_H ξ r�
 forward Euler on the control grid (the weights are a sampled-data controller state).
 
 The paper writes ξ(t); here the network input is z = [χ̄, χ̄̇, χ_d, χ̇_d, χ̈_d] ∈ ℝ¹⁰, the
-signals the unknown function h(t) of (3.5) depends on (Lewis, Yesildirek, Liu 1995), each
+signals the unknown function h(t) of (3.5) depends on (Lewis, Yesildirek, Liu 1996), each
 normalised by its expected range: ±``error_range`` for χ̄, ±``error_rate_range`` for χ̄̇, and
 the reference's own range over the horizon for χ_d, χ̇_d, χ̈_d.
 
@@ -101,6 +101,13 @@ class FOSMC(Controller):
         Include the H∞ term Δ (False: the paper's "Δ = 0" ablation).
     name : str
         Registry name reported in results.
+
+    Notes
+    -----
+    The constructor's defaults are the untuned starting gains of the tuning procedure
+    (:data:`fosmc.experiments.tuning.START`); the scenario schema's defaults are the gains
+    tuned for the ``paper`` scenario, which is what :func:`fosmc.controllers.build_controller`
+    uses.
     """
 
     diagnostics = ("r", "frac", "h_hat", "weight_norm")
@@ -132,10 +139,10 @@ class FOSMC(Controller):
             raise ValueError(f"`alpha` must lie in (0, 1), got {alpha!r}")
         self.name = name
         self.alpha = float(alpha)
-        self.A = stack_pairs(A)
-        self.P1 = stack_pairs(P1)
-        self.P2 = stack_pairs(P2)
-        self.Q = stack_pairs(Q)
+        self.A = stack_pairs(A, "A")
+        self.P1 = stack_pairs(P1, "P1")
+        self.P2 = stack_pairs(P2, "P2")
+        self.Q = stack_pairs(Q, "Q")
         for label, gain in (("A", self.A), ("P1", self.P1), ("Q", self.Q)):
             if np.any(gain <= 0):
                 raise ValueError(f"`{label}` must be > 0 in both channels, got {gain.tolist()}")
@@ -156,6 +163,10 @@ class FOSMC(Controller):
         self._leakage = float(self.leakage) if self.leakage.ndim == 0 else self.leakage
         if isinstance(self._leakage, np.ndarray) and not isinstance(self._rate, np.ndarray):
             self._rate = np.full(self._leakage.shape, self._rate)  # per-run leakage needs per-run rates
+        if self.h * np.max(self.learning_rate) * np.max(self.leakage) > 1.0:
+            # The Euler step of the σ-modification multiplies Ĥ by 1 − hλσ: it must not go negative.
+            raise ValueError(f"`leakage` × `learning_rate` × h must be <= 1, got {np.max(self.leakage)!r} × "
+                             f"{np.max(self.learning_rate)!r} × {self.h!r}")
         if np.any(self.learning_rate <= 0):
             raise ValueError(f"`learning_rate` must be > 0, got {learning_rate!r}")
         if np.any(self.leakage < 0):

@@ -11,7 +11,10 @@ completion order. It guarantees:
   cancelled;
 * closing the iterator early (``break``, an exception in the consumer, Ctrl-C) cancels
   what has not started; leaving the ``with`` block releases every worker. After a
-  ``KeyboardInterrupt`` the workers are stopped at once rather than waited for.
+  ``KeyboardInterrupt`` nothing in flight is waited for: the worker processes the executor
+  started (the local pool's, a LocalCluster's) are stopped at once. On a remote Dask
+  cluster the unfinished tasks are cancelled; one already running cannot be stopped by
+  Dask, so its worker finishes it and discards the result.
 
 Results must not depend on the executor: ``fn`` must be a pure function of its item. The
 study code (:mod:`fosmc.experiments.study`) relies on this for bit-for-bit invariance.
@@ -44,6 +47,7 @@ cluster's workers are configured by whoever starts them.
 
 from __future__ import annotations
 
+import contextlib
 import logging
 import multiprocessing
 import os
@@ -51,7 +55,7 @@ from abc import ABC, abstractmethod
 from typing import Any, Callable, ClassVar, Iterator, Sequence
 
 __all__ = ["EXECUTORS", "DaskExecutor", "Executor", "ExecutorError", "LocalExecutor", "SerialExecutor",
-           "default_workers", "make_executor"]
+           "default_workers", "make_executor", "worker_environment"]
 
 #: Environment of every local worker process (see the module docstring).
 WORKER_ENV = {"OPENBLAS_NUM_THREADS": "1", "OMP_NUM_THREADS": "1", "MKL_NUM_THREADS": "1"}
@@ -144,6 +148,16 @@ class _Environment:
                 os.environ[key] = value
 
 
+@contextlib.contextmanager
+def worker_environment() -> Iterator[None]:
+    """:data:`WORKER_ENV` in this process's environment (processes started inside inherit it), restored on exit."""
+    env = _Environment(WORKER_ENV)
+    try:
+        yield
+    finally:
+        env.restore()
+
+
 class LocalExecutor(Executor):
     """A pool of ``workers`` spawned processes on this machine."""
 
@@ -199,6 +213,20 @@ class LocalExecutor(Executor):
                 future.cancel()
 
 
+#: Seconds a LocalCluster worker gets to stop when the study is interrupted (then it is killed).
+_INTERRUPT_TIMEOUT = 0.5
+
+
+async def _stop_nannies(nannies: list, timeout: float) -> None:
+    """Close the nannies of a LocalCluster at once: each kills its worker after ``0.8 timeout`` s."""
+    import asyncio
+
+    from distributed import Nanny
+
+    await asyncio.gather(*(n.close(timeout=timeout, reason="fosmc-interrupted") for n in nannies
+                           if isinstance(n, Nanny)), return_exceptions=True)
+
+
 def _worker_probe() -> str:
     import fosmc
 
@@ -224,6 +252,7 @@ class DaskExecutor(Executor):
         self._timeout = float(timeout)
         self._client = None
         self._cluster = None
+        self._futures: list = []
 
     @property
     def workers(self) -> int:
@@ -267,10 +296,27 @@ class DaskExecutor(Executor):
             raise ExecutorError(f"Dask workers run another fosmc version than this one ({fosmc.__version__}): {wrong}")
 
     def close(self, interrupted: bool = False) -> None:
+        """Release the client and the LocalCluster we started.
+
+        When ``interrupted``: cancel every task not yet finished, then stop the LocalCluster's
+        worker processes at once (a graceful close waits about 4 s for a chunk in flight
+        before the nannies kill their workers). Dask cannot stop a task already running on a
+        remote cluster: it is cancelled, the worker finishes it and discards the result, and
+        the client closes without waiting for it.
+        """
         client, cluster = self._client, self._cluster
+        futures, self._futures = self._futures, []
         self._client = self._cluster = None
         try:
             if client is not None:
+                if interrupted:
+                    pending = [f for f in futures if not f.done()]
+                    if pending:
+                        with contextlib.suppress(Exception):  # best effort: we are leaving anyway
+                            client.cancel(pending, force=True)
+                    if cluster is not None:
+                        with contextlib.suppress(Exception):
+                            cluster.sync(_stop_nannies, list(cluster.workers.values()), _INTERRUPT_TIMEOUT)
                 client.close()
         finally:
             if cluster is not None:
@@ -286,6 +332,7 @@ class DaskExecutor(Executor):
             raise ValueError("`keys` must hold one unique key per item")
         futures = [self._client.submit(fn, item, key=f"fosmc-{key}", pure=False, retries=self._retries)
                    for item, key in zip(items, keys)]
+        self._futures = [f for f in self._futures if not f.done()] + futures
         index = {f.key: i for i, f in enumerate(futures)}
         seen: set[int] = set()
         try:

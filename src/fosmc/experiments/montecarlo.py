@@ -99,7 +99,16 @@ UNCERTAIN_FIELDS: tuple[str, ...] = tuple(UncertaintySettings.model_fields)
 
 
 def run_seed_of(master_seed: int, run_index: int) -> int:
-    """The scenario seed of run ``run_index`` of a study with ``master_seed`` (63 bits, >= 0)."""
+    """The scenario seed of run ``run_index`` of a study with ``master_seed`` (63 bits, >= 0).
+
+    Not :func:`fosmc.problem.run_seed`, on purpose: that one derives a *stream* seed inside
+    one run from ``SeedSequence([seed, stream, index])``; this one derives a *run's* scenario
+    seed from ``SeedSequence([master_seed, run_index])`` — the same sequence whose spawned
+    children draw the run's ``[uncertainty]`` values (:func:`draw`). The two agree
+    numerically only by an accident of SeedSequence's zero padding of short entropy, and
+    not for large arguments (e.g. ``master_seed`` and ``run_index`` both >= 2³²). Changing
+    this derivation would change every Monte Carlo number, so it stays as it is.
+    """
     state = np.random.SeedSequence([int(master_seed), int(run_index)]).generate_state(1, dtype=np.uint64)[0]
     return int(state >> np.uint64(1))
 

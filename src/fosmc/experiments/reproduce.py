@@ -38,7 +38,6 @@ References
 from __future__ import annotations
 
 import concurrent.futures as cf
-import contextlib
 import json
 import math
 import multiprocessing
@@ -58,7 +57,10 @@ from scipy.integrate import trapezoid
 
 from fosmc._version import __version__
 from fosmc.config import Scenario, apply_overrides, get_path, load_scenario, parse_scenario
+from fosmc.experiments.executors import worker_environment
 from fosmc.metrics import DEFAULT_BAND, DEFAULT_SETTLE, l2_norm, reaching_time, settling_time, summary
+from fosmc.plots import LABELS as PAPER_LABELS  # row labels as the paper writes them
+from fosmc.plots import SHORT_NAMES  # short names for prose
 from fosmc.result import Result, atomic_write_text
 
 __all__ = [
@@ -89,16 +91,6 @@ PAPER_TABLE1: dict[str, dict[str, float]] = {
     "proposed_delta0": {"l2_y": 0.1904, "l2_theta": 0.6833},
     "proposed": {"l2_y": 0.0100, "l2_theta": 0.0150},
 }
-
-#: Row labels as the paper writes them.
-PAPER_LABELS = {
-    "ntsmc": "Existing controller (NTSMC)",
-    "proposed_delta0": "Proposed controller with Δ = 0",
-    "proposed": "Proposed controller",
-}
-
-#: Short names for prose.
-SHORT_NAMES = {"ntsmc": "existing", "proposed_delta0": "Δ = 0", "proposed": "proposed"}
 
 #: Horizon of ``--quick``, s: long enough for the transient, short enough for ≤ 10 s.
 QUICK_FINAL = 3.0
@@ -261,22 +253,6 @@ def _execute(spec: RunSpec, base: dict, folder: str, report: Callable | None = N
                       time.process_time() - c0)
 
 
-@contextlib.contextmanager
-def _single_threaded_blas():
-    """One BLAS/OpenMP thread in the workers (inherited at spawn): 2 workers on 2 cores."""
-    names = ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS")
-    saved = {n: os.environ.get(n) for n in names}
-    os.environ.update({n: "1" for n in names})
-    try:
-        yield
-    finally:
-        for n, v in saved.items():
-            if v is None:
-                os.environ.pop(n, None)
-            else:
-                os.environ[n] = v
-
-
 @dataclass(frozen=True)
 class Followup:
     """Work that needs some runs finished first (e.g. drawing the figures), scheduled with them.
@@ -357,7 +333,8 @@ def run_all(
             if progress is not None:
                 progress(key, done, total)
 
-    with _single_threaded_blas():
+    # One BLAS/OpenMP thread in the workers (inherited at spawn): 2 workers on 2 cores.
+    with worker_environment():
         pool = cf.ProcessPoolExecutor(max_workers=min(int(workers), len(order) + len(followups)), mp_context=context,
                                       initializer=_init_worker, initargs=(progress_queue,))
         try:
@@ -486,8 +463,8 @@ def hinf_inequality(result: Result, scenario: Scenario) -> dict[str, float]:
     Integrals by the trapezoidal rule on the recorded grid. Returns ``lhs``, ``rhs``, its three
     terms ``r_term``, ``chi_term``, ``disturbance_term``, ``ratio`` = lhs/rhs and ``holds``.
     """
-    from fosmc.problem import Problem
-    from fosmc.robot import ChartY
+    from fosmc.disturbances import Mismatch
+    from fosmc.robot import ChartY, RobotParams
 
     c = scenario.controller
     Q, A = np.array(c.Q, dtype=float), np.array(c.A, dtype=float)
@@ -496,8 +473,12 @@ def hinf_inequality(result: Result, scenario: Scenario) -> dict[str, float]:
     e = np.asarray(result["error"][:, 0], dtype=float)
     lhs = float(trapezoid(np.sum(P * e * e, axis=-1), x=t))
     theta = np.asarray(result["chi"][:, 0, 1], dtype=float)
-    problem = Problem.from_scenarios(scenario)
-    chart = ChartY(problem.plant.params, min_abs_sin=scenario.stop.min_abs_sin)
+    # The true robot as the simulation builds it (fosmc.problem.Problem); friction does not enter M̄ or Tᵀτ_d.
+    rb, mm = scenario.robot, scenario.mismatch
+    nominal = RobotParams(mass=float(rb.mass), inertia=float(rb.inertia), wheel_radius=float(rb.wheel_radius),
+                          half_axle=float(rb.half_axle), com_offset=float(rb.com_offset))
+    true = Mismatch(mass=float(mm.mass), inertia=float(mm.inertia), wheel_radius=float(mm.wheel_radius)).apply(nominal)
+    chart = ChartY(true, min_abs_sin=scenario.stop.min_abs_sin)
     M0 = chart.reduced_mass(theta[:1])[0]
     r0 = np.asarray(result["r"][0, 0], dtype=float)
     r_term = float(r0 @ M0 @ r0)
@@ -541,9 +522,18 @@ def _verdict(checks: Sequence[bool | str | None]) -> str:
 
 
 def _less(a: float, b: float) -> bool | str | None:
-    """a < b (True/False); :data:`TIE` when they differ by at most TIE_RTOL; None when either is NaN."""
+    """a < b (True/False); :data:`TIE` when they differ by at most TIE_RTOL; None when either is NaN.
+
+    Infinities (a time that never comes, e.g. a run that never settles) compare as numbers:
+    ``_less(5.0, inf)`` is True. Two equal infinities are a :data:`TIE` (neither run gets
+    there: no measurable difference). The result is a bool *or* a string: test it with
+    ``is True``, never by truthiness (``TIE`` is truthy).
+    """
+    a, b = float(a), float(b)
     if math.isnan(a) or math.isnan(b):
         return None
+    if math.isinf(a) or math.isinf(b):  # the relative tie test below would read inf <= inf
+        return TIE if a == b else bool(a < b)
     if abs(a - b) <= TIE_RTOL * max(abs(a), abs(b)):
         return TIE
     return bool(a < b)
@@ -568,7 +558,7 @@ def _g(x: float, digits: int = 4) -> str:
     return f"{x:.{digits}g}"
 
 
-def _claims(table: dict, meas: dict, hinf: dict, scenario: Scenario, derivative: dict) -> list[dict]:
+def _claims(table: dict, meas: dict, hinf: dict, derivative: dict) -> list[dict]:
     """The paper's qualitative claims, each with its measure, the numbers and a verdict."""
     E, D, P = "ntsmc", "proposed_delta0", "proposed"
     nan = float("nan")
@@ -730,7 +720,7 @@ def _explanations(table: dict, meas: dict, derivative: dict, scenario: Scenario,
     for key in ("proposed_integer", "proposed_no_nn"):
         if key in table and prop:
             row = table[key]
-            if _less(row["l2_y"], prop["l2_y"]) and _less(row["l2_theta"], prop["l2_theta"]):
+            if _less(row["l2_y"], prop["l2_y"]) is True and _less(row["l2_theta"], prop["l2_theta"]) is True:
                 what = "integer-order surface" if key == "proposed_integer" else "controller without the network"
                 notes.append(f"The ablation with the {what} has a lower L² in both channels ({_g(row['l2_y'])} m / "
                              f"{_g(row['l2_theta'])} rad) than the full proposed controller: in this scenario that "
@@ -938,7 +928,7 @@ def analyse(
             entry[f"rel_{ch}"] = abs(entry[f"l2_{ch}_rk45"] - ref) / ref if ref > 0 else nan
         integ = entry
 
-    claims = _claims({k: table[k] for k in table}, meas, hinf, base, derivative)
+    claims = _claims({k: table[k] for k in table}, meas, hinf, derivative)
     explanations = _explanations(table, meas, derivative, base, claims)
     complete = all(o.success for o in outcomes.values()) and len(outcomes) == len(specs)
     runs = []
@@ -1100,7 +1090,8 @@ def reproduce(
         *spawned*, so a script calling this with ``workers`` > 1 needs the usual
         ``if __name__ == "__main__":`` guard (the ``fosmc`` command has it).
     integrator_final : float, optional
-        Horizon of the RK4/RK45 comparison (default: the whole horizon; quick: 1 s).
+        Horizon of the RK4/RK45 comparison (default: the whole horizon; quick:
+        :data:`QUICK_INTEGRATOR_FINAL`, 0.5 s).
     progress : callable, optional
         ``progress(key, done, total)`` while the runs go.
     on_plan : callable, optional

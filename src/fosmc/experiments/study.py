@@ -19,10 +19,11 @@ into chunks of ``chunk_size`` runs. A chunk is one call
 ``simulate(scenarios, controller, record=("error", "tau"))`` — ``error_rate`` too with
 ``save_series`` — followed by :func:`fosmc.metrics.summary` of each run, computed on a
 contiguous copy of that run's series so the reductions see the same memory layout whatever
-the batch (numpy may round a strided reduction differently). If a batch cannot be built (one
-run's initial state lies in the chart's singular band, say), its runs are simulated one by
-one and the ones that cannot be built are recorded with ``success = False`` and the reason:
-a run is never dropped.
+the batch (numpy may round a strided reduction differently). If the batch's simulate call
+raises — one run cannot be built (its initial state lies in the chart's singular band, say),
+or RK45 fails on one run (:class:`fosmc.integrators.IntegrationError`) — its runs are
+simulated one by one and each run that raises is recorded with ``success = False`` and the
+reason: a run is never dropped, and one bad run does not abort the study.
 
 **Invariance.** A run's scenario depends only on (base, grid point, master seed, run index);
 its simulation only on its scenario (``simulate`` is bitwise batch-invariant); its metrics
@@ -340,6 +341,13 @@ def _metrics_of(result, b: int) -> dict[str, float]:
     return {k: float(v[0]) for k, v in summary(single).items()}
 
 
+def _failure(exc: Exception) -> str:
+    """The message of a run whose simulate call raised."""
+    if isinstance(exc, ValueError):  # the run's problem could not be built
+        return f"not simulated: {exc}"
+    return f"raised {type(exc).__name__}: {exc}"
+
+
 def run_chunk(job: ChunkJob) -> ChunkOutput:
     """Simulate one chunk and compute its metrics (the function executors run on workers)."""
     from fosmc.simulate import simulate
@@ -350,17 +358,23 @@ def run_chunk(job: ChunkJob) -> ChunkOutput:
         batch = simulate(list(job.scenarios), job.controller, record=job.record)
         results = [(batch, b) for b in range(B)]
         failures = [None] * B
-    except ValueError:
-        # One run cannot be built (e.g. its initial state is in the chart's singular band):
-        # simulate the runs one by one so the others are kept and the culprit is recorded.
-        results, failures = [], []
-        for scenario in job.scenarios:
-            try:
-                results.append((simulate([scenario], job.controller, record=job.record), 0))
-                failures.append(None)
-            except ValueError as exc:
-                results.append(None)
-                failures.append(f"not simulated: {exc}")
+    except Exception as exc:
+        # The batch failed as a whole because of one run: it cannot be built (its initial state
+        # is in the chart's singular band: ValueError), or it breaks the integration (RK45 cannot
+        # meet its tolerance: fosmc.integrators.IntegrationError), or anything else raised.
+        # Simulate the runs one by one so the others are kept (bit for bit: simulate is batch-
+        # invariant) and each culprit is recorded with success = False and the reason.
+        if B == 1:
+            results, failures = [None], [_failure(exc)]
+        else:
+            results, failures = [], []
+            for scenario in job.scenarios:
+                try:
+                    results.append((simulate([scenario], job.controller, record=job.record), 0))
+                    failures.append(None)
+                except Exception as exc_run:
+                    results.append(None)
+                    failures.append(_failure(exc_run))
     metrics, success, message = [], [], []
     for item, failure in zip(results, failures):
         if item is None:

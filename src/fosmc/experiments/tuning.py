@@ -124,7 +124,12 @@ class TuningResult:
 def _sobol(n: int, dims: int, seed: int) -> np.ndarray:
     from scipy.stats import qmc
 
-    return qmc.Sobol(d=dims, scramble=True, rng=np.random.default_rng(seed)).random(n)
+    rng = np.random.default_rng(seed)
+    try:  # SciPy >= 1.15 takes `rng`; older versions take the Generator as `seed`.
+        sampler = qmc.Sobol(d=dims, scramble=True, rng=rng)
+    except TypeError:  # pragma: no cover - old SciPy
+        sampler = qmc.Sobol(d=dims, scramble=True, seed=rng)
+    return sampler.random(n)
 
 
 def tune(
@@ -132,9 +137,9 @@ def tune(
     controller: str,
     *,
     budget: int = 64,
-    rounds: int = 2,
+    rounds: int = 3,
     span: float = 1.0,
-    shrink: float = 0.35,
+    shrink: float = 0.5,
     seed: int = 0,
     tuning_seed_offset: int = 1000,
     chattering_weight: float = CHATTERING_WEIGHT,
