@@ -90,6 +90,18 @@ def run() -> str:
         lines += [f"### Per-call cost, B = {batch} (median)", "", "| part | per call |", "|---|---|"]
         lines += [f"| {label} | {sec * 1e6:.2f} µs |" for label, sec in comps]
         lines.append("")
+    lines += [
+        "### Why a single run misses its target",
+        "",
+        "Each control period makes roughly 300 numpy calls (the plant right-hand side alone is ~25 per RK4 stage, "
+        "four stages per period; the proposed controller ~40; measurement, torque map, limits and recording the "
+        "rest), and a numpy call costs ~0.3–0.5 µs on this machine whatever the array size. At B = 1 that "
+        "overhead is the whole cost; batches spread it over B runs (the table above). The hot path keeps every "
+        "array contiguous with constants broadcast to the batch once, and avoids BLAS reductions so that a run "
+        "gives the same bits alone or in any batch. Reaching 0.5 s for one run would take a compiled kernel "
+        "(e.g. numba) for the plant and controllers, which this project has not added as a dependency.",
+        "",
+    ]
     one_run = next(w for n, r, w in rows if n == "proposed" and r.startswith("error"))
     step = next(sec for label, sec in _components(scenario, 1) if label == "controller step: `proposed`")
     lines += [
