@@ -31,7 +31,6 @@ def test_chattering_index_counts_full_range_swings_per_second():
 
 def test_objective_is_the_l2_sum_plus_the_chattering_price_and_inf_on_failure():
     n = 101
-    t = np.linspace(0, 1, n)
     error = np.stack([np.full(n, 0.3), np.full(n, 0.4)], axis=-1)[:, None, :]
     tau = np.zeros((n, 1, 2))
     tau[50:, 0, :] = 5.0  # one half-range step on each wheel

@@ -5,7 +5,7 @@ from __future__ import annotations
 import json
 import sys
 from pathlib import Path
-from typing import List, Optional
+from typing import Annotated, List, Optional
 
 import typer
 from rich.console import Console
@@ -360,21 +360,33 @@ _CONTROLLER_HELP = "Controller to run (repeatable); default: the scenario's `con
 _CHUNK_HELP = "Runs per simulate call (default: about 2 chunks per worker, at most 500). Results do not depend on it."
 
 
+# Options shared by `montecarlo` and `sweep`, declared once.
+_Controllers = Annotated[Optional[List[str]], typer.Option("--controller", "-c", help=_CONTROLLER_HELP)]
+_ChunkSize = Annotated[Optional[int], typer.Option("--chunk-size", help=_CHUNK_HELP)]
+_Executor = Annotated[Optional[str], typer.Option("--executor", help=_EXECUTOR_HELP)]
+_Workers = Annotated[Optional[int], typer.Option("--workers", "-j", help="Local worker processes (default: CPUs).")]
+_Scheduler = Annotated[Optional[str], typer.Option("--scheduler", help="Run on the Dask cluster at tcp://HOST:PORT.")]
+_DaskWorkers = Annotated[Optional[int], typer.Option("--dask-workers", help="Start a local Dask cluster of N workers.")]
+_SaveSeries = Annotated[bool, typer.Option("--save-series", help="Keep the time series (series/*.npz).")]
+_Plot = Annotated[bool, typer.Option("--plot/--no-plot", help="Write the figures.")]
+_Force = Annotated[bool, typer.Option("--force", help="Discard a different study found in the output folder.")]
+
+
 @app.command("montecarlo")
 def montecarlo_command(
     scenario: str = typer.Argument(..., help=_SCENARIO_ARG),
     runs: int = typer.Option(100, "--runs", "-n", min=1, help="Number of Monte Carlo runs."),
     seed: Optional[int] = typer.Option(None, "--seed", min=0, help="Master seed (default: the scenario's `seed`)."),
-    controller: Optional[List[str]] = typer.Option(None, "--controller", "-c", help=_CONTROLLER_HELP),
+    controller: _Controllers = None,
     out: Optional[Path] = typer.Option(None, "--out", "-o", help="Output folder (default results/montecarlo-NAME)."),
-    chunk_size: Optional[int] = typer.Option(None, "--chunk-size", help=_CHUNK_HELP),
-    executor: Optional[str] = typer.Option(None, "--executor", help=_EXECUTOR_HELP),
-    workers: Optional[int] = typer.Option(None, "--workers", "-j", help="Local worker processes (default: CPUs)."),
-    scheduler: Optional[str] = typer.Option(None, "--scheduler", help="Run on the Dask cluster at tcp://HOST:PORT."),
-    dask_workers: Optional[int] = typer.Option(None, "--dask-workers", help="Start a local Dask cluster of N workers."),
-    save_series: bool = typer.Option(False, "--save-series", help="Keep the time series (series/*.npz)."),
-    plot: bool = typer.Option(True, "--plot/--no-plot", help="Write the figures."),
-    force: bool = typer.Option(False, "--force", help="Discard a different study found in the output folder."),
+    chunk_size: _ChunkSize = None,
+    executor: _Executor = None,
+    workers: _Workers = None,
+    scheduler: _Scheduler = None,
+    dask_workers: _DaskWorkers = None,
+    save_series: _SaveSeries = False,
+    plot: _Plot = True,
+    force: _Force = False,
 ) -> None:
     """Monte Carlo: RUNS draws from the scenario's uncertainty table, every controller on each.
 
@@ -396,16 +408,16 @@ def sweep_command(
                                    "(repeatable: the Cartesian product), e.g. controller.alpha=0.1:0.9:9."),
     runs: int = typer.Option(0, "--runs", "-n", min=0, help="Monte Carlo draws per grid point (0: the scenario as written)."),
     seed: Optional[int] = typer.Option(None, "--seed", min=0, help="Master seed of the draws (default: the scenario's)."),
-    controller: Optional[List[str]] = typer.Option(None, "--controller", "-c", help=_CONTROLLER_HELP),
+    controller: _Controllers = None,
     out: Optional[Path] = typer.Option(None, "--out", "-o", help="Output folder (default results/sweep-NAME)."),
-    chunk_size: Optional[int] = typer.Option(None, "--chunk-size", help=_CHUNK_HELP),
-    executor: Optional[str] = typer.Option(None, "--executor", help=_EXECUTOR_HELP),
-    workers: Optional[int] = typer.Option(None, "--workers", "-j", help="Local worker processes (default: CPUs)."),
-    scheduler: Optional[str] = typer.Option(None, "--scheduler", help="Run on the Dask cluster at tcp://HOST:PORT."),
-    dask_workers: Optional[int] = typer.Option(None, "--dask-workers", help="Start a local Dask cluster of N workers."),
-    save_series: bool = typer.Option(False, "--save-series", help="Keep the time series (series/*.npz)."),
-    plot: bool = typer.Option(True, "--plot/--no-plot", help="Write the figures."),
-    force: bool = typer.Option(False, "--force", help="Discard a different study found in the output folder."),
+    chunk_size: _ChunkSize = None,
+    executor: _Executor = None,
+    workers: _Workers = None,
+    scheduler: _Scheduler = None,
+    dask_workers: _DaskWorkers = None,
+    save_series: _SaveSeries = False,
+    plot: _Plot = True,
+    force: _Force = False,
 ) -> None:
     """Parameter sweep: every combination of the --grid values, each validated before anything runs.
 

@@ -1365,7 +1365,7 @@ class _FastSOE(StreamingDerivative):
         self.soe = soe_tail(self.order, L, self.tol, self.horizon)
         p = self.p = self.soe.p
         self.error_bound = self.soe.error_bound
-        Cp = self._Cp = max(self._C, 2)
+        self._Cp = max(self._C, 2)
         lam, coef = self.soe.lam, self.soe.coef
         wrev = (gl_weights(self.order, L + K - 1) * self._scale)[::-1]  # w_{L+K-2} .. w_0
         logl = np.log(lam)

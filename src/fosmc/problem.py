@@ -195,7 +195,6 @@ class Problem:
                              "band), torque-limit presence and, with random RBF centres, seed; group runs with "
                              "fosmc.problem.batch_key")
         first = runs[0]
-        B = len(runs)
         col = lambda path: np.array([get_path(r, path) for r in runs], dtype=float)  # noqa: E731
 
         nominal = RobotParams(
