@@ -20,7 +20,6 @@ from scipy.special import binom, gamma, rgamma
 from fosmc.fractional import (
     StreamingDerivative,
     _gl_weight_at,
-    _rows_dot,
     gl_derivative,
     gl_weights,
     lubich_weights,
@@ -615,30 +614,6 @@ def test_fast_order_one_stays_a_backward_difference_after_the_first_block():
     np.testing.assert_allclose(_run(d, f), expect, rtol=1e-13, atol=1e-12)
     d.reset()
     np.testing.assert_allclose(d.update_block(f), expect, rtol=1e-13, atol=1e-12)
-
-
-def test_numpy_reductions_relied_on_are_row_independent():
-    """The two numpy behaviours the exactness rests on (fail here first if numpy changes)."""
-    rng = np.random.default_rng(26)
-    # pairwise sums along a contiguous last axis are per row: a row alone gives the same bits
-    for n in (1, 7, 9, 128, 129, 4303, 10**5 + 3):
-        A = rng.standard_normal((5, n + 3))[:, :n]
-        w = rng.standard_normal(n)
-        scratch = np.empty(max(1 << 18, 5 * n))
-        y = _rows_dot(A, w, scratch)
-        for r in range(5):
-            assert y[r] == _rows_dot(A[r: r + 1].copy(), w, scratch)[0]
-    # sums along axis 0 of a C-contiguous array with >= 2 trailing elements add rows in order,
-    # starting from +0; a running sum from a leading +0 (one channel) performs the same additions
-    for shape in ((40, 2), (40, 3), (40, 1000), (17, 22, 2), (17, 3, 5)):
-        a = rng.standard_normal(shape)
-        seq = np.zeros(shape[1:])
-        for row in a:
-            seq = seq + row
-        assert np.array_equal(np.add.reduce(a, axis=0), seq)
-        col = np.concatenate([[0.0], a.reshape(shape[0], -1)[:, 0]])
-        assert np.add.accumulate(col)[-1] == seq.reshape(-1)[0]
-    assert np.copysign(1.0, np.add.reduce(np.full((3, 2), -0.0), axis=0)).tolist() == [1.0, 1.0]
 
 
 @pytest.mark.parametrize("method", ["full", "short", "fast"])

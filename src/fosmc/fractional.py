@@ -95,6 +95,8 @@ from scipy import fft as _sfft
 from scipy.special import gamma as _gamma
 from scipy.special import poch as _poch
 
+from fosmc.kernels import fractional as _k
+
 __all__ = [
     "SOETail",
     "StreamingDerivative",
@@ -990,36 +992,20 @@ class StreamingDerivative:
         self._rate = rate if rate is not None else self._rate_default
         if self._mode == 2 and self._rate is None:
             self._missing_rate()
-        self._hr = None if self._mode != 2 else self.h * self._rate
-        self._off = None if self._x0 is None or self._mode != 2 else self._x0.copy()
+        # kernel arguments: f(0) and h f'(0) per channel (zeros where the mode does not use them)
+        self._hr = np.zeros(self._C) if self._mode != 2 else self.h * self._rate
         self.n = 0
         self._reset_state()
 
-    def _set_x0(self, xf):
-        self._x0 = xf.copy()
-        if self._mode == 2:
-            self._off = self._x0 + self.n * self._hr
+    def _f0(self, first_sample):
+        """f(0) per channel for the kernels: the given initial value or the first sample."""
+        if self._mode and self._x0 is None:
+            self._x0 = np.array(first_sample, dtype=np.float64).reshape(self._C)
+        return self._x0 if self._x0 is not None else self._ZERO_C(self._C)
 
-    def _shift_block(self, X: np.ndarray) -> np.ndarray:
-        """Apply the initial-condition shift to samples ``n .. n + K - 1``, shape (K, C)."""
-        if self._mode == 0:
-            return X
-        if self._x0 is None:
-            self._set_x0(X[0])
-        Y = X - self._x0
-        if self._mode == 2:
-            t_idx = np.arange(self.n, self.n + X.shape[0], dtype=np.float64)
-            Y -= t_idx[:, None] * self._hr
-        return Y
-
-    def _exact_offset(self, index=None):
-        """Re-anchor ``_off = f(0) + t_index f'(0)`` (default index: the next sample, ``n``).
-
-        Per step the offset only accumulates ``+= h f'(0)``, whose rounding grows with the
-        number of additions; re-anchoring every 1024 steps (every block for "fast") keeps it
-        at a few ulps."""
-        np.multiply(self._hr, float(self.n if index is None else index), out=self._off)
-        self._off += self._x0
+    @staticmethod
+    def _ZERO_C(C):
+        return np.zeros(C)
 
     def _validate_block(self, samples) -> np.ndarray:
         X = np.asarray(samples, dtype=np.float64)
@@ -1030,7 +1016,16 @@ class StreamingDerivative:
             )
         if not np.isfinite(X).all():
             raise ValueError("`samples` contains non-finite values")
-        return X.reshape(X.shape[0], self._C)
+        return np.ascontiguousarray(X.reshape(X.shape[0], self._C))
+
+    def _validate_sample(self, sample) -> np.ndarray:
+        x = np.asarray(sample, dtype=np.float64)
+        if x.shape != self.shape:
+            self._bad_shape(sample)
+        xf = np.ascontiguousarray(x.reshape(self._C))
+        if not _isfinite(xf.dot(xf)):  # NaN/inf propagate through x.x without FP flags
+            self._bad_value()
+        return xf
 
     def update(self, sample) -> np.ndarray:  # pragma: no cover - overridden
         """Push ``f(t_n)`` (array of ``shape``) and return ``D^order f(t_n)`` (fresh array)."""
@@ -1085,65 +1080,12 @@ class StreamingDerivative:
 
 
 # --------------------------------------------------------------------------------------------
-# fixed-order reductions: results that do not depend on the batch size
+# the three memory strategies: state arrays here, arithmetic in fosmc.kernels.fractional
 # --------------------------------------------------------------------------------------------
-#: Products formed per chunk of rows by :func:`_rows_dot` (2 MiB of scratch).
-_ROW_CHUNK = 1 << 18
-
-
-def _rows_dot(A: np.ndarray, w: np.ndarray, scratch: np.ndarray) -> np.ndarray:
-    """``A @ w`` for a 2-D ``A`` whose rows are channels, one row at a time (fresh array).
-
-    The products ``A[r, k] * w[k]`` are formed elementwise and each row is summed by
-    :func:`numpy.add.reduce` along its contiguous last axis, i.e. by numpy's pairwise
-    summation applied to that row alone; its order depends only on ``A.shape[1]``. Row ``r``
-    therefore gives the same bits whatever the other rows are, how many there are and where
-    the row sits in memory -- unlike BLAS ``dot``/``gemv``, whose blocking (and the choice
-    between ``dot`` and ``gemv``) depends on the shape. Rows are processed in chunks of about
-    ``_ROW_CHUNK`` products; ``scratch`` must hold ``min(A.size, max(_ROW_CHUNK, A.shape[1]))``
-    floats.
-    """
-    R, n = A.shape
-    step = max(1, _ROW_CHUNK // n)
-    if step >= R:
-        return np.add.reduce(np.multiply(A, w, out=scratch[: R * n].reshape(R, n)), axis=1)
-    out = np.empty(R)
-    for r in range(0, R, step):
-        e = min(R, r + step)
-        prod = np.multiply(A[r:e], w, out=scratch[: (e - r) * n].reshape(e - r, n))
-        np.add.reduce(prod, axis=1, out=out[r:e])
-    return out
-
-
-def _causal_convolve_rows(w: np.ndarray, H: np.ndarray, start: int) -> np.ndarray:
-    """``y[c, n] = sum_{k<=n} w_k H[c, n-k]`` for ``n >= start``, shape ``(C, N - start)``.
-
-    Like :func:`_causal_convolve` but along the last axis and channel by channel: a tiny grid
-    is summed directly (elementwise, lag after lag), a larger one by one zero-padded real
-    FFT per channel, so that a channel's result does not depend on how many channels are
-    transformed together (a batched FFT groups channels into SIMD lanes)."""
-    C, N = H.shape
-    if N <= 64:
-        y = np.zeros((C, N))
-        for k in range(N):
-            y[:, k:] += w[k] * H[:, : N - k]
-        return y[:, start:]
-    nfft = _sfft.next_fast_len(2 * N - 1, real=True)
-    wf = _sfft.rfft(w[:N], nfft)
-    out = np.empty((C, N - start))
-    for c in range(C):
-        out[c] = _sfft.irfft(_sfft.rfft(H[c], nfft) * wf, nfft)[start:N]
-    return out
-
-
 class _FullMemory(StreamingDerivative):
     """Exact GL sum over the whole history (``method="full"``).
 
-    The history is stored channel-major, ``_hist[c, k] = g_k`` of channel ``c``, so that each
-    step's sum is a per-row reduction along the contiguous time axis (:func:`_rows_dot`).
-    """
-
-    _VIEW_ATTRS = ("_tmp",)
+    The history is stored channel-major, ``_hist[c, k] = g_k``; capacity doubles as needed."""
 
     def _configure(self, **_):
         self.error_bound = 0.0
@@ -1151,11 +1093,7 @@ class _FullMemory(StreamingDerivative):
     def _reset_state(self):
         self._cap = 1024
         self._hist = np.zeros((self._C, self._cap))
-        self._wrev = (gl_weights(self.order, self._cap) * self._scale)[::-1].copy()
-        self._build_views()
-
-    def _build_views(self):  # product scratch of _rows_dot
-        self._tmp = np.empty(min(self._C * self._cap, max(_ROW_CHUNK, self._cap)))
+        self._w = gl_weights(self.order, self._cap) * self._scale
 
     @property
     def memory(self) -> int:
@@ -1168,65 +1106,33 @@ class _FullMemory(StreamingDerivative):
         hist = np.zeros((self._C, cap))
         hist[:, : self.n] = self._hist[:, : self.n]
         self._hist = hist
-        self._wrev = (gl_weights(self.order, cap) * self._scale)[::-1].copy()
+        self._w = gl_weights(self.order, cap) * self._scale
         self._cap = cap
-        self._build_views()
 
     def update(self, sample):
-        x = np.asarray(sample, dtype=np.float64)
-        if x.shape != self.shape:
-            self._bad_shape(sample)
-        xf = x if self._flat else x.reshape(self._C)
-        if not _isfinite(xf.dot(xf)):  # NaN/inf propagate through x.x without FP flags
-            self._bad_value()
-        n = self.n
-        if n == self._cap:
-            self._grow(n + 1)
-        slot = self._hist[:, n]
-        mode = self._mode
-        if mode == 0:
-            slot[...] = xf
-        else:
-            if self._x0 is None:
-                self._set_x0(xf)
-            if mode == 1:
-                np.subtract(xf, self._x0, out=slot)
-            else:
-                np.subtract(xf, self._off, out=slot)
-                self._off += self._hr
-                if not (n + 1) & 1023:
-                    self._exact_offset(n + 1)
-        y = _rows_dot(self._hist[:, : n + 1], self._wrev[self._cap - 1 - n:], self._tmp)
-        self.n = n + 1
-        return y if self._flat else y.reshape(self.shape)
+        xf = self._validate_sample(sample)
+        if self.n == self._cap:
+            self._grow(self.n + 1)
+        out = np.empty(self._C)
+        _k.full_push(self._hist, self.n, xf, self._f0(xf), self._hr, self._mode, self._w, out)
+        self.n += 1
+        return out if self._flat else out.reshape(self.shape)
 
     def update_block(self, samples):
         X = self._validate_block(samples)
         K = X.shape[0]
-        if K < 32:  # small blocks: the O(n) sum per step beats an O(n log n) FFT
-            return np.stack([self.update(X[i].reshape(self.shape)) for i in range(K)]) if K \
-                else np.empty((0,) + self.shape)
-        n0 = self.n
-        Y = self._shift_block(X)
-        if n0 + K > self._cap:
-            self._grow(n0 + K)
-        self._hist[:, n0: n0 + K] = Y.T
-        self.n = n0 + K
-        if self._mode == 2:
-            self._exact_offset()
-        w = gl_weights(self.order, n0 + K)
-        out = _causal_convolve_rows(w, self._hist[:, : n0 + K], n0)
-        out *= self._scale
-        return out.T.reshape((K,) + self.shape)
+        out = np.empty((K, self._C))
+        if K:
+            if self.n + K > self._cap:
+                self._grow(self.n + K)
+            _k.full_block(self._hist, self.n, X, self._f0(X[0]), self._hr, self._mode, self._w, out)
+            self.n += K
+        return out.reshape((K,) + self.shape)
 
 
 class _ShortMemory(StreamingDerivative):
-    """Podlubny short memory: the last ``window`` samples only (``method="short"``).
-
-    Channel-major buffer ``_buf[c, k]`` (time along the contiguous last axis); each step's
-    sum is a per-row reduction (:func:`_rows_dot`)."""
-
-    _VIEW_ATTRS = ("_tmp",)
+    """Podlubny short memory: the last ``window`` samples only (``method="short"``), in a
+    channel-major ring buffer."""
 
     def _configure(self, tol=None, window=None, max_window=DEFAULT_MAX_WINDOW, **_):
         if window is None:
@@ -1235,127 +1141,63 @@ class _ShortMemory(StreamingDerivative):
         else:
             self.window = _check_int(window, "window", 2)
         self.error_bound = short_memory_bound(self.order, self.window)
-        W = self.window
-        self._wrev = (gl_weights(self.order, W) * self._scale)[::-1].copy()
-        self._len = W - 1 + max(256, W // 4)  # copy W-1 columns every len-W+1 steps
+        self._w = gl_weights(self.order, self.window) * self._scale
 
     @property
     def memory(self) -> int:
-        return self._len
+        return self.window
 
     def _reset_state(self):
-        # columns before the first sample are zeros: the causal GL sum treats f(t<0) = 0
-        self._buf = np.zeros((self._C, self._len))
-        self._pos = self.window - 1
-        self._build_views()
-
-    def _build_views(self):  # product scratch of _rows_dot
-        W = self.window
-        self._tmp = np.empty(min(self._C * W, max(_ROW_CHUNK, W)))
+        self._ring = np.zeros((self._C, self.window))
 
     def update(self, sample):
-        x = np.asarray(sample, dtype=np.float64)
-        if x.shape != self.shape:
-            self._bad_shape(sample)
-        xf = x if self._flat else x.reshape(self._C)
-        if not _isfinite(xf.dot(xf)):  # NaN/inf propagate through x.x without FP flags
-            self._bad_value()
-        pos = self._pos
-        W = self.window
-        if pos == self._len:
-            self._buf[:, : W - 1] = self._buf[:, pos - W + 1: pos]
-            pos = W - 1
-        slot = self._buf[:, pos]
-        mode = self._mode
-        if mode == 0:
-            slot[...] = xf
-        else:
-            if self._x0 is None:
-                self._set_x0(xf)
-            if mode == 1:
-                np.subtract(xf, self._x0, out=slot)
-            else:
-                np.subtract(xf, self._off, out=slot)
-                self._off += self._hr
-                if not (self.n + 1) & 1023:
-                    self._exact_offset(self.n + 1)
-        y = _rows_dot(self._buf[:, pos - W + 1: pos + 1], self._wrev, self._tmp)
-        self._pos = pos + 1
+        xf = self._validate_sample(sample)
+        out = np.empty(self._C)
+        _k.short_push(self._ring, self.n, xf, self._f0(xf), self._hr, self._mode, self._w, out)
         self.n += 1
-        return y if self._flat else y.reshape(self.shape)
+        return out if self._flat else out.reshape(self.shape)
 
     def update_block(self, samples):
         X = self._validate_block(samples)
         K = X.shape[0]
-        if K == 0:
-            return np.empty((0,) + self.shape)
-        W = self.window
-        Y = self._shift_block(X)
-        ext = np.concatenate([self._buf[:, self._pos - W + 1: self._pos], Y.T], axis=1)
-        self.n += K
-        if self._mode == 2:
-            self._exact_offset()
-        # every branch below depends on (K, W) only and sums each channel on its own
-        if K * W <= 1 << 16:
-            if W <= K:  # few lags: accumulate lag after lag, elementwise over (C, K)
-                w = self._wrev[::-1]
-                out = np.zeros((self._C, K))
-                for k in range(W):
-                    out += w[k] * ext[:, W - 1 - k: W - 1 - k + K]
-            else:  # few steps: the same per-row sums as update()
-                out = np.empty((self._C, K))
-                for m in range(K):
-                    out[:, m] = _rows_dot(ext[:, m: m + W], self._wrev, self._tmp)
-        else:
-            from scipy.signal import oaconvolve
-
-            w = self._wrev[::-1]
-            out = np.empty((self._C, K))
-            for c in range(self._C):  # one channel at a time (see _causal_convolve_rows)
-                out[c] = oaconvolve(ext[c], w, mode="valid")
-        self._buf[:, : W - 1] = ext[:, ext.shape[1] - W + 1:]
-        self._pos = W - 1
-        return out.T.reshape((K,) + self.shape)
+        out = np.empty((K, self._C))
+        if K:
+            _k.short_block(self._ring, self.n, X, self._f0(X[0]), self._hr, self._mode, self._w, out)
+            self.n += K
+        return out.reshape((K,) + self.shape)
 
 
 #: Default ``block`` of ``method="fast"``. It decides which lags are exact at each step, so it
 #: must not depend on the number of channels (results would then depend on the batch size).
 _FAST_BLOCK = 16
-#: Up to this many (padded) channels the weights of "fast" are stored broadcast to the channel
-#: count (about 950 floats per channel; a contiguous multiply is faster than a broadcasting
-#: one while everything stays in cache); beyond it they are broadcast on the fly. The
-#: products, hence the results, are the same either way.
-_FAST_WIDE_WEIGHTS = 1024
-#: ``update_block`` of "fast": below this many (padded) channels whole blocks are vectorised
-#: over the block axis (``_full_blocks``, chunks of about ``_FAST_CHUNK`` products, 2 MiB),
-#: from it on the samples go through the operations of ``update`` one by one. Both give the
-#: bits of ``update``.
-_FAST_FEW = 16
-_FAST_CHUNK = 1 << 18
+
+
+def fast_tables(order: float, h: float, L: int, K: int, soe: SOETail):
+    """The constant tables of ``method="fast"`` for :func:`fosmc.kernels.fractional.fast_push`.
+
+    Returns ``T`` (K, p + L − 1 + K): the weight of buffer row r at phase m (mode j:
+    coef_j λ_j^m h^{−γ}; window: w_{L−1+m} … w_0 h^{−γ}; zero beyond row p + L − 1 + m),
+    ``E`` (K, p) = λ_j^{K−1−i} and ``muK`` (p,) = λ_j^K. Entries below 1e-290 are set to 0
+    (no denormals, which are slow)."""
+    scale = h ** (-order)
+    p = soe.p
+    wrev = (gl_weights(order, L + K - 1) * scale)[::-1]  # w_{L+K-2} .. w_0
+    logl = np.log(soe.lam)
+    F = np.exp(np.outer(logl, np.arange(K, dtype=np.float64))) * (soe.coef * scale)[:, None]  # (p, K)
+    E = np.exp(np.outer(np.arange(K - 1, -1, -1.0), logl))  # (K, p)
+    muK = np.exp(K * logl)
+    for a in (E, muK, F):
+        a[np.abs(a) < 1e-290] = 0.0
+    T = np.zeros((K, p + L - 1 + K))
+    for m in range(K):
+        T[m, :p] = F[:, m]
+        T[m, p: p + L + m] = wrev[K - 1 - m:]
+    return np.ascontiguousarray(T), np.ascontiguousarray(E), np.ascontiguousarray(muK)
 
 
 class _FastSOE(StreamingDerivative):
-    """Exact local window + blocked sum-of-exponentials tail (``method="fast"``).
-
-    One time-major buffer ``_Z`` (channels along the contiguous last axis) with
-    ``p + L - 1 + K`` rows: rows ``0 .. p-1`` hold the modes ``S_j`` (all samples older than the
-    exact window, as of the block start), rows ``p .. p+L-2`` the last ``L - 1`` samples of
-    the previous block (zeros before ``t = 0``), and the sample of phase ``m`` goes to row
-    ``p + L - 1 + m``. At phase ``m`` one weighted sum of rows ``0 .. p + L - 1 + m`` with
-    ``[coef_j lam_j^m h^-order (j < p), w_{L-1+m}, ..., w_0]`` gives tail plus local part.
-    Every ``K`` steps the samples leaving the window enter the modes,
-    ``S <- lam^K S + sum_i lam^(K-1-i) x_i``.
-
-    Every sum (over rows here, over the ``K`` leaving samples in the mode update) is a numpy
-    sum along axis 0 of a C-contiguous array whose trailing axes hold at least two
-    elements: numpy adds whole rows one after another, a sequential sum per channel in a
-    fixed order that does not depend on the channel count. A single channel is padded with
-    a zero column (``_Cp = 2``): with a length-1 trailing axis numpy would squeeze it away and
-    switch to pairwise summation. No BLAS call is involved.
-    """
-
-    # views and scratch, and the weights broadcast to the channel count: rebuilt, not pickled
-    _VIEW_ATTRS = ("_slot", "_zv", "_pv", "_Q", "_wv", "_Et", "_adv", "_w1", "_z1", "_p1")
+    """Exact local window + blocked sum-of-exponentials tail (``method="fast"``); the buffer
+    layout is described in :func:`fosmc.kernels.fractional.fast_push`."""
 
     def _configure(self, tol=None, window=None, horizon=None, block=None, **_):
         self.tol = _check_tol(tol, 1e-9)
@@ -1363,219 +1205,35 @@ class _FastSOE(StreamingDerivative):
         self.horizon = 10**7 if horizon is None else _check_int(horizon, "horizon", L)
         K = self.block = _FAST_BLOCK if block is None else _check_int(block, "block", 1)
         self.soe = soe_tail(self.order, L, self.tol, self.horizon)
-        p = self.p = self.soe.p
+        self.p = self.soe.p
         self.error_bound = self.soe.error_bound
-        self._Cp = max(self._C, 2)
-        lam, coef = self.soe.lam, self.soe.coef
-        wrev = (gl_weights(self.order, L + K - 1) * self._scale)[::-1]  # w_{L+K-2} .. w_0
-        logl = np.log(lam)
-        # F[j, m] = coef_j h^-order lam_j^m: weight of mode j at phase m
-        F = np.exp(np.outer(logl, np.arange(K, dtype=np.float64))) * (coef * self._scale)[:, None]
-        E = np.exp(np.outer(np.arange(K - 1, -1, -1.0), logl))  # (K, p): lam_j^(K-1-i)
-        self._muK = np.exp(K * logl)[:, None]  # (p, 1)
-        for a in (E, self._muK, F):
-            a[np.abs(a) < 1e-290] = 0.0  # no denormals (slow)
-        self._E1 = E[:, :, None]  # (K, p, 1)
-        # Tz[r, m] = weight of buffer row r at phase m (zero beyond row p + L - 1 + m)
-        Tz = np.zeros((p + L - 1 + K, K, 1))
-        for m in range(K):
-            Tz[:p, m, 0] = F[:, m]
-            Tz[p: p + L + m, m, 0] = wrev[K - 1 - m:]
-        self._Tz = Tz
+        self._T, self._E, self._muK = fast_tables(self.order, self.h, L, K, self.soe)
 
     @property
     def memory(self) -> int:
         return self.p + self.window - 1 + self.block
 
     def _reset_state(self):
-        L, K, p, Cp = self.window, self.block, self.p, self._Cp
-        self._Z = np.zeros((p + L - 1 + K, Cp))
+        self._Z = np.zeros((self._C, self.p + self.window - 1 + self.block))
         self._m = 0
-        self._build_views()
-
-    def _build_views(self):
-        L, K, p, Cp, C = self.window, self.block, self.p, self._Cp, self._C
-        if "_wv" not in self.__dict__:  # after construction or unpickling, not on reset
-            wide = Cp <= _FAST_WIDE_WEIGHTS
-            cols = [self._Tz[: p + L + m, m] for m in range(K)]  # (rows, 1): phase m's weights
-            self._wv = [np.repeat(c, Cp, axis=1) if wide else c.copy() for c in cols]
-            self._Et = np.repeat(self._E1, Cp, axis=2) if wide else self._E1
-            self._w1 = [c[:, 0].copy() for c in cols]
-        Z = self._Z
-        if C == 1:
-            # one channel: products of column 0 into P1[1:], P1[0] = +0 stays; a running sum
-            # (np.add.accumulate, sequential by definition) from that +0 performs the same
-            # additions as the row-by-row sum of the padded array, in one inner loop
-            self._z1 = [Z[: p + L + m, 0] for m in range(K)]
-            P1 = np.zeros(p + L + K)
-            self._p1 = [(P1[1: p + L + m + 1], P1[: p + L + m + 1]) for m in range(K)]
-        self._slot = [Z[p + L - 1 + m, :C] for m in range(K)]
-        self._zv = [Z[: p + L + m] for m in range(K)]
-        P = np.empty((p + L - 1 + K, Cp))  # scratch: products of update()
-        self._pv = [P[: p + L + m] for m in range(K)]
-        # scratch: products of the mode update (and of _partial_block's sums)
-        per_channel = (K + 1) * p if Cp >= _FAST_FEW else max((K + 1) * p, (p + L - 1 + K) * K)
-        self._Q = np.empty(per_channel * Cp)
-        prod = self._Q[: (K + 1) * p * Cp].reshape(K + 1, p, Cp)
-        # _advance: products, leaving samples, modes, and the rows kept for the next block
-        self._adv = (prod, prod[:K], prod[K], Z[p: p + K, None, :], Z[:p],
-                     Z[p: p + L - 1], Z[p + K:])
-
-    def _advance(self):
-        prod, prod_x, prod_s, leaving, S, kept, last = self._adv
-        if self.p:
-            # S <- sum_i lam^(K-1-i) x_i + lam^K S: the K samples leaving the window, in order,
-            # then the decayed modes, summed slice after slice
-            np.multiply(self._Et, leaving, out=prod_x)
-            np.multiply(S, self._muK, out=prod_s)
-            np.add.reduce(prod, axis=0, out=S)
-        kept[...] = last  # the last L - 1 samples (overlapping copy handled by numpy)
-        if self._mode == 2:
-            self._exact_offset()
 
     def update(self, sample):
-        x = np.asarray(sample, dtype=np.float64)
-        if x.shape != self.shape:
-            self._bad_shape(sample)
-        xf = x if self._flat else x.reshape(self._C)
-        if not _isfinite(xf.dot(xf)):  # NaN/inf propagate through x.x without FP flags
-            self._bad_value()
-        m = self._m
-        slot = self._slot[m]
-        mode = self._mode
-        if mode == 0:
-            slot[...] = xf
-        else:
-            if self._x0 is None:
-                self._set_x0(xf)
-            if mode == 1:
-                np.subtract(xf, self._x0, out=slot)
-            else:
-                np.subtract(xf, self._off, out=slot)
-                self._off += self._hr
-        # modes and exact window, weighted for phase m and summed row after row
-        if self._C == 1:
-            prod, run = self._p1[m]
-            np.multiply(self._w1[m], self._z1[m], out=prod)
-            y = np.add.accumulate(run)[-1:]
-        else:
-            y = np.add.reduce(np.multiply(self._wv[m], self._zv[m], out=self._pv[m]), axis=0)
+        xf = self._validate_sample(sample)
+        out = np.empty(self._C)
+        self._m = _k.fast_push(self._Z, self.n, self._m, self.p, self.window, self._T, self._E, self._muK, xf,
+                               self._f0(xf), self._hr, self._mode, out)
         self.n += 1
-        m += 1
-        if m == self.block:
-            self._advance()
-            m = 0
-        self._m = m
-        return y if self._flat else y.reshape(self.shape)
-
-    def _partial_block(self, Y: np.ndarray, out: np.ndarray):
-        """Push ``len(Y) <= K - m`` samples of the current block; sums into ``out``."""
-        K, L, p, C, Cp = self.block, self.window, self.p, self._C, self._Cp
-        Z, Tz = self._Z, self._Tz
-        m0 = self._m
-        take = Y.shape[0]
-        m1 = m0 + take
-        J = p + L - 1 + m1
-        Z[p + L - 1 + m0: p + L - 1 + m1, :C] = Y
-        # the sums of update() for `take` phases at once: rows beyond a phase's last row have
-        # weight 0 and add exact zeros at the end (a sum started from +0 is never -0, so the
-        # bits are those of update())
-        prod = self._Q[: J * take * Cp].reshape(J, take, Cp)
-        np.multiply(Tz[:J, m0:m1], Z[:J, None, :], out=prod)
-        np.add.reduce(prod, axis=0, out=out)
-        self.n += take
-        if m1 == K:
-            self._advance()
-            self._m = 0
-        else:
-            self._m = m1
-
-    def _full_blocks(self, Y: np.ndarray, out: np.ndarray):
-        """Push ``nb`` whole blocks (phase 0 on entry), ``Y`` of shape ``(nb K, C)``; few channels.
-
-        The same operations as ``nb K`` calls of :meth:`update`, in the same order per
-        channel, vectorised over the blocks: the windows of all blocks are strided views of
-        one sample array, the mode inputs ``U_b`` of all blocks and the outputs of all phases
-        are summed at once (block axis last, so that numpy's inner loops run over blocks, not
-        over two channels), and only the recursion ``S_b = U_b + lam^K S_{b-1}`` of
-        :meth:`_advance` runs block by block."""
-        K, L, p, C, Cp = self.block, self.window, self.p, self._C, self._Cp
-        nb = Y.shape[0] // K
-        Z, Tz = self._Z, self._Tz
-        G = np.zeros((L - 1 + nb * K, Cp))
-        G[: L - 1] = Z[p: p + L - 1]
-        G[L - 1:, :C] = Y
-        s0, s1 = G.strides
-        win = np.lib.stride_tricks.as_strided(G, (nb, L - 1 + K, Cp), (K * s0, s0, s1),
-                                              writeable=False)
-        rows = np.empty((p + L - 1 + K, Cp, nb))  # [r, c, b]: modes at the start of block b, window
-        rows[p:] = win.transpose(1, 2, 0)
-        if p:
-            U = np.add.reduce(np.multiply(self._Et[..., None], rows[p: p + K, None]), axis=0)
-            U = U.transpose(2, 0, 1).copy()  # (nb, p, Cp)
-            Sall = np.empty((nb + 1, p, Cp))
-            Sall[0] = Z[:p]
-            tmp = np.empty((p, Cp))
-            for b in range(nb):  # the sums of _advance(): U_b, then + lam^K S
-                np.multiply(Sall[b], self._muK, out=tmp)
-                np.add(U[b], tmp, out=Sall[b + 1])
-            Z[:p] = Sall[nb]
-            rows[:p] = Sall[:nb].transpose(1, 2, 0)
-        # phase m's weights on rows 0 .. p+L-1+m, zeros beyond: exact zeros added at the end
-        # (a sum started from +0 is never -0), so the bits are those of update()
-        y = np.add.reduce(np.multiply(Tz[..., None], rows[:, None]), axis=0)  # (K, Cp, nb)
-        out.reshape(nb, K, Cp)[...] = y.transpose(2, 0, 1)
-        Z[p: p + L - 1] = G[G.shape[0] - (L - 1):]
-        self.n += nb * K
-
-    def _phase_loop(self, Y: np.ndarray, out: np.ndarray):
-        """Push ``Y`` (shape ``(k, C)``) with exactly the operations of :meth:`update`; many
-        channels (each step's arrays are large enough to hide the call overhead)."""
-        K = self.block
-        m = self._m
-        for i in range(Y.shape[0]):
-            self._slot[m][...] = Y[i]
-            prod = np.multiply(self._wv[m], self._zv[m], out=self._pv[m])
-            np.add.reduce(prod, axis=0, out=out[i])
-            m += 1
-            if m == K:
-                self.n += K - self._m
-                self._m = 0
-                self._advance()
-                m = 0
-        self.n += m - self._m
-        self._m = m
+        return out if self._flat else out.reshape(self.shape)
 
     def update_block(self, samples):
         X = self._validate_block(samples)
-        Kb = X.shape[0]
-        C, Cp, K = self._C, self._Cp, self.block
-        if Kb == 0:
-            return np.empty((0,) + self.shape)
-        out = np.empty((Kb, Cp))
-        Y = self._shift_block(X)
-        if Cp >= _FAST_FEW:
-            self._phase_loop(Y, out)
-        else:
-            i = 0
-            if self._m:  # finish the current block
-                take = min(K - self._m, Kb)
-                self._partial_block(Y[:take], out[:take])
-                i = take
-            # whole blocks in chunks of about _FAST_CHUNK products (memory only: the sums
-            # of each channel do not depend on the chunking)
-            nb_chunk = max(1, _FAST_CHUNK // ((self.p + self.window - 1 + K) * K * Cp))
-            while Kb - i >= K:
-                nb = min(nb_chunk, (Kb - i) // K)
-                self._full_blocks(Y[i: i + nb * K], out[i: i + nb * K])
-                i += nb * K
-            if i < Kb:
-                self._partial_block(Y[i:], out[i:])
-        if self._mode == 2:
-            self._exact_offset()
-        if Cp != C:
-            out = out[:, :C]
-        return out.reshape((Kb,) + self.shape)
+        K = X.shape[0]
+        out = np.empty((K, self._C))
+        if K:
+            self._m = _k.fast_block(self._Z, self.n, self._m, self.p, self.window, self._T, self._E, self._muK, X,
+                                    self._f0(X[0]), self._hr, self._mode, out)
+            self.n += K
+        return out.reshape((K,) + self.shape)
 
 
 for _cls in (_FullMemory, _ShortMemory, _FastSOE):
