@@ -45,13 +45,10 @@ Default width rule
     the worst corner (ρ² = 10) ≈ 3·10⁻⁴.
 
 Cost and reproducibility
-    :meth:`RBFNetwork.features` uses the expansion ‖ẑ − c‖² = ‖ẑ‖² − 2 ẑ·c + ‖c‖² as one
-    contraction of [ẑ², ẑ] with a precomputed (N, 2D) matrix. The contraction is numpy's own
-    ``einsum`` loop rather than BLAS: BLAS switches kernels (gemv for one row, gemm for many)
-    and the results then differ in the last bit between B = 1 and B > 1. With einsum a run's
-    features, outputs and updates are bit-for-bit the same alone or inside any batch, so a
-    batched Monte-Carlo run can be replayed alone exactly, at ~2.5× the cost of the BLAS
-    route for B = 1000 (still ≈ 0.1 ms).
+    The arithmetic lives in :mod:`fosmc.kernels.rbf` (numba): ξ_i from the distance
+    ‖ẑ − c_i‖² summed dimension by dimension, Ĥᵀξ and (4.1) as plain loops per run. No sum
+    runs across runs and none goes through BLAS, so a run's features, outputs and updates
+    are bit-for-bit the same alone or inside any batch.
 
 References
 ----------
@@ -80,6 +77,8 @@ import numbers
 from typing import Any, Mapping
 
 import numpy as np
+
+from fosmc.kernels import rbf as _k
 
 __all__ = ["RBFNetwork", "LAYOUTS", "MAX_GRID_NODES"]
 
@@ -341,19 +340,18 @@ class RBFNetwork:
 
         Notes
         -----
-        Seven numpy calls whatever B: one contraction of [zc², zc] (zc = z − mid) with a
-        precomputed (N, 2D) matrix. The exponent is clipped at 0, so rounding in the
-        expansion can never give ξ > 1. Bit-for-bit independent of the batch size.
+        One compiled loop per run (:func:`fosmc.kernels.rbf.features_run`); the squared
+        distance is a sum of squares, so ξ ≤ 1 exactly. Bit-for-bit independent of the
+        batch size.
 
         References
         ----------
         .. [1] Kumar & Chaudhary 2025, eq. (3.7).
         """
-        zc = z - self._mid
-        e = np.einsum("bk,nk->bn", np.concatenate((zc * zc, zc), axis=1), self._coef)
-        e += self._const
-        np.minimum(e, 0.0, out=e)
-        return np.exp(e, out=e)
+        z = np.ascontiguousarray(z, dtype=np.float64)
+        xi = np.empty((z.shape[0], self.n_nodes))
+        _k.features(z, self._mid, self._scale, self._centers, self._inv_w2, xi)
+        return xi
 
     def jacobian(self, z: np.ndarray) -> np.ndarray:
         """Derivative of the features with respect to the (unnormalised) inputs.
@@ -388,7 +386,10 @@ class RBFNetwork:
         -------
         (B, k) array
         """
-        return np.einsum("bn,bnk->bk", xi, weights)
+        weights = np.ascontiguousarray(weights, dtype=np.float64)
+        out = np.empty((weights.shape[0], weights.shape[2]))
+        _k.output(weights, np.ascontiguousarray(xi, dtype=np.float64), out)
+        return out
 
     def init_weights(self, batch: int, outputs: int = 2) -> np.ndarray:
         """Zero weight estimates Ĥ(0) (the usual choice: no prior knowledge of h).
@@ -438,8 +439,8 @@ class RBFNetwork:
             weights (a non-adaptive ablation); the Lyapunov argument of Theorem 4.1 needs λ > 0.
         h : float
             Control period in s (> 0).
-        leakage : float
-            σ ≥ 0 of the σ-modification [4]_ (0 = the paper's law (4.1)). It bounds Ĥ without
+        leakage : float or (B,) array
+            σ ≥ 0 of the σ-modification [4]_ (0 = the paper's law (4.1)), shared or one per run. It bounds Ĥ without
             persistent excitation at the price of a bias; h λ σ must not exceed 1 so that the
             discrete leakage factor 1 − h λ σ stays in [0, 1].
         check : bool
@@ -474,28 +475,15 @@ class RBFNetwork:
         .. [1] Kumar & Chaudhary 2025, eq. (4.1) and the proof of Theorem 4.1.
         .. [4] Ioannou & Sun, Robust Adaptive Control, 1996, Section 8.5.
         """
-        if not isinstance(rate, numbers.Real):  # np.ndim costs ~1 µs; isinstance ~0.05 µs
-            rate = np.asarray(rate, dtype=float)
-            if rate.ndim == 0:
-                rate = float(rate)
         if check:
             _check_update_args(weights, rate, h, leakage)
-        if isinstance(rate, numbers.Real):
-            hl = h * rate
-            if leakage:
-                weights *= 1.0 - hl * leakage
-            g = xi * hl
-        else:
-            hl = h * rate
-            if leakage:
-                weights *= (1.0 - hl * leakage)[:, None, None]
-            g = xi * hl[:, None]
-        # ξ rᵀ per run: one rounding per entry however it is formed, so the choice between
-        # broadcasting (cheaper for small B) and einsum (cheaper for large B) is exact.
-        if g.shape[0] < 64:
-            np.add(weights, g[:, :, None] * r[:, None, :], out=weights)
-        else:
-            np.add(weights, np.einsum("bn,bk->bnk", g, r), out=weights)
+        B = weights.shape[0]
+        rate = np.broadcast_to(np.asarray(rate, dtype=np.float64), (B,))
+        leakage = np.broadcast_to(np.asarray(leakage, dtype=np.float64), (B,))
+        if not weights.flags.c_contiguous:
+            raise ValueError("`weights` must be C-contiguous (it is updated in place)")
+        _k.update(weights, np.ascontiguousarray(xi, dtype=np.float64), np.ascontiguousarray(r, dtype=np.float64),
+                  np.ascontiguousarray(rate), float(h), np.ascontiguousarray(leakage))
         return weights
 
     # ------------------------------------------------------------------ metadata
@@ -531,27 +519,37 @@ class RBFNetwork:
         )
 
 
+def _per_run(name: str, value, batch: int, rule: str) -> float:
+    """Validate a scalar or (B,) per-run value; returns its largest entry."""
+    if isinstance(value, bool):
+        raise ValueError(f"`{name}` must be a number, got {value!r}")
+    if isinstance(value, numbers.Real):
+        v = float(value)
+        if not (math.isfinite(v) and v >= 0):
+            raise ValueError(f"`{name}` {rule}, got {value!r}")
+        return v
+    arr = np.asarray(value, dtype=float)
+    if arr.ndim == 0:
+        return _per_run(name, float(arr), batch, rule)
+    if arr.shape != (batch,):
+        raise ValueError(f"`{name}` must be a scalar or shaped (B,) = ({batch},), got shape {arr.shape}")
+    bad = ~(np.isfinite(arr) & (arr >= 0))
+    if bad.any():
+        raise ValueError(f"`{name}` {rule}, got {float(arr[bad][0])!r}")
+    return float(arr.max()) if arr.size else 0.0
+
+
 def _check_update_args(weights: np.ndarray, rate, h, leakage) -> None:
     if isinstance(h, bool) or not (isinstance(h, numbers.Real) and math.isfinite(h) and h > 0):
         raise ValueError(f"`h` must be a finite number > 0, got {h!r}")
-    if not (isinstance(leakage, numbers.Real) and math.isfinite(leakage) and leakage >= 0):
-        raise ValueError(f"`leakage` must be a finite number >= 0, got {leakage!r}")
-    if isinstance(rate, bool):
-        raise ValueError(f"`rate` must be a number, got {rate!r}")
-    if isinstance(rate, numbers.Real):
-        lam = float(rate)
-        if not (math.isfinite(lam) and lam >= 0):
-            raise ValueError(f"`rate` must be finite and >= 0, got {rate!r}")
-        lam_max = lam
-    else:
-        arr = np.asarray(rate, dtype=float)
-        if arr.shape != (weights.shape[0],):
-            raise ValueError(f"`rate` must be a scalar or shaped (B,) = ({weights.shape[0]},), got shape {arr.shape}")
-        if not np.all(np.isfinite(arr)) or arr.min() < 0:
-            raise ValueError(f"`rate` must be finite and >= 0, got {float(arr[~(np.isfinite(arr) & (arr >= 0))][0])!r}")
-        lam_max = float(arr.max())
-    if leakage and h * lam_max * leakage > 1.0:
+    B = weights.shape[0]
+    _per_run("rate", rate, B, "must be finite and >= 0")
+    _per_run("leakage", leakage, B, "must be a finite number >= 0")
+    lam = np.broadcast_to(np.asarray(rate, dtype=float), (B,))
+    product = np.asarray(h * lam * np.broadcast_to(np.asarray(leakage, dtype=float), (B,)))
+    if product.size and product.max() > 1.0:
+        b = int(np.argmax(product))
         raise ValueError(
-            f"`leakage` too large for the step: h·rate·leakage must be <= 1, got {h * lam_max * leakage!r} "
-            f"(h = {h!r}, max rate = {lam_max!r}, leakage = {leakage!r})"
+            f"`leakage` too large for the step: h·rate·leakage must be <= 1, got {float(product[b])!r} "
+            f"(h = {h!r}, rate = {float(lam[b])!r}, leakage = {float(np.broadcast_to(leakage, (B,))[b])!r} in run {b})"
         )
