@@ -27,12 +27,12 @@ References
 
 from __future__ import annotations
 
-from types import SimpleNamespace
 from typing import Any
 
 import numpy as np
 
 from fosmc.controllers.base import Controller, ControllerState, Measurement, stack_pairs, switching_function
+from fosmc.kernels import controllers as _kc
 from fosmc.robot import RobotParams
 from fosmc.trajectories import ReferenceSample
 
@@ -42,10 +42,15 @@ __all__ = ["NTSMC", "NTSMCState"]
 class NTSMCState(ControllerState):
     """State of :class:`NTSMC`: only the last sliding variable (the law is static)."""
 
-    def __init__(self, batch: int, gains, switch):
+    def __init__(self, batch: int, gains, kernel_args):
         self.r = np.zeros((batch, 2))  # s, named r like every sliding variable here
-        self.gains = gains  # gains and nominal parameters broadcast to the batch, contiguous
-        self.switch = switch  # switching function, boundary broadcast to (B, 2)
+        self.gains = gains  # the packed per-run gain rows (B, N_NTSMC) of the kernels
+        self.kernel_args = kernel_args
+
+    def copy(self):
+        new = super().copy()
+        new.kernel_args = (new.gains,) + tuple(new.kernel_args[1:])
+        return new
 
 
 class NTSMC(Controller):
@@ -112,44 +117,34 @@ class NTSMC(Controller):
         self._md = (np.asarray(nom.mass) * np.asarray(nom.com_offset)).reshape(-1)
         self._has_offset = bool(np.any(self._md != 0))
 
+    def kernel_gains(self, batch: int) -> np.ndarray:
+        """The per-run gain rows (B, N_NTSMC) of :func:`fosmc.kernels.controllers.ntsmc_step_run`."""
+        pair = lambda gain: np.broadcast_to(gain, (batch, 2))  # noqa: E731
+        run = lambda value: np.broadcast_to(value, (batch,))  # noqa: E731
+        g = np.zeros((batch, _kc.N_NTSMC))
+        g[:, _kc.N_INV_BETA:_kc.N_INV_BETA + 2] = pair(self._inv_beta)
+        g[:, _kc.N_RATE_GAIN:_kc.N_RATE_GAIN + 2] = pair(self._rate_gain)
+        g[:, _kc.N_K:_kc.N_K + 2] = pair(self.gain)
+        g[:, _kc.N_INV_PHI:_kc.N_INV_PHI + 2] = pair(1.0 / self.boundary)
+        g[:, _kc.N_MASS] = run(self._m)
+        g[:, _kc.N_INERTIA] = run(self._inertia)
+        g[:, _kc.N_MD] = run(self._md)
+        return g
+
     def init(self, batch: int, measurement: Measurement, reference: ReferenceSample) -> NTSMCState:
-        pair = lambda gain: np.ascontiguousarray(np.broadcast_to(gain, (batch, 2)))  # noqa: E731
-        run = lambda value: np.ascontiguousarray(np.broadcast_to(value, (batch,)))  # noqa: E731
-        gains = SimpleNamespace(
-            inv_beta=pair(self._inv_beta), rate_gain=pair(self._rate_gain), K=pair(self.gain),
-            m=run(self._m), inertia=run(self._inertia), md=run(self._md),
-        )
-        return NTSMCState(batch, gains, switching_function(self.switching, pair(self.boundary)))
+        gains = self.kernel_gains(batch)
+        return NTSMCState(batch, gains, (gains, _kc.SWITCH[self.switching], self._ratio, self._has_offset))
 
     def step(
         self, t: float, measurement: Measurement, reference: ReferenceSample, state: NTSMCState
     ) -> tuple[np.ndarray, NTSMCState]:
-        k = state.gains
-        reference = reference.batched(measurement.chi.shape[0])
-        e = reference.chi - measurement.chi  # χ̄
-        e_dot = reference.chi_dot - measurement.chi_dot  # χ̄̇
-        abs_e_dot = np.abs(e_dot)
-        sign_e_dot = np.sign(e_dot)
-        s = abs_e_dot**self._ratio
-        s *= sign_e_dot
-        s *= k.inv_beta
-        s += e  # s = χ̄ + β⁻¹ sig(χ̄̇)^{p/q}
-        # Desired χ̈ = χ̈_d + β (q/p) sig(χ̄̇)^{2−p/q} + K sign(s)
-        accel = abs_e_dot ** (2.0 - self._ratio)
-        accel *= sign_e_dot
-        accel *= k.rate_gain
-        accel += reference.chi_ddot
-        accel += k.K * state.switch(s)
-        theta = measurement.chi[:, 1]
-        y_dot, theta_dot = measurement.chi_dot[:, 0], measurement.chi_dot[:, 1]
-        inv_sin = 1.0 / np.sin(theta)
-        u = np.empty_like(accel)
-        # u = M̄₀ accel + V̄₀ χ̇ with M̄₀ = diag(m/sin²Θ, I) and V̄₀ of (2.6).
-        u[:, 0] = k.m * inv_sin * inv_sin * (accel[:, 0] - theta_dot * np.cos(theta) * inv_sin * y_dot)
-        u[:, 1] = k.inertia * accel[:, 1]
-        if self._has_offset:
-            u[:, 0] -= k.md * theta_dot * inv_sin * theta_dot
-            u[:, 1] += k.md * theta_dot * inv_sin * y_dot
+        """One sample for every run: a thin wrapper over the compiled
+        :func:`fosmc.kernels.controllers.ntsmc_step_batch`."""
+        B = measurement.chi.shape[0]
+        u = np.empty((B, 2))
+        s = np.empty((B, 2))
+        _kc.ntsmc_step_batch(measurement.chi, measurement.chi_dot, reference.chi, reference.chi_dot,
+                             reference.chi_ddot, u, s, *state.kernel_args)
         state.r = s
         return u, state
 

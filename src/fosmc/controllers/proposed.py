@@ -33,13 +33,13 @@ References
 
 from __future__ import annotations
 
-from types import SimpleNamespace
 from typing import Any
 
 import numpy as np
 
 from fosmc.controllers.base import Controller, ControllerState, Measurement, stack_pairs, switching_function
 from fosmc.fractional import StreamingDerivative
+from fosmc.kernels import controllers as _kc
 from fosmc.rbf import RBFNetwork
 from fosmc.trajectories import ReferenceSample
 
@@ -47,23 +47,51 @@ __all__ = ["FOSMC", "FOSMCState"]
 
 
 class FOSMCState(ControllerState):
-    """State of :class:`FOSMC`: fractional-derivative memory, network weights, last signals."""
+    """State of :class:`FOSMC`: fractional-derivative memory, network weights, last signals.
 
-    def __init__(self, derivative, weights, gains, switch, batch):
+    ``derivative`` is a :class:`~fosmc.fractional.StreamingDerivative` over the (B, 2) error
+    whose buffers the compiled step updates in place; ``weights`` is Ĥ (B, N, 2) or None.
+    ``kernel_args`` holds the arrays the compiled step reads (gains, tables, network)."""
+
+    def __init__(self, derivative, weights, gains, batch, kernel_args):
         self.derivative = derivative  # StreamingDerivative of χ̄, or None (integer surface)
         self.weights = weights  # Ĥ, (B, N, 2), or None (no network)
-        self.gains = gains  # the gain matrices broadcast to (B, 2), contiguous
-        self.switch = switch  # the switching function, its boundary broadcast to (B, 2)
+        self.gains = gains  # the packed per-run gain rows (B, N_FOSMC) of the kernels
+        self.kernel_args = kernel_args
         self.r = np.zeros((batch, 2))  # sliding variable (3.1)
         self.frac = np.zeros((batch, 2))  # D^{α+1} χ̄
         self.h_hat = np.zeros((batch, 2))  # Ĥᵀ ξ
+        self.weight_norm = np.zeros(batch)  # ‖Ĥ‖_F per run
 
-    @property
-    def weight_norm(self) -> np.ndarray:
-        """Frobenius norm of Ĥ per run, (B,)."""
-        if self.weights is None:
-            return np.zeros(self.r.shape[0])
-        return np.sqrt(np.einsum("bnk,bnk->b", self.weights, self.weights))
+    def copy(self):
+        new = super().copy()
+        new.kernel_args = _rebind(new)
+        return new
+
+
+def _fractional_arrays(derivative, batch):
+    """The fractional method's kernel code and buffers (views into the StreamingDerivative)."""
+    dummy2, dummy1 = np.zeros((1, 1)), np.zeros(1)
+    if derivative is None:
+        return (_kc.FRAC_NONE, np.zeros((batch, 2, 1)), 0, 0, dummy1, dummy2, dummy2, dummy1,
+                np.zeros((batch, 2)), np.zeros((batch, 2)), 0)
+    d = derivative
+    f0 = (np.zeros((batch, 2)) if d._x0 is None else d._x0.reshape(batch, 2))
+    hr = d._hr.reshape(batch, 2)
+    if d.method == "fast":
+        return (_kc.FRAC_FAST, d._Z.reshape(batch, 2, -1), d.p, d.window, dummy1, d._T, d._E, d._muK, f0, hr, d._mode)
+    if d.method == "short":
+        return (_kc.FRAC_SHORT, d._ring.reshape(batch, 2, -1), 0, 0, d._w, dummy2, dummy2, dummy1, f0, hr, d._mode)
+    return (_kc.FRAC_FULL, d._hist.reshape(batch, 2, -1), 0, 0, d._w, dummy2, dummy2, dummy1, f0, hr, d._mode)
+
+
+def _rebind(state):
+    """Kernel arguments pointing at this state's own buffers (after a copy or a growth)."""
+    old = state.kernel_args
+    batch = state.r.shape[0]
+    frac = _fractional_arrays(state.derivative, batch)
+    weights = state.weights if state.weights is not None else old[-2]
+    return (old[0], old[1]) + frac + old[13:18] + (weights, old[-1])
 
 
 class FOSMC(Controller):
@@ -178,7 +206,27 @@ class FOSMC(Controller):
         self.boundary = np.asarray(boundary, dtype=float).reshape(-1, 1)
         switching_function(switching, self.boundary)  # validates kind and boundary
         self.fractional = bool(fractional)
-        self.delta = bool(delta)
+        if delta not in (True, False, "matched"):
+            raise ValueError(f"`delta` must be True, False or 'matched', got {delta!r}")
+        self.delta = delta
+
+    # ------------------------------------------------------------------ kernels
+    def kernel_gains(self, batch: int) -> np.ndarray:
+        """The per-run gain rows (B, N_FOSMC) of :func:`fosmc.kernels.controllers.fosmc_step_run`.
+
+        With Δ, the r/(2π²) part of Δ joins P₁: (P₁ + 1/(2π²)) r + P₂ sign(r) + Q χ̄ is (3.10).
+        ``delta=False`` (the paper's Δ = 0) drops both; ``delta="matched"`` keeps
+        (P₁ + 1/(2π²)) r and drops only Qχ̄ (Q = 0 in the row)."""
+        full = lambda gain: np.broadcast_to(gain, (batch, 2))  # noqa: E731
+        g = np.zeros((batch, _kc.N_FOSMC))
+        g[:, _kc.F_A:_kc.F_A + 2] = full(self.A)
+        g[:, _kc.F_P1:_kc.F_P1 + 2] = full(self.P1 + self._inv_2pi2) if self.delta in (True, "matched") else full(self.P1)
+        g[:, _kc.F_P2:_kc.F_P2 + 2] = full(self.P2)
+        g[:, _kc.F_Q:_kc.F_Q + 2] = full(self.Q) if self.delta is True else 0.0
+        g[:, _kc.F_INV_PHI:_kc.F_INV_PHI + 2] = full(1.0 / self.boundary)
+        g[:, _kc.F_RATE] = np.broadcast_to(self.learning_rate, (batch,))
+        g[:, _kc.F_LEAK] = np.broadcast_to(self.leakage, (batch,))
+        return g
 
     # ------------------------------------------------------------------ contract
     def init(self, batch: int, measurement: Measurement, reference: ReferenceSample) -> FOSMCState:
@@ -198,42 +246,39 @@ class FOSMC(Controller):
                 initial_value=np.array(e0) if caputo else None,
                 initial_rate=np.array(e0_dot) if caputo else None,
             )
-        weights = None if self.network is None else self.network.init_weights(batch, 2)
-        full = lambda gain: np.ascontiguousarray(np.broadcast_to(gain, (batch, 2)))  # noqa: E731
-        # With Δ, the r/(2π²) part of Δ joins P₁: (P₁ + 1/(2π²)) r + P₂ sign(r) + Q χ̄ is (3.10).
-        gains = SimpleNamespace(
-            A=full(self.A),
-            P1=full(self.P1 + self._inv_2pi2) if self.delta else full(self.P1),
-            P2=full(self.P2),
-            Q=full(self.Q),
-        )
-        switch = switching_function(self.switching, full(self.boundary))
-        return FOSMCState(derivative, weights, gains, switch, batch)
+        net = self.network
+        weights = None if net is None else net.init_weights(batch, 2)
+        gains = self.kernel_gains(batch)
+        if net is None:
+            net_args = (False, np.zeros(10), np.zeros(10), np.zeros((1, 10)), np.zeros(1))
+            w_arg = np.zeros((batch, 1, 2))
+        else:
+            net_args = (True, np.array(net._mid), np.array(net._scale), np.array(net.centers), np.array(net._inv_w2))
+            w_arg = weights
+        args = (gains, _kc.SWITCH[self.switching]) + _fractional_arrays(derivative, batch) + net_args + (w_arg, self.h)
+        return FOSMCState(derivative, weights, gains, batch, args)
 
     def step(
         self, t: float, measurement: Measurement, reference: ReferenceSample, state: FOSMCState
     ) -> tuple[np.ndarray, FOSMCState]:
-        k = state.gains
-        reference = reference.batched(measurement.chi.shape[0])
-        e = reference.chi - measurement.chi  # χ̄
-        e_dot = reference.chi_dot - measurement.chi_dot  # χ̄̇
-        r = k.A * e
-        r += e_dot
-        if state.derivative is not None:
-            state.frac = state.derivative.update(e)  # D^{α+1} χ̄, Grünwald–Letnikov
-            r += state.frac  # (3.1)
-        u = k.P1 * r  # P₁ r (+ r/(2π²) of Δ)
-        u += k.P2 * state.switch(r)
-        if self.delta:
-            u += k.Q * e  # Qχ̄ of Δ
-        if state.weights is not None:
-            z = np.concatenate([e, e_dot, reference.chi, reference.chi_dot, reference.chi_ddot], axis=1)
-            xi = self.network.features(z)  # (3.7)
-            state.h_hat = self.network.output(state.weights, xi)
-            u += state.h_hat  # Ĥᵀξ of (3.10)
-            # (4.1) after u: Ĥ(t_n) acted at this sample, Ĥ(t_{n+1}) acts at the next.
-            self.network.update(state.weights, xi, r, self._rate, self.h, self._leakage, check=False)
-        state.r = r
+        """One sample of (3.1), (3.10), (4.1) for every run: a thin wrapper over the compiled
+        :func:`fosmc.kernels.controllers.fosmc_step_batch`."""
+        B = measurement.chi.shape[0]
+        d = state.derivative
+        n, m = (0, 0) if d is None else (d.n, getattr(d, "_m", 0))
+        if d is not None and d.method == "full" and n >= d._cap:
+            d._grow(n + 1)
+            state.kernel_args = _rebind(state)
+        u = np.empty((B, 2))
+        diag = np.empty((B, _kc.N_DIAG_FOSMC))
+        m = _kc.fosmc_step_batch(measurement.chi, measurement.chi_dot, reference.chi, reference.chi_dot,
+                                 reference.chi_ddot, n, m, u, diag, *state.kernel_args)
+        if d is not None:
+            d.n = n + 1
+            if d.method == "fast":
+                d._m = m
+        state.r, state.frac, state.h_hat = diag[:, 0:2], diag[:, 2:4], diag[:, 4:6]
+        state.weight_norm = diag[:, 6]
         return u, state
 
     def describe(self) -> dict[str, Any]:

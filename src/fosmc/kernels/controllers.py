@@ -1,0 +1,167 @@
+"""One control step of each shipped controller, for one run.
+
+Per-run gains are packed in one row ``g`` (indices ``F_*`` for the proposed controller,
+``N_*`` for NTSMC), built by the controllers' ``kernel_gains``. The Python ``step`` of each
+controller and the compiled closed loop (:mod:`fosmc.kernels.loop`) call these functions.
+
+References
+----------
+.. [1] Kumar & Chaudhary 2025, eq. (3.1), (3.6)–(3.7), (3.10), (4.1).
+.. [2] Y. Feng, X. Yu, Z. Man, Automatica 38(12):2159–2167, 2002 (NTSMC).
+.. [3] J.-J. E. Slotine, W. Li, Applied Nonlinear Control, 1991, §7.3 (boundary layers).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from fosmc.kernels._jit import njit
+from fosmc.kernels.fractional import fast_push, full_push, short_push
+from fosmc.kernels.rbf import features_run, output_run, update_run
+
+# Columns of the proposed controller's gain row: A, P₁ (+ 1/(2π²) with Δ), P₂, Q (0 without
+# the Qχ̄ of Δ), 1/φ of the boundary layer, λ of Λ_H = λ I, σ of the leakage.
+F_A, F_P1, F_P2, F_Q, F_INV_PHI = 0, 2, 4, 6, 8
+F_RATE, F_LEAK = 10, 11
+N_FOSMC = 12
+# Diagnostics row of the proposed controller: r (3.1), D^{α+1}χ̄, Ĥᵀξ, ‖Ĥ‖_F.
+D_R, D_FRAC, D_HHAT, D_WNORM = 0, 2, 4, 6
+N_DIAG_FOSMC = 7
+# Fractional methods.
+FRAC_NONE, FRAC_FULL, FRAC_SHORT, FRAC_FAST = -1, 0, 1, 2
+# Columns of the NTSMC gain row: β⁻¹, β q/p, K, 1/φ, nominal m, I, m d.
+N_INV_BETA, N_RATE_GAIN, N_K, N_INV_PHI = 0, 2, 4, 6
+N_MASS, N_INERTIA, N_MD = 8, 9, 10
+N_NTSMC = 11
+
+
+@njit
+def switch(kind, s, inv_phi):
+    """The switching term: sign(s) (kind 0, the paper), sat(s/φ) (1), tanh(s/φ) (2)."""
+    if kind == 0:
+        return 1.0 if s > 0.0 else (-1.0 if s < 0.0 else (0.0 if s == 0.0 else s))
+    if kind == 1:
+        return min(max(s * inv_phi, -1.0), 1.0)
+    return math.tanh(s * inv_phi)
+
+
+@njit
+def fosmc_step_run(chi, chi_dot, ref, g, kind, method, buf, n, m, p, L, w, T, E, muK, f0, h_rate, mode,
+                   use_net, mid, scale, centers, inv_s2, H, xi, z, h, u, diag):
+    """The proposed controller at sample n for one run; returns the fast method's next phase.
+
+    chi, chi_dot: the measurement (2,); ref (3, 2): χ_d, χ̇_d, χ̈_d. Writes u (2,) and the
+    diagnostics row; updates the fractional memory ``buf`` and the weights Ĥ = ``H`` (N, 2)."""
+    e = np.empty(2)
+    e_dot = np.empty(2)
+    for k in range(2):
+        e[k] = ref[0, k] - chi[k]  # χ̄ = χ_d − χ
+        e_dot[k] = ref[1, k] - chi_dot[k]  # χ̄̇
+    frac = diag[D_FRAC:D_FRAC + 2]  # D^{α+1} χ̄, Grünwald–Letnikov on the control grid
+    if method == FRAC_FULL:
+        full_push(buf, n, e, f0, h_rate, mode, w, frac)
+    elif method == FRAC_SHORT:
+        short_push(buf, n, e, f0, h_rate, mode, w, frac)
+    elif method == FRAC_FAST:
+        m = fast_push(buf, n, m, p, L, T, E, muK, e, f0, h_rate, mode, frac)
+    else:
+        frac[0] = 0.0
+        frac[1] = 0.0
+    r = diag[D_R:D_R + 2]
+    for k in range(2):
+        r[k] = g[F_A + k] * e[k] + e_dot[k]  # A χ̄ + χ̄̇
+        if method != FRAC_NONE:
+            r[k] += frac[k]  # r = D^{α+1} χ̄ + χ̄̇ + A χ̄  (3.1)
+        # (3.10): u = Ĥᵀξ + P₁ r + P₂ sign(r) + Δ, Δ = Q χ̄ + r/(2π²) (the r/(2π²) part is in g[F_P1])
+        u[k] = g[F_P1 + k] * r[k]
+        u[k] += g[F_P2 + k] * switch(kind, r[k], g[F_INV_PHI + k])
+        u[k] += g[F_Q + k] * e[k]
+    hh = diag[D_HHAT:D_HHAT + 2]
+    if use_net:
+        # network input z = [χ̄, χ̄̇, χ_d, χ̇_d, χ̈_d]
+        z[0], z[1], z[2], z[3] = e[0], e[1], e_dot[0], e_dot[1]
+        for j in range(3):
+            z[4 + 2 * j] = ref[j, 0]
+            z[5 + 2 * j] = ref[j, 1]
+        features_run(z, mid, scale, centers, inv_s2, xi)  # ξ(z) (3.7)
+        output_run(H, xi, hh)  # Ĥᵀξ (3.6)
+        u[0] += hh[0]
+        u[1] += hh[1]
+        # (4.1) after u: Ĥ(t_n) acted at this sample, Ĥ(t_{n+1}) acts at the next
+        update_run(H, xi, r, g[F_RATE], h, g[F_LEAK])
+        s = 0.0
+        for i in range(H.shape[0]):
+            s += H[i, 0] * H[i, 0] + H[i, 1] * H[i, 1]
+        diag[D_WNORM] = math.sqrt(s)
+    else:
+        hh[0] = 0.0
+        hh[1] = 0.0
+        diag[D_WNORM] = 0.0
+    return m
+
+
+@njit
+def _ref_rows(RC, RCD, RCDD, b, ref):
+    """χ_d, χ̇_d, χ̈_d of run b (or the shared row) into ref (3, 2)."""
+    j = b if RC.shape[0] > 1 else 0
+    for k in range(2):
+        ref[0, k], ref[1, k], ref[2, k] = RC[j, k], RCD[j, k], RCDD[j, k]
+
+
+@njit
+def fosmc_step_batch(CHI, CHI_DOT, RC, RCD, RCDD, n, m, U, DIAG, G, kind, method, BUF, p, L, w, T, E, muK, F0, HR,
+                     mode, use_net, mid, scale, centers, inv_s2, W, h):
+    """``fosmc_step_run`` for every run: CHI, CHI_DOT (B, 2); RC, RCD, RCDD (B or 1, 2) the
+    reference; returns the fast method's next phase."""
+    xi = np.empty(centers.shape[0])
+    z = np.empty(centers.shape[1])
+    ref = np.empty((3, 2))
+    m_next = m
+    for b in range(CHI.shape[0]):
+        _ref_rows(RC, RCD, RCDD, b, ref)
+        m_next = fosmc_step_run(CHI[b], CHI_DOT[b], ref, G[b], kind, method, BUF[b], n, m, p, L, w, T, E, muK, F0[b],
+                                HR[b], mode, use_net, mid, scale, centers, inv_s2, W[b], xi, z, h, U[b], DIAG[b])
+    return m_next
+
+
+@njit
+def sig(x, a):
+    """sig(x)^a = |x|^a sign(x)."""
+    return abs(x) ** a * (1.0 if x > 0.0 else (-1.0 if x < 0.0 else 0.0))
+
+
+@njit
+def ntsmc_step_run(chi, chi_dot, ref, g, kind, ratio, has_offset, u, s):
+    """Nonsingular terminal SMC (Feng, Yu, Man 2002) on the chart dynamics (2.6), one run.
+
+    s = χ̄ + β⁻¹ sig(χ̄̇)^{p/q};  u = M̄₀ (χ̈_d + β (q/p) sig(χ̄̇)^{2−p/q} + K sign(s)) + V̄₀ χ̇
+    with M̄₀ = diag(m/sin²Θ, I) and V̄₀ of (2.6) for the nominal robot."""
+    accel = np.empty(2)
+    for k in range(2):
+        e = ref[0, k] - chi[k]  # χ̄
+        e_dot = ref[1, k] - chi_dot[k]  # χ̄̇
+        s[k] = sig(e_dot, ratio) * g[N_INV_BETA + k] + e
+        accel[k] = sig(e_dot, 2.0 - ratio) * g[N_RATE_GAIN + k] + ref[2, k]
+        accel[k] += g[N_K + k] * switch(kind, s[k], g[N_INV_PHI + k])
+    theta, y_dot, theta_dot = chi[1], chi_dot[0], chi_dot[1]
+    inv_sin = 1.0 / math.sin(theta)
+    u[0] = g[N_MASS] * inv_sin * inv_sin * (accel[0] - theta_dot * math.cos(theta) * inv_sin * y_dot)
+    u[1] = g[N_INERTIA] * accel[1]
+    if has_offset:
+        u[0] -= g[N_MD] * theta_dot * inv_sin * theta_dot
+        u[1] += g[N_MD] * theta_dot * inv_sin * y_dot
+
+
+@njit
+def ntsmc_step_batch(CHI, CHI_DOT, RC, RCD, RCDD, U, S, G, kind, ratio, has_offset):
+    """``ntsmc_step_run`` for every run."""
+    ref = np.empty((3, 2))
+    for b in range(CHI.shape[0]):
+        _ref_rows(RC, RCD, RCDD, b, ref)
+        ntsmc_step_run(CHI[b], CHI_DOT[b], ref, G[b], kind, ratio, has_offset, U[b], S[b])
+
+
+#: Switching kinds by name, as the kernels number them.
+SWITCH = {"sign": 0, "sat": 1, "tanh": 2}
