@@ -33,6 +33,8 @@ from typing import Sequence
 
 import numpy as np
 
+from fosmc.kernels import plant as _kp
+
 __all__ = [
     "RobotParams",
     "DifferentialDrive",
@@ -419,46 +421,36 @@ class DifferentialDrive:
         broadcast to the batch once (:meth:`_batch_constants`): numpy pays per call, and
         broadcasting a (2,) constant over (B, 2) costs several times a same-shape operation.
         """
+        tau = np.ascontiguousarray(tau, dtype=np.float64)
         B = tau.shape[0]
-        k = self._batch_constants(B)
-        # Acceleration the torques alone produce: [(τ_R + τ_L)/(r_w m), R (τ_R − τ_L)/(r_w I)].
-        accel_tau = np.empty((B, 2))
-        np.add(tau[:, 0], tau[:, 1], out=accel_tau[:, 0])
-        np.subtract(tau[:, 0], tau[:, 1], out=accel_tau[:, 1])
-        accel_tau *= k["torque_gain"]
-        viscous, coulomb, inv_smoothing = k["viscous"], k["coulomb"], self._inv_smoothing
-        inv_m, inv_inertia, md_m, md_i = k["inv_m"], k["inv_inertia"], k["md_over_m"], k["md_over_i"]
-        has_friction, has_coulomb, has_offset = self._has_friction, self._has_coulomb, self._has_offset
+        pp = self.kernel_constants(B)
+        zero = np.zeros((1, 3))
 
         def f(t: float, x: np.ndarray, disturbance: np.ndarray | None = None) -> np.ndarray:
-            theta, v, omega = x[:, 2], x[:, 3], x[:, 4]
-            cos, sin = np.cos(theta), np.sin(theta)
+            x = np.ascontiguousarray(x, dtype=np.float64)
             x_dot = np.empty_like(x)
-            np.multiply(v, cos, out=x_dot[:, 0])  # ẋ = v cos Θ
-            np.multiply(v, sin, out=x_dot[:, 1])  # ẏ = v sin Θ
-            x_dot[:, 2] = omega  # Θ̇ = ω
-            if has_friction:
-                nu = x[:, 3:5].copy()  # contiguous: the (B, 2) operations below stay cheap
-                accel = accel_tau - viscous * nu
-                if has_coulomb:
-                    nu *= inv_smoothing
-                    accel -= coulomb * np.tanh(nu)
-            else:
-                accel = accel_tau.copy()
-            if has_offset:
-                accel[:, 0] += md_m * omega * omega  # m d ω² / m
-                accel[:, 1] -= md_i * omega * v  # −m d ω v / I
-            if disturbance is not None:
-                # Sᵀ τ_d = [cos Θ d₁ + sin Θ d₂, d₃].
-                along = cos * disturbance[:, 0]
-                along += sin * disturbance[:, 1]
-                along *= inv_m
-                accel[:, 0] -= along
-                accel[:, 1] -= disturbance[:, 2] * inv_inertia
-            x_dot[:, 3:5] = accel
+            d = zero if disturbance is None else np.ascontiguousarray(disturbance, dtype=np.float64).reshape(-1, 3)
+            _kp.rhs_batch(x, tau, pp, d, disturbance is not None, x_dot)
             return x_dot
 
         return f
+
+    def kernel_constants(self, batch: int) -> np.ndarray:
+        """The per-run constants row (B, N_PLANT) of :func:`fosmc.kernels.plant.rhs_run`, cached."""
+        key = ("pp", batch)
+        cached = self._constants_cache.get(key)
+        if cached is not None:
+            return cached
+        k = self._batch_constants(batch)
+        pp = np.empty((batch, _kp.N_PLANT))
+        pp[:, _kp.P_TORQUE_V], pp[:, _kp.P_TORQUE_W] = k["torque_gain"][:, 0], k["torque_gain"][:, 1]
+        pp[:, _kp.P_VISC_V], pp[:, _kp.P_VISC_W] = k["viscous"][:, 0], k["viscous"][:, 1]
+        pp[:, _kp.P_COUL_V], pp[:, _kp.P_COUL_W] = k["coulomb"][:, 0], k["coulomb"][:, 1]
+        pp[:, _kp.P_INV_M], pp[:, _kp.P_INV_I] = k["inv_m"], k["inv_inertia"]
+        pp[:, _kp.P_MD_M], pp[:, _kp.P_MD_I] = k["md_over_m"], k["md_over_i"]
+        pp[:, _kp.P_INV_EPS] = self._inv_smoothing
+        self._constants_cache[key] = pp
+        return pp
 
     def _batch_constants(self, batch: int) -> dict:
         """Constants of :meth:`held` broadcast to ``batch`` runs, contiguous; cached per batch size."""

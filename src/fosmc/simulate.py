@@ -24,8 +24,12 @@ import numpy as np
 from fosmc._version import __version__
 from fosmc.config import Scenario
 from fosmc.controllers import Controller, Measurement, build_controller
+from fosmc.integrators import RK4
+from fosmc.kernels import loop as _kl
+from fosmc.kernels import plant as _kp
 from fosmc.problem import Problem
 from fosmc.result import Result
+from fosmc.trajectories import ReferenceSample
 
 __all__ = ["simulate", "SimulationError", "DEFAULT_SERIES"]
 
@@ -44,54 +48,70 @@ class SimulationError(RuntimeError):
     """A run stopped before the final time (raised only with ``throw=True``)."""
 
 
-class _DisturbanceTable:
-    """τ_d(t) for the integrator, tabulated ahead for blocks of control periods.
+#: Control periods tabulated and run per call of the compiled loop (time-only inputs are
+#: tabulated ahead per block; the block length changes no result).
+_BLOCK = 512
 
-    τ_d depends on t alone, so its values at every stage time of the next ``block`` periods
-    come from one vectorised ``sample_grid`` call instead of a call per stage. The table is
-    keyed by the exact float times the integrator will ask for (``stage_times``); any other
-    time (an adaptive integrator) falls back to a direct call.
+
+class _Tables:
+    """Time-only inputs for blocks of control periods, vectorised over time.
+
+    ``block(n0, nb)`` returns the reference ``REF`` (nb, 3, 2) at t_n = n h, the disturbance
+    ``DIST`` at the RK4 stage times of each period (nb, 3 substeps, B or 1, 3; None for an
+    adaptive integrator) and the sensor noise ``NOISE`` (nb, B or 1, 4). Both drivers use
+    these same tables, so they see the same numbers.
     """
 
-    def __init__(self, disturbance, integrator, h: float, n_steps: int, batch: int, block: int = 250):
-        self._fn = disturbance
-        self._integrator, self._h, self._n_steps, self._block = integrator, h, n_steps, block
-        self._table: dict[float, np.ndarray] = {}
-        self._end = 0
-        self._tabulate = disturbance is not None and integrator.stage_times(0.0, h) is not None
+    def __init__(self, problem: Problem, substeps: int | None):
+        self.problem, self.substeps = problem, substeps
+        self._zero_dist = np.zeros((_BLOCK, 3 * (substeps or 1), 1, 3))
+        self._zero_noise = np.zeros((_BLOCK, 1, 4))
 
-    def prepare(self, n: int) -> None:
-        """Make sure the stage times of period ``n`` are tabulated."""
-        if not self._tabulate or n < self._end:
-            return
-        end = min(n + self._block, self._n_steps)
-        times = sorted({s for k in range(n, end) for s in self._integrator.stage_times(k * self._h, self._h)})
-        values = self._fn.sample_grid(np.array(times))
-        self._table = dict(zip(times, values))
-        self._end = end
+    def block(self, n0: int, nb: int):
+        p, h = self.problem, self.problem.h
+        t = np.arange(n0, n0 + nb) * h  # t_n = n h, as float(n) * h
+        g = p.reference.sample_grid(t)
+        ref = np.ascontiguousarray(np.stack([g.chi[:, 0], g.chi_dot[:, 0], g.chi_ddot[:, 0]], axis=1))
+        dist = None
+        if self.substeps is not None:
+            if p.disturbance is None:
+                dist = self._zero_dist[:nb]
+            else:
+                S = self.substeps
+                dt = h / S
+                half = 0.5 * dt
+                ti = t[:, None] + np.arange(S)[None, :] * dt  # substep starts t + i dt
+                times = np.stack([ti, ti + half, ti + dt], axis=2).reshape(nb, 3 * S)
+                values = np.asarray(p.disturbance.sample_grid(times.reshape(-1)))
+                dist = np.ascontiguousarray(values.reshape(nb, 3 * S, values.shape[-2], 3))
+        if p.sensor is None:
+            noise = self._zero_noise[:nb]
+        else:
+            rows = [np.concatenate(p.sensor.next(), axis=1) for _ in range(nb)]
+            noise = np.ascontiguousarray(np.stack(rows))
+        return ref, dist, noise
 
-    def __call__(self, t: float) -> np.ndarray | None:
-        if self._fn is None:
-            return None  # the plant then skips the disturbance terms
-        value = self._table.get(t)
-        return self._fn(t) if value is None else value
 
-
-def _why(problem: Problem, x: np.ndarray, error: np.ndarray, b: int, t: float) -> str:
+def _why(problem: Problem, x_bad: np.ndarray, ref_chi: np.ndarray, b: int, t: float, code: int) -> str:
+    """The message of a run that stopped at time t with reason ``code`` (fosmc.kernels.loop)."""
+    if code == _kl.NONFINITE_CONTROL:
+        return (f"stopped at t = {t:.4f} s: the controller output u or the network weights became non-finite "
+                f"(gains too large for this step or model? e.g. controller.A, P1, learning_rate)")
     if b in problem.integrator.failures:
         return f"stopped at t = {t:.4f} s: {problem.integrator.failures[b]}"
-    if not np.all(np.isfinite(x[b])):
+    x = x_bad[b]
+    if not np.all(np.isfinite(x)):
         return f"stopped at t = {t:.4f} s: the state became non-finite"
-    theta = x[b, 2]
+    theta = x[2]
     if abs(np.sin(theta)) < problem.min_abs_sin:
         return (f"stopped at t = {t:.4f} s: heading Θ = {theta:.4f} rad ({np.degrees(theta):.1f}°) entered the singular "
                 f"band |sin Θ| < {problem.min_abs_sin:g} of the chart χ = [y, Θ]")
+    error = ref_chi - x[1:3]
     bound = problem.max_error[b]
-    over = np.abs(error[b]) > bound
-    label = ("y", "Θ")[int(np.argmax(over))] if over.any() else "y"
-    k = 0 if label == "y" else 1
-    unit = ("m", "rad")[k]
-    return (f"stopped at t = {t:.4f} s: tracking error |χ̄_{label}| = {abs(error[b, k]):.4g} {unit} exceeded the bound "
+    over = np.abs(error) > bound
+    k = int(np.argmax(over)) if over.any() else 0
+    label, unit = ("y", "Θ")[k], ("m", "rad")[k]
+    return (f"stopped at t = {t:.4f} s: tracking error |χ̄_{label}| = {abs(error[k]):.4g} {unit} exceeded the bound "
             f"{bound[k]:g} {unit} (stop.max_error)")
 
 
@@ -155,88 +175,28 @@ def simulate(
         loop_names.append("x")
 
     B, N, h = problem.batch_size, problem.n_steps, problem.h
-    plant, chart, reference, integrator = problem.plant, problem.chart, problem.reference, problem.integrator
-    disturbance = _DisturbanceTable(problem.disturbance, integrator, h, N, B)
+    integrator = problem.integrator
     integrator.reset()
-    sensor = problem.sensor
-    if sensor is not None:
-        sensor.reset()
-    limit = None if problem.torque_limit is None else np.ascontiguousarray(np.broadcast_to(problem.torque_limit, (B, 2)))
-    neg_limit = None if limit is None else -limit
-    max_error, min_abs_sin = problem.max_error, problem.min_abs_sin
-
+    if problem.sensor is not None:
+        problem.sensor.reset()
+    rk4 = isinstance(integrator, RK4) and type(integrator).step is RK4.step
+    tables = _Tables(problem, integrator.substeps if rk4 else None)
     n_rec = N // every + 1
-    buffers: dict[str, np.ndarray] = {}
-    x = problem.x0.copy()
-    x_prev = x
-    alive = np.ones(B, dtype=bool)
-    stop_index = np.full(B, n_rec, dtype=np.int64)
-    messages = ["reached the final time"] * B
-    frozen: np.ndarray | None = None
-    state = None
+    compiled = rk4 and callable(getattr(ctrl, "run_block", None))
     t0 = _time.perf_counter()
-    report_every = max(1, N // 100)
-
-    with np.errstate(all="ignore"):  # failures are detected explicitly below
-        for n in range(N + 1):
-            t = n * h
-            chi, chi_dot = chart.from_state(x, check=False)
-            ref = reference.sample(t).batched(B)
-            error = ref.chi - chi
-            # A run leaves the valid region: stop it, keep the rest going. NaN fails both tests.
-            if not (np.abs(np.sin(x[:, 2])).min() >= min_abs_sin and (np.abs(error) <= max_error).all()):
-                ok = (np.abs(np.sin(x[:, 2])) >= min_abs_sin) & (np.abs(error) <= max_error).all(axis=1)
-                bad = ~ok & alive
-                for b in np.flatnonzero(bad):
-                    messages[b] = _why(problem, x, error, b, t)
-                    stop_index[b] = -(-n // every)  # first recorded sample at or after n
-                    if throw:
-                        raise SimulationError(f"run {b} {messages[b]}")
-                alive &= ok
-                frozen = ~alive
-                x[frozen] = x_prev[frozen]  # hold the last valid state; its series become NaN
-                chi, chi_dot = chart.from_state(x, check=False)
-                error = ref.chi - chi
-            if sensor is None:
-                measurement = Measurement(chi, chi_dot)
-            else:
-                noise_chi, noise_rate = sensor.next()
-                measurement = Measurement(chi + noise_chi, chi_dot + noise_rate)
-            if state is None:
-                state = ctrl.init(B, measurement, ref)
-            u, state = ctrl.step(t, measurement, ref, state)
-            tau_command = chart.wheel_torques(measurement.chi[:, 1], u)  # τ = (TᵀB)⁻¹ u, nominal
-            tau = tau_command if limit is None else np.minimum(np.maximum(tau_command, neg_limit), limit)
-            if n % every == 0:
-                if not buffers:
-                    buffers = _allocate(loop_names, n_rec, B, state)
-                    diagnostics = [(buffers[name], name) for name in buffers if name not in _LOOP_SERIES]
-                    rec_x, rec_u = buffers.get("x"), buffers.get("u")
-                    rec_tau, rec_command = buffers.get("tau"), buffers.get("tau_command")
-                k = n // every
-                if rec_x is not None:
-                    rec_x[k] = x
-                if rec_u is not None:
-                    rec_u[k] = u
-                if rec_tau is not None:
-                    rec_tau[k] = tau
-                if rec_command is not None:
-                    rec_command[k] = tau_command
-                for buf, name in diagnostics:
-                    buf[k] = getattr(state, name)
-            if n == N:
-                break
-            x_prev = x
-            disturbance.prepare(n)
-            held = plant.held(tau)  # zero-order hold over [t_n, t_n + h)
-            x = integrator.step(lambda s, y: held(s, y, disturbance(s)), t, x, h)
-            if frozen is not None:
-                x[frozen] = x_prev[frozen]
-            if progress is not None and n % report_every == 0:
-                progress(n, N)
+    with np.errstate(all="ignore"):  # failures are detected explicitly
+        driver = _run_compiled if compiled else _run_python
+        buffers, stop_n, stop_code, x_bad, stop_ref = driver(problem, ctrl, loop_names, every, n_rec, tables, throw,
+                                                             progress)
     if progress is not None:
         progress(N, N)
     wall = _time.perf_counter() - t0
+    alive = stop_code == _kl.RUNNING
+    messages = ["reached the final time"] * B
+    stop_index = np.full(B, n_rec, dtype=np.int64)
+    for b in np.flatnonzero(~alive):
+        messages[b] = _why(problem, x_bad, stop_ref[b], b, stop_n[b] * h, stop_code[b])
+        stop_index[b] = -(-stop_n[b] // every)  # first recorded sample at or after the stop
 
     t_grid = np.arange(n_rec) * (h * every)
     series = _derive(names, buffers, t_grid, problem)
@@ -250,11 +210,171 @@ def simulate(
         "h": h,
         "every": every,
         "wall_time_s": wall,
+        "driver": "compiled" if compiled else "python",
         "seeds": [s.seed for s in problem.scenarios],
         "runs": [s.to_dict() for s in problem.scenarios],
     }
     return Result(t=t_grid, series=series, success=alive, message=tuple(messages), controller=ctrl.name,
                   metadata=metadata)
+
+
+def _common(problem: Problem):
+    """Per-run constants both drivers pass to the kernels."""
+    B = problem.batch_size
+    chart = problem.chart
+    run = lambda value: np.array(np.broadcast_to(np.asarray(value, dtype=float).reshape(-1), (B,)))  # noqa: E731
+    half_rw, inv_R = run(chart._half_rw), run(chart._inv_R)
+    has_limit = problem.torque_limit is not None
+    limit = run(problem.torque_limit) if has_limit else np.full(B, np.inf)
+    max_error = np.array(np.broadcast_to(problem.max_error, (B, 2)), dtype=float)
+    return half_rw, inv_R, limit, has_limit, max_error
+
+
+def _buffers(loop_names, n_rec, B, columns):
+    """The recording buffers the kernels fill (NaN until written; (0, 1, k) when not recorded)."""
+    want = set(loop_names)
+    alloc = lambda name, k: np.full((n_rec, B, k), np.nan) if name in want else np.empty((0, 1, k))  # noqa: E731
+    rec = {name: alloc(name, k) for name, k in _LOOP_SERIES.items()}
+    n_diag = max([0] + [(c[1] if isinstance(c, tuple) else c + 1) for c in columns.values()])
+    rec_diag = np.full((n_rec, B, n_diag), np.nan) if want & set(columns) else np.empty((0, 1, max(n_diag, 1)))
+    return rec, rec_diag
+
+
+def _split(rec, rec_diag, loop_names, columns):
+    out = {name: rec[name] for name in loop_names if name in _LOOP_SERIES}
+    for name in loop_names:
+        if name in columns:
+            c = columns[name]
+            out[name] = np.ascontiguousarray(rec_diag[:, :, c[0]:c[1]] if isinstance(c, tuple) else rec_diag[:, :, c])
+    return out
+
+
+def _first_state(problem, ctrl, ref, noise):
+    """The controller's initial state from the first measurement, as both drivers build it."""
+    B = problem.batch_size
+    chi, chi_dot = np.empty((B, 2)), np.empty((B, 2))
+    _kp.measure_batch(problem.x0, noise[0], chi, chi_dot)
+    sample = ReferenceSample(ref[0, 0][None], ref[0, 1][None], ref[0, 2][None]).batched(B)
+    return ctrl.init(B, Measurement(chi, chi_dot), sample)
+
+
+def _run_compiled(problem, ctrl, loop_names, every, n_rec, tables, throw, progress):
+    """The whole loop in compiled blocks (shipped plant, RK4, a controller with ``run_block``)."""
+    B, N, h = problem.batch_size, problem.n_steps, problem.h
+    half_rw, inv_R, limit, has_limit, max_error = _common(problem)
+    pp = problem.plant.kernel_constants(B)
+    columns = ctrl.diagnostic_columns
+    rec, rec_diag = _buffers(loop_names, n_rec, B, columns)
+    X = problem.x0.copy()
+    STOP = np.zeros((B, 2), dtype=np.int64)
+    XBAD = np.full((B, 5), np.nan)
+    stop_ref = np.full((B, 2), np.nan)
+    state = None
+    has_d = problem.disturbance is not None
+    for n0 in range(0, N + 1, _BLOCK):
+        nb = min(_BLOCK, N + 1 - n0)
+        ref, dist, noise = tables.block(n0, nb)
+        if state is None:
+            state = _first_state(problem, ctrl, ref, noise)
+        running = STOP[:, 1] == _kl.RUNNING
+        ctrl.run_block(state, n0, nb, N, h, every, X, STOP, XBAD, ref, dist, has_d, noise, pp, tables.substeps,
+                       half_rw, inv_R, limit, has_limit, problem.min_abs_sin, max_error,
+                       rec["x"], rec["u"], rec["tau"], rec["tau_command"], rec_diag)
+        new = np.flatnonzero(running & (STOP[:, 1] != _kl.RUNNING))
+        for b in new:
+            stop_ref[b] = ref[STOP[b, 0] - n0, 0]
+        if throw and new.size:
+            b = int(new[0])
+            raise SimulationError(f"run {b} {_why(problem, XBAD, stop_ref[b], b, STOP[b, 0] * h, STOP[b, 1])}")
+        if progress is not None:
+            progress(min(n0 + nb, N), N)
+    return _split(rec, rec_diag, loop_names, columns), STOP[:, 0], STOP[:, 1], XBAD, stop_ref
+
+
+def _run_python(problem, ctrl, loop_names, every, n_rec, tables, throw, progress):
+    """One sample at a time in Python over the same compiled plant, chart and torque kernels:
+    for a controller written in plain Python, or an integrator other than the built-in RK4."""
+    B, N, h = problem.batch_size, problem.n_steps, problem.h
+    half_rw, inv_R, limit, has_limit, max_error = _common(problem)
+    pp = problem.plant.kernel_constants(B)
+    integrator, disturbance = problem.integrator, problem.disturbance
+    rk4 = tables.substeps is not None
+    columns = {name: None for name in getattr(ctrl, "diagnostics", ())}
+    x = problem.x0.copy()
+    STOP = np.zeros((B, 2), dtype=np.int64)
+    XBAD = np.full((B, 5), np.nan)
+    stop_ref = np.full((B, 2), np.nan)
+    codes = np.zeros(B, dtype=np.int64)
+    chi, chi_dot = np.empty((B, 2)), np.empty((B, 2))
+    tau_cmd, tau = np.empty((B, 2)), np.empty((B, 2))
+    frozen = np.zeros(B, dtype=bool)
+    x_prev = x.copy()
+    buffers: dict[str, np.ndarray] = {}
+    state = None
+    report_every = max(1, N // 100)
+    for n0 in range(0, N + 1, _BLOCK):
+        nb = min(_BLOCK, N + 1 - n0)
+        ref, dist, noise = tables.block(n0, nb)
+        for i in range(nb):
+            n = n0 + i
+            t = n * h
+            _kl.check_batch(x, ref[i], problem.min_abs_sin, max_error, codes)
+            new = np.flatnonzero((codes != _kl.RUNNING) & ~frozen)
+            if new.size:
+                _stop(new, n, codes, x, ref[i], STOP, XBAD, stop_ref, frozen)
+                x[new] = x_prev[new]  # hold the last valid state; its series become NaN
+                if throw:
+                    b = int(new[0])
+                    raise SimulationError(f"run {b} {_why(problem, XBAD, stop_ref[b], b, t, STOP[b, 1])}")
+            _kp.measure_batch(x, noise[i], chi, chi_dot)
+            sample = ReferenceSample(ref[i, 0][None], ref[i, 1][None], ref[i, 2][None]).batched(B)
+            if state is None:
+                state = ctrl.init(B, Measurement(chi.copy(), chi_dot.copy()), sample)
+            u, state = ctrl.step(t, Measurement(chi, chi_dot), sample, state)
+            u = np.ascontiguousarray(u, dtype=np.float64)
+            finite = np.isfinite(u).all(axis=1)
+            if "weight_norm" in columns:
+                finite &= np.isfinite(np.asarray(state.weight_norm))
+            bad = np.flatnonzero(~finite & ~frozen)
+            if bad.size:
+                codes[bad] = _kl.NONFINITE_CONTROL
+                _stop(bad, n, codes, x, ref[i], STOP, XBAD, stop_ref, frozen)
+                if throw:
+                    b = int(bad[0])
+                    raise SimulationError(f"run {b} {_why(problem, XBAD, stop_ref[b], b, t, STOP[b, 1])}")
+            _kp.torque_batch(chi[:, 1], u, half_rw, inv_R, limit, has_limit, tau_cmd, tau)
+            if n % every == 0:
+                if not buffers:
+                    buffers = _allocate(loop_names, n_rec, B, state)
+                k = n // every
+                for name, buf in buffers.items():
+                    buf[k] = {"x": x, "u": u, "tau": tau, "tau_command": tau_cmd}[name] if name in _LOOP_SERIES \
+                        else getattr(state, name)
+            if n == N:
+                break
+            x_prev = x.copy()
+            if rk4:
+                _kp.rk4_batch(x, tau, pp, dist[i], disturbance is not None, h, tables.substeps)
+            else:
+                held = problem.plant.held(tau.copy())  # zero-order hold over [t_n, t_n + h)
+                dfun = (lambda s: None) if disturbance is None else disturbance
+                x = np.ascontiguousarray(integrator.step(lambda s, y: held(s, y, dfun(s)), t, x, h))
+                for b in integrator.failures:
+                    if not frozen[b] and np.all(np.isfinite(x[b])):
+                        x[b] = np.nan  # the integrator gave up on this run: the next check stops it
+            if frozen.any():
+                x[frozen] = x_prev[frozen]  # hold the last valid state; its series become NaN
+            if progress is not None and n % report_every == 0:
+                progress(n, N)
+    return buffers, STOP[:, 0], STOP[:, 1], XBAD, stop_ref
+
+
+def _stop(runs, n, codes, x, ref_i, STOP, XBAD, stop_ref, frozen):
+    for b in runs:
+        STOP[b, 0], STOP[b, 1] = n, codes[b]
+        XBAD[b] = x[b]
+        stop_ref[b] = ref_i[0]
+        frozen[b] = True
 
 
 def _allocate(names, n_rec, B, state) -> dict[str, np.ndarray]:

@@ -33,6 +33,7 @@ import numpy as np
 
 from fosmc.controllers.base import Controller, ControllerState, Measurement, stack_pairs, switching_function
 from fosmc.kernels import controllers as _kc
+from fosmc.kernels import loop as _kl
 from fosmc.robot import RobotParams
 from fosmc.trajectories import ReferenceSample
 
@@ -147,6 +148,16 @@ class NTSMC(Controller):
                              reference.chi_ddot, u, s, *state.kernel_args)
         state.r = s
         return u, state
+
+    #: Where each diagnostic sits in the kernels' diagnostics row.
+    diagnostic_columns = {"r": (0, 2)}
+
+    def run_block(self, state: NTSMCState, n0, nb, N, h, every, X, STOP, XBAD, REF, DIST, has_d, NOISE, PP, substeps,
+                  HALF_RW, INV_R, LIMIT, has_limit, min_abs_sin, MAX_ERR, RX, RU, RTAU, RCMD, RDIAG) -> None:
+        """Samples n0 … n0 + nb − 1 of the closed loop, compiled (:func:`fosmc.kernels.loop.ntsmc_block`)."""
+        G, kind, ratio, has_offset = state.kernel_args
+        _kl.ntsmc_block(n0, nb, N, h, every, X, STOP, XBAD, REF, DIST, has_d, NOISE, PP, substeps, HALF_RW, INV_R,
+                        LIMIT, has_limit, min_abs_sin, MAX_ERR, G, kind, ratio, has_offset, RX, RU, RTAU, RCMD, RDIAG)
 
     def describe(self) -> dict[str, Any]:
         return {

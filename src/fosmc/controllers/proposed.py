@@ -40,6 +40,7 @@ import numpy as np
 from fosmc.controllers.base import Controller, ControllerState, Measurement, stack_pairs, switching_function
 from fosmc.fractional import StreamingDerivative
 from fosmc.kernels import controllers as _kc
+from fosmc.kernels import loop as _kl
 from fosmc.rbf import RBFNetwork
 from fosmc.trajectories import ReferenceSample
 
@@ -280,6 +281,27 @@ class FOSMC(Controller):
         state.r, state.frac, state.h_hat = diag[:, 0:2], diag[:, 2:4], diag[:, 4:6]
         state.weight_norm = diag[:, 6]
         return u, state
+
+    #: Where each diagnostic sits in the kernels' diagnostics row.
+    diagnostic_columns = {"r": (0, 2), "frac": (2, 4), "h_hat": (4, 6), "weight_norm": 6}
+
+    def run_block(self, state: FOSMCState, n0, nb, N, h, every, X, STOP, XBAD, REF, DIST, has_d, NOISE, PP, substeps,
+                  HALF_RW, INV_R, LIMIT, has_limit, min_abs_sin, MAX_ERR, RX, RU, RTAU, RCMD, RDIAG) -> None:
+        """Samples n0 … n0 + nb − 1 of the closed loop, compiled (:func:`fosmc.kernels.loop.fosmc_block`)."""
+        d = state.derivative
+        if d is not None and d.method == "full" and n0 + nb > d._cap:
+            d._grow(n0 + nb)
+            state.kernel_args = _rebind(state)
+        (G, kind, method, BUF, p, L, w, T, E, muK, F0, HR, mode, use_net, mid, scale, centers, inv_s2, W,
+         h_ctrl) = state.kernel_args
+        m0 = d._m if d is not None and d.method == "fast" else 0
+        _kl.fosmc_block(n0, nb, N, h, every, X, STOP, XBAD, REF, DIST, has_d, NOISE, PP, substeps, HALF_RW, INV_R,
+                        LIMIT, has_limit, min_abs_sin, MAX_ERR, G, kind, method, BUF, m0, p, L, w, T, E, muK, F0, HR,
+                        mode, use_net, mid, scale, centers, inv_s2, W, h_ctrl, RX, RU, RTAU, RCMD, RDIAG)
+        if d is not None:
+            d.n = n0 + nb
+            if d.method == "fast":
+                d._m = (m0 + nb) % d.block
 
     def describe(self) -> dict[str, Any]:
         return {

@@ -45,6 +45,13 @@ def check_run(x, ref, min_abs_sin, max_err):
 
 
 @njit
+def check_batch(X, ref, min_abs_sin, MAX_ERR, codes):
+    """``check_run`` for every run at one sample (the Python-level driver)."""
+    for b in range(X.shape[0]):
+        codes[b] = check_run(X[b], ref, min_abs_sin, MAX_ERR[b])
+
+
+@njit
 def _record(k, b, x, u, tau_cmd, tau, diag, RX, RU, RTAU, RCMD, RDIAG):
     if RX.shape[0]:
         RX[k, b, :] = x
@@ -62,7 +69,7 @@ def _record(k, b, x, u, tau_cmd, tau, diag, RX, RU, RTAU, RCMD, RDIAG):
 def fosmc_block(n0, nb, N, h, every, X, STOP, XBAD, REF, DIST, has_d, NOISE, PP, substeps, HALF_RW, INV_R, LIMIT,
                 has_limit, min_abs_sin, MAX_ERR,
                 G, kind, method, BUF, m0, p, L, w, T, E, muK, F0, HR, mode,
-                use_net, mid, scale, centers, inv_s2, W,
+                use_net, mid, scale, centers, inv_s2, W, h_ctrl,
                 RX, RU, RTAU, RCMD, RDIAG):
     """Samples n0 … n0 + nb − 1 of every running run with the proposed controller."""
     k1, k2, k3, k4, xs = np.empty(5), np.empty(5), np.empty(5), np.empty(5), np.empty(5)
@@ -86,7 +93,7 @@ def fosmc_block(n0, nb, N, h, every, X, STOP, XBAD, REF, DIST, has_d, NOISE, PP,
                 break
             measure_run(x, NOISE[i, bn], chi, chi_dot)
             m = fosmc_step_run(chi, chi_dot, REF[i], G[b], kind, method, BUF[b], n, m, p, L, w, T, E, muK, F0[b],
-                               HR[b], mode, use_net, mid, scale, centers, inv_s2, W[b], xi, z, h, u, diag)
+                               HR[b], mode, use_net, mid, scale, centers, inv_s2, W[b], xi, z, h_ctrl, u, diag)
             if not (math.isfinite(u[0]) and math.isfinite(u[1]) and math.isfinite(diag[D_WNORM])):
                 STOP[b, 0], STOP[b, 1] = n, NONFINITE_CONTROL
                 XBAD[b, :] = x
