@@ -31,6 +31,10 @@ class IntegrationError(RuntimeError):
     """The integrator could not advance the state (e.g. RK45 failed to meet its tolerance)."""
 
 
+class _StepBudget(Exception):
+    """Raised inside solve_ivp's right-hand side when RK45's step budget is spent."""
+
+
 class Integrator(ABC):
     """Advance ``x' = fun(t, x)`` over one control period.
 
@@ -124,29 +128,49 @@ class RK45(Integrator):
     ----------
     rtol, atol : float
         Tolerances passed to :func:`scipy.integrate.solve_ivp`.
+    max_steps : int
+        Step budget per run and control period. Dormand–Prince costs six right-hand-side
+        evaluations per step (rejected steps included); past ``6 max_steps`` evaluations the
+        period is abandoned and the run fails with a message saying so, instead of spending
+        minutes inside one control period on a stiff or blown-up run.
     """
 
     name = "rk45"
 
-    def __init__(self, rtol: float = 1e-9, atol: float = 1e-11) -> None:
+    def __init__(self, rtol: float = 1e-9, atol: float = 1e-11, max_steps: int = 10_000) -> None:
         super().__init__()
         if not (0 < rtol < 1) or not atol > 0:
             raise ValueError(f"`rtol` must lie in (0, 1) and `atol` be > 0, got {rtol!r}, {atol!r}")
-        self.rtol, self.atol = float(rtol), float(atol)
+        if isinstance(max_steps, bool) or int(max_steps) != max_steps or max_steps < 1:
+            raise ValueError(f"`max_steps` must be an integer >= 1, got {max_steps!r}")
+        self.rtol, self.atol, self.max_steps = float(rtol), float(atol), int(max_steps)
 
     def step(self, fun: RHS, t: float, x: np.ndarray, h: float) -> np.ndarray:
         from scipy.integrate import solve_ivp
 
         out = np.empty_like(x)
         full = x.copy()
+        budget = 6 * self.max_steps + 2
         for b in range(x.shape[0]):
+            calls = [0]
+
             def one(s, y, b=b):
+                calls[0] += 1
+                if calls[0] > budget:
+                    raise _StepBudget
                 # The right-hand side is batched: evaluate the whole batch with run b replaced.
                 full[b] = y
                 return fun(s, full)[b]
 
             full[:] = x
-            sol = solve_ivp(one, (t, t + h), x[b], method="RK45", rtol=self.rtol, atol=self.atol)
+            try:
+                sol = solve_ivp(one, (t, t + h), x[b], method="RK45", rtol=self.rtol, atol=self.atol)
+            except _StepBudget:
+                out[b] = np.nan
+                self.failures.setdefault(
+                    b, f"RK45 exceeded its step budget of {self.max_steps} steps inside the control period "
+                       f"[{t:.6g}, {t + h:.6g}] s (a stiff or diverging run; loosen time.rtol/time.atol or use rk4)")
+                continue
             if sol.success and np.all(np.isfinite(sol.y[:, -1])):
                 out[b] = sol.y[:, -1]
             else:
@@ -155,7 +179,7 @@ class RK45(Integrator):
         return out
 
     def describe(self) -> dict:
-        return {"name": self.name, "rtol": self.rtol, "atol": self.atol}
+        return {"name": self.name, "rtol": self.rtol, "atol": self.atol, "max_steps": self.max_steps}
 
 
 INTEGRATORS: dict[str, type[Integrator]] = {"rk4": RK4, "rk45": RK45}

@@ -7,8 +7,21 @@ name                   what it is
 ``proposed_delta0``    the same with Δ = 0 — the paper's ablation
 ``proposed_integer``   the same with an integer-order surface r = χ̄̇ + Aχ̄
 ``proposed_no_nn``     the same with Ĥ ≡ 0 (no neural network)
+``proposed_delta0_matched``  Δ's Qχ̄ dropped, its r/(2π²) kept: (P₁ + 1/(2π²)) r stays (issue 11)
+``proposed_no_nn_matched``   the network replaced by the integral action of equal gain (below)
 ``ntsmc``              nonsingular terminal SMC (Feng, Yu, Man 2002) — the paper's baseline
 =====================  =============================================================
+
+Gain-matched ablations. The paper's "Δ = 0" removes Δ = Qχ̄ + r/(2π²), and r/(2π²) is just
+more proportional gain on r; ``proposed_delta0_matched`` keeps it and drops only the Qχ̄
+part, so a difference is the H∞ structure, not a smaller gain (it equals ``proposed`` when
+Q = 0). For the network, "equal gain" means the gain the adaptive term has as a
+controller: with ξ frozen, (4.1) makes Ĥᵀξ = λ ‖ξ‖² ∫₀ᵗ r ds, an integral action on r with
+gain λ ‖ξ‖². ``proposed_no_nn_matched`` replaces the network by exactly that integral
+action, with ‖ξ‖² averaged along the reference at zero error (z = [0, 0, χ_d, χ̇_d, χ̈_d],
+4001 samples over the horizon); it is built as a one-node network whose node is flat
+(ξ ≡ 1) and whose rate is λ ‖ξ‖². A difference from ``proposed`` is then what the
+state-dependent basis adds beyond integral action.
 
 :func:`build_controller` makes a controller for one scenario or a batch of scenarios; in a
 batch, gains may differ run by run, but the structure (α, derivative method, network
@@ -59,12 +72,16 @@ def register(spec: ControllerSpec) -> ControllerSpec:
     return spec
 
 
-def build_controller(name: str, scenarios: "Scenario | Sequence[Scenario]") -> Controller:
-    """Build the registered controller ``name`` for one scenario or a batch of them."""
+def build_controller(name: str, scenarios) -> Controller:
+    """Build the registered controller ``name`` for one scenario, a batch of them, or a
+    :class:`~fosmc.problem.Problem` (its scenarios)."""
     if name not in CONTROLLERS:
         raise ValueError(f"`controller` must be one of {', '.join(CONTROLLERS)}, got {name!r}")
     from fosmc.config import Scenario
+    from fosmc.problem import Problem
 
+    if isinstance(scenarios, Problem):
+        scenarios = scenarios.scenarios
     runs = [scenarios] if isinstance(scenarios, Scenario) else list(scenarios)
     if not runs:
         raise ValueError("`scenarios` must hold at least one scenario")
@@ -131,12 +148,37 @@ def _shared_or_per_run(values: np.ndarray):
     return float(values[0]) if np.all(values == values[0]) else values
 
 
+def matched_integral_network(network, runs):
+    """The flat one-node network of ``proposed_no_nn_matched`` and its rate factor ‖ξ‖².
+
+    Returns ``(flat, gain)``: ``flat`` has one centre at the normalised origin with a width so
+    large that ξ = exp(−d²/σ²) rounds to 1 exactly for any input in range, so (4.1) integrates
+    r itself; ``gain`` is the mean of ‖ξ(z)‖² of ``network`` along the reference at zero error.
+    """
+    from fosmc.problem import build_reference
+    from fosmc.rbf import RBFNetwork
+
+    reference = build_reference(runs[0].reference)
+    grid = reference.sample_grid(np.linspace(0.0, runs[0].time.final, 4001))
+    n_t = grid.chi.shape[0]
+    z = np.concatenate([np.zeros((n_t, 4)), grid.chi[:, 0], grid.chi_dot[:, 0], grid.chi_ddot[:, 0]], axis=1)
+    xi = network.features(z)
+    gain = float(np.mean(np.sum(xi * xi, axis=1)))
+    flat = RBFNetwork(np.zeros((1, network.n_inputs)), 1e150, network.lower, network.upper, layout="flat")
+    return flat, gain
+
+
 def _build_fosmc(runs, *, name, fractional=True, delta=True, network=True):
     from fosmc.controllers.proposed import FOSMC
 
     for path in ("controller.alpha", "controller.derivative", "controller.switching.kind", "time.step"):
         same_in_batch(runs, path)
     c = runs[0].controller
+    net = network_for(runs) if network else None
+    rate = per_run(runs, "controller.network.learning_rate")
+    if network == "matched":
+        net, gain = matched_integral_network(net, runs)
+        rate = rate * gain
     return FOSMC(
         runs[0].time.step,
         alpha=c.alpha,
@@ -145,8 +187,8 @@ def _build_fosmc(runs, *, name, fractional=True, delta=True, network=True):
         P2=per_run(runs, "controller.P2"),
         Q=per_run(runs, "controller.Q"),
         attenuation=per_run(runs, "controller.attenuation"),
-        network=network_for(runs) if network else None,
-        learning_rate=_shared_or_per_run(per_run(runs, "controller.network.learning_rate")),
+        network=net,
+        learning_rate=_shared_or_per_run(rate),
         leakage=_shared_or_per_run(per_run(runs, "controller.network.leakage")),
         derivative_method=c.derivative.method,
         derivative_initial=c.derivative.initial,
@@ -190,5 +232,11 @@ register(ControllerSpec("proposed_integer", "the proposed controller with an int
                         lambda runs: _build_fosmc(runs, name="proposed_integer", fractional=False)))
 register(ControllerSpec("proposed_no_nn", "the proposed controller without the RBF network (Ĥ ≡ 0)",
                         lambda runs: _build_fosmc(runs, name="proposed_no_nn", network=False)))
+register(ControllerSpec("proposed_delta0_matched",
+                        "the proposed controller without Δ's Qχ̄ but with its r/(2π²): Δ = 0 at equal gain on r",
+                        lambda runs: _build_fosmc(runs, name="proposed_delta0_matched", delta="matched")))
+register(ControllerSpec("proposed_no_nn_matched",
+                        "the proposed controller with the network replaced by the integral action of equal gain",
+                        lambda runs: _build_fosmc(runs, name="proposed_no_nn_matched", network="matched")))
 register(ControllerSpec("ntsmc", "nonsingular terminal SMC, Feng, Yu, Man 2002: the paper's 'existing controller'",
                         _build_ntsmc))

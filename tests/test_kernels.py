@@ -1,0 +1,191 @@
+"""The compiled hot path: two drivers, one set of kernels; stops on non-finite control; the
+gain-matched ablations; RK45's step budget; the compile cache."""
+
+import os
+import subprocess
+import sys
+import textwrap
+
+import numpy as np
+import pytest
+
+from fosmc.config import apply_overrides, load_scenario, parse_scenario
+from fosmc.controllers import Controller, build_controller
+from fosmc.integrators import RK45
+from fosmc.problem import Problem
+from fosmc.simulate import simulate
+
+BASE = {
+    "time": {"final": 1.0},
+    "initial": {"error": [0.2, 0.15], "error_rate": [0.05, -0.05]},
+    "mismatch": {"mass": 0.2},
+    "friction": {"viscous_v": 1.0, "coulomb_v": 0.3, "viscous_omega": 0.2},
+    "actuator": {"torque_limit": 10.0},
+    "sensor": {"noise_chi": [1e-3, 1e-3], "noise_chi_dot": [1e-2, 1e-2]},
+    "disturbance": {"terms": [
+        {"kind": "sinusoid", "amplitude": [1.0, 1.0, 0.5], "frequency": [0.5, 0.5, 0.5]},
+        {"kind": "noise", "std": [0.2, 0.2, 0.1], "cutoff": 5.0},
+    ]},
+}
+
+
+def scenario(**changes):
+    return apply_overrides(parse_scenario(BASE), changes) if changes else parse_scenario(BASE)
+
+
+class PlainPython(Controller):
+    """A controller as a user writes it: only the Python protocol (no compiled block), here
+    delegating to a shipped controller so that both drivers must give the same run."""
+
+    def __init__(self, inner):
+        super().__init__(inner.h)
+        self.inner, self.name, self.diagnostics = inner, inner.name, inner.diagnostics
+
+    def init(self, batch, measurement, reference):
+        return self.inner.init(batch, measurement, reference)
+
+    def step(self, t, measurement, reference, state):
+        return self.inner.step(t, measurement, reference, state)
+
+
+@pytest.mark.parametrize("name", ["proposed", "ntsmc", "proposed_integer"])
+@pytest.mark.parametrize("method", ["fast", "short", "full"])
+def test_compiled_and_python_drivers_give_the_same_run(name, method):
+    initial = "none" if method == "short" else "caputo"
+    common = {"controller.derivative.method": method, "controller.derivative.initial": initial}
+    runs = [scenario(**common), scenario(**common, **{"mismatch.mass": 0.4, "seed": 3, "controller.P2": [0.5, 2.0]})]
+    if method != "fast" and name == "ntsmc":
+        pytest.skip("NTSMC has no fractional derivative")
+    problem = Problem.from_scenarios(runs)
+    compiled = simulate(problem, build_controller(name, runs), every=3)
+    python = simulate(problem, PlainPython(build_controller(name, runs)), every=3)
+    assert compiled.metadata["driver"] == "compiled" and python.metadata["driver"] == "python"
+    for series in ("x", "u", "tau", "tau_command", "r"):
+        a, b = getattr(compiled, series), getattr(python, series)
+        assert np.all(np.isfinite(a))
+        np.testing.assert_allclose(a, b, rtol=0, atol=1e-12)
+    assert compiled.message == python.message
+
+
+def test_python_step_is_the_compiled_step():
+    """Stepping the controller from Python over the recorded measurements reproduces u."""
+    s = scenario()
+    res = simulate(s, "proposed", record=("chi", "chi_dot", "chi_d", "chi_d_dot", "chi_d_ddot", "u"))
+    assert res.all_success
+    # the recorded χ, χ̇ are the true ones; rerun without sensor noise so the controller saw them
+    s = scenario(**{"sensor.noise_chi": [0.0, 0.0], "sensor.noise_chi_dot": [0.0, 0.0]})
+    res = simulate(s, "proposed", record=("chi", "chi_dot", "chi_d", "chi_d_dot", "chi_d_ddot", "u"))
+    from fosmc.controllers import Measurement
+    from fosmc.trajectories import ReferenceSample
+
+    ctrl = build_controller("proposed", s)
+    state = None
+    for n in range(res.t.shape[0]):
+        m = Measurement(res.chi[n].copy(), res.chi_dot[n].copy())
+        ref = ReferenceSample(res.chi_d[n].copy(), res.chi_d_dot[n].copy(), res.chi_d_ddot[n].copy())
+        if state is None:
+            state = ctrl.init(1, m, ref)
+        u, state = ctrl.step(n * s.time.step, m, ref, state)
+        np.testing.assert_allclose(u, res.u[n], rtol=0, atol=1e-12)
+
+
+def test_non_finite_control_stops_the_run():
+    """Issue 8.5: a controller output or weights that overflow end the run, never success with inf in u."""
+    bad = scenario(**{"controller.A": [1e308, 1e308]})
+    good = scenario()
+    for driver in ("compiled", "python"):
+        ctrl = build_controller("proposed", [bad, good])
+        res = simulate([bad, good], ctrl if driver == "compiled" else PlainPython(ctrl), record=("u", "tau"))
+        assert res.success.tolist() == [False, True]
+        assert "non-finite" in res.message[0] and "stopped at t = 0.0000 s" in res.message[0]
+        assert not np.any(np.isinf(res.u)) and np.all(np.isnan(res.u[:, 0]))
+        assert np.all(np.isfinite(res.u[:, 1]))
+
+
+def test_per_run_leakage_batches():
+    """Issue 8.7: a sweep over controller.network.leakage runs batched, each run as alone."""
+    runs = [scenario(**{"controller.network.leakage": v, "controller.network.learning_rate": 5.0})
+            for v in (0.0, 0.5, 2.0)]
+    batch = simulate(runs, "proposed", record=("u", "weight_norm"))
+    assert batch.all_success
+    for k, run in enumerate(runs):
+        alone = simulate(run, "proposed", record=("u", "weight_norm"))
+        np.testing.assert_array_equal(batch.u[:, k], alone.u[:, 0])
+    assert batch.weight_norm[-1, 2] < batch.weight_norm[-1, 0]  # leakage bounds the weights
+
+
+def test_delta0_matched_equals_proposed_when_q_is_zero():
+    """Issue 11.6: the matched Δ ablation drops only Qχ̄, so with Q = 0 it is the proposed controller."""
+    s = scenario(**{"controller.Q": [1e-300, 1e-300]})  # the schema wants Q > 0: as good as 0 here
+    a = simulate(s, "proposed", record=("u", "r"))
+    b = simulate(s, "proposed_delta0_matched", record=("u", "r"))
+    np.testing.assert_array_equal(a.u, b.u)
+    c = simulate(scenario(), "proposed_delta0_matched", record=("u",))
+    d = simulate(scenario(), "proposed_delta0", record=("u",))
+    e = simulate(scenario(), "proposed", record=("u",))
+    assert np.abs(c.u - e.u).max() > 1e-3 and np.abs(c.u - d.u).max() > 1e-3  # it is neither otherwise
+
+
+def test_no_nn_matched_is_integral_action_of_equal_gain():
+    s = scenario()
+    res = simulate(s, "proposed_no_nn_matched", record=("r", "h_hat"))
+    ctrl = build_controller("proposed_no_nn_matched", s)
+    proposed = build_controller("proposed", s)
+    from fosmc.controllers import matched_integral_network
+
+    _, gain = matched_integral_network(proposed.network, [s])
+    k_i = s.controller.network.learning_rate * gain
+    assert ctrl.learning_rate == pytest.approx(k_i, rel=1e-15) and 0.0 < gain < proposed.network.n_nodes
+    # Ĥᵀξ(t_n) = k_I h Σ_{k<n} r_k: forward-Euler integral of r
+    h = s.time.step
+    integral = k_i * h * np.concatenate([np.zeros((1, 1, 2)), np.cumsum(res.r[:-1], axis=0)])
+    np.testing.assert_allclose(res.h_hat, integral, rtol=1e-10, atol=1e-12)
+
+
+def test_rk45_step_budget_fails_clearly():
+    """Issue 8.5: RK45 gives up on a control period after its step budget, with a message."""
+    s = scenario(**{"time.final": 0.01, "time.integrator": "rk45"})
+    problem = Problem.from_scenarios(s)
+    problem = Problem(**{**problem.__dict__, "integrator": RK45(rtol=1e-13, atol=1e-15, max_steps=1)})
+    res = simulate(problem, "ntsmc", record=("x",))
+    assert not res.success[0]
+    assert "step budget of 1 steps" in res.message[0]
+    with pytest.raises(ValueError, match="`max_steps` must be an integer >= 1"):
+        RK45(max_steps=0)
+
+
+def test_shipped_table1_values_unchanged():
+    """The compiled loop reproduces the numbers of the numpy implementation it replaced
+    (README Table 1, 4 digits, from main at b60ea09)."""
+    from fosmc.metrics import l2_norm
+
+    s = apply_overrides(load_scenario("paper"), {"time.final": 20.0})
+    expect = {"ntsmc": (0.0515, 0.0508), "proposed_delta0": (0.0265, 0.0227), "proposed": (0.0266, 0.0226)}
+    for name, (y, theta) in expect.items():
+        l2 = l2_norm(simulate(s, name, record=("error",)))[0]
+        assert l2[0] == pytest.approx(y, abs=5e-5) and l2[1] == pytest.approx(theta, abs=5e-5)
+
+
+def test_read_only_install_caches_in_the_user_folder(tmp_path):
+    """numba's locators: when the package folder cannot hold __pycache__, the compiled code goes
+    to the per-user cache (here HOME is a temporary folder). The folder is made unusable by a
+    file named __pycache__, which stops even root (file permissions do not)."""
+    pkg = tmp_path / "site"
+    pkg.mkdir()
+    (pkg / "mod_ro.py").write_text(textwrap.dedent("""
+        from fosmc.kernels._jit import njit
+
+        @njit
+        def twice(x):
+            return 2.0 * x
+    """))
+    (pkg / "__pycache__").write_text("not a folder")
+    home = tmp_path / "home"
+    home.mkdir()
+    env = {k: v for k, v in os.environ.items() if k not in ("NUMBA_CACHE_DIR", "XDG_CACHE_HOME")}
+    env.update(HOME=str(home), PYTHONPATH=str(pkg) + os.pathsep + env.get("PYTHONPATH", ""))
+    code = "import mod_ro; assert mod_ro.twice(2.0) == 4.0; print(mod_ro.twice._cache._cache_path)"
+    out = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True, check=True)
+    path = out.stdout.strip()
+    assert path.startswith(str(home)), path
+    assert any(name.endswith(".nbi") for name in os.listdir(path))
