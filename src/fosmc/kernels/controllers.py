@@ -53,9 +53,10 @@ def fosmc_step_run(chi, chi_dot, ref, g, kind, method, buf, n, m, p, L, w, T, E,
     """The proposed controller at sample n for one run; returns the fast method's next phase.
 
     chi, chi_dot: the measurement (2,); ref (3, 2): χ_d, χ̇_d, χ̈_d. Writes u (2,) and the
-    diagnostics row; updates the fractional memory ``buf`` and the weights Ĥ = ``H`` (N, 2)."""
-    e = np.empty(2)
-    e_dot = np.empty(2)
+    diagnostics row; updates the fractional memory ``buf`` and the weights Ĥ = ``H`` (N, 2).
+    ``z`` (10,) is scratch for the network input; its first four entries hold χ̄ and χ̄̇."""
+    e = z[0:2]
+    e_dot = z[2:4]
     for k in range(2):
         e[k] = ref[0, k] - chi[k]  # χ̄ = χ_d − χ
         e_dot[k] = ref[1, k] - chi_dot[k]  # χ̄̇
@@ -80,8 +81,7 @@ def fosmc_step_run(chi, chi_dot, ref, g, kind, method, buf, n, m, p, L, w, T, E,
         u[k] += g[F_Q + k] * e[k]
     hh = diag[D_HHAT:D_HHAT + 2]
     if use_net:
-        # network input z = [χ̄, χ̄̇, χ_d, χ̇_d, χ̈_d]
-        z[0], z[1], z[2], z[3] = e[0], e[1], e_dot[0], e_dot[1]
+        # network input z = [χ̄, χ̄̇, χ_d, χ̇_d, χ̈_d] (χ̄, χ̄̇ are already in place)
         for j in range(3):
             z[4 + 2 * j] = ref[j, 0]
             z[5 + 2 * j] = ref[j, 1]
@@ -116,7 +116,7 @@ def fosmc_step_batch(CHI, CHI_DOT, RC, RCD, RCDD, n, m, U, DIAG, G, kind, method
     """``fosmc_step_run`` for every run: CHI, CHI_DOT (B, 2); RC, RCD, RCDD (B or 1, 2) the
     reference; returns the fast method's next phase."""
     xi = np.empty(centers.shape[0])
-    z = np.empty(centers.shape[1])
+    z = np.empty(max(centers.shape[1], 4))
     ref = np.empty((3, 2))
     m_next = m
     for b in range(CHI.shape[0]):
@@ -138,17 +138,17 @@ def ntsmc_step_run(chi, chi_dot, ref, g, kind, ratio, has_offset, u, s):
 
     s = χ̄ + β⁻¹ sig(χ̄̇)^{p/q};  u = M̄₀ (χ̈_d + β (q/p) sig(χ̄̇)^{2−p/q} + K sign(s)) + V̄₀ χ̇
     with M̄₀ = diag(m/sin²Θ, I) and V̄₀ of (2.6) for the nominal robot."""
-    accel = np.empty(2)
     for k in range(2):
         e = ref[0, k] - chi[k]  # χ̄
         e_dot = ref[1, k] - chi_dot[k]  # χ̄̇
         s[k] = sig(e_dot, ratio) * g[N_INV_BETA + k] + e
-        accel[k] = sig(e_dot, 2.0 - ratio) * g[N_RATE_GAIN + k] + ref[2, k]
-        accel[k] += g[N_K + k] * switch(kind, s[k], g[N_INV_PHI + k])
+        # desired χ̈ = χ̈_d + β (q/p) sig(χ̄̇)^{2−p/q} + K sign(s), kept in u until M̄₀ multiplies it
+        u[k] = sig(e_dot, 2.0 - ratio) * g[N_RATE_GAIN + k] + ref[2, k]
+        u[k] += g[N_K + k] * switch(kind, s[k], g[N_INV_PHI + k])
     theta, y_dot, theta_dot = chi[1], chi_dot[0], chi_dot[1]
     inv_sin = 1.0 / math.sin(theta)
-    u[0] = g[N_MASS] * inv_sin * inv_sin * (accel[0] - theta_dot * math.cos(theta) * inv_sin * y_dot)
-    u[1] = g[N_INERTIA] * accel[1]
+    u[0] = g[N_MASS] * inv_sin * inv_sin * (u[0] - theta_dot * math.cos(theta) * inv_sin * y_dot)
+    u[1] = g[N_INERTIA] * u[1]
     if has_offset:
         u[0] -= g[N_MD] * theta_dot * inv_sin * theta_dot
         u[1] += g[N_MD] * theta_dot * inv_sin * y_dot

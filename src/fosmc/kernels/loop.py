@@ -76,7 +76,7 @@ def fosmc_block(n0, nb, N, h, every, X, STOP, XBAD, REF, DIST, has_d, NOISE, PP,
     chi, chi_dot, u, tau_cmd, tau = np.empty(2), np.empty(2), np.empty(2), np.empty(2), np.empty(2)
     diag = np.empty(7)
     xi = np.empty(centers.shape[0])
-    z = np.empty(centers.shape[1])
+    z = np.empty(max(centers.shape[1], 4))
     for b in range(X.shape[0]):
         if STOP[b, 1] != RUNNING:
             continue
