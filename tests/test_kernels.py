@@ -189,3 +189,50 @@ def test_read_only_install_caches_in_the_user_folder(tmp_path):
     path = out.stdout.strip()
     assert path.startswith(str(home)), path
     assert any(name.endswith(".nbi") for name in os.listdir(path))
+
+
+PLUGIN = '''
+"""A user's one-file controller: PD on the chart, in plain Python."""
+import numpy as np
+
+from fosmc.controllers import Controller, ControllerSpec
+
+
+class PD(Controller):
+    name = "user_pd"
+    diagnostics = ()
+
+    def init(self, batch, measurement, reference):
+        return None
+
+    def step(self, t, measurement, reference, state):
+        e = reference.chi - measurement.chi
+        e_dot = reference.chi_dot - measurement.chi_dot
+        return 40.0 * e + 10.0 * e_dot, state
+
+
+SPEC = ControllerSpec("user_pd", "PD on the chart (a plug-in)", lambda runs: PD(runs[0].time.step))
+'''
+
+
+def test_entry_point_plugin_registers_a_controller(tmp_path):
+    """A one-file controller declared in the `fosmc.controllers` entry-point group is usable by
+    name: from the registry, from a scenario's `controllers`, from the CLI."""
+    (tmp_path / "user_pd.py").write_text(PLUGIN)
+    info = tmp_path / "user_pd-0.1.dist-info"
+    info.mkdir()
+    (info / "METADATA").write_text("Metadata-Version: 2.1\nName: user-pd\nVersion: 0.1\n")
+    (info / "entry_points.txt").write_text("[fosmc.controllers]\nuser_pd = user_pd:SPEC\n")
+    env = dict(os.environ, PYTHONPATH=str(tmp_path) + os.pathsep + os.environ.get("PYTHONPATH", ""))
+    code = textwrap.dedent("""
+        from fosmc.config import load_scenario
+        from fosmc.simulate import simulate
+        s = load_scenario("paper").replace({"time.final": 0.2, "controllers": ["user_pd", "proposed"]})
+        res = simulate(s, "user_pd")
+        assert res.all_success and res.metadata["driver"] == "python", res.message
+        print("ok")
+    """)
+    out = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True)
+    assert out.returncode == 0 and out.stdout.strip() == "ok", out.stderr
+    cli = subprocess.run([sys.executable, "-m", "fosmc.cli", "controllers"], env=env, capture_output=True, text=True)
+    assert "user_pd" in cli.stdout, cli.stdout + cli.stderr

@@ -240,3 +240,55 @@ register(ControllerSpec("proposed_no_nn_matched",
                         lambda runs: _build_fosmc(runs, name="proposed_no_nn_matched", network="matched")))
 register(ControllerSpec("ntsmc", "nonsingular terminal SMC, Feng, Yu, Man 2002: the paper's 'existing controller'",
                         _build_ntsmc))
+
+
+# ---------------------------------------------------------------------------- plug-ins
+#: Entry-point group through which an installed package registers controllers.
+ENTRY_POINT_GROUP = "fosmc.controllers"
+
+
+def load_plugins() -> list[str]:
+    """Register the controllers other packages declare in the ``fosmc.controllers`` entry-point group.
+
+    A one-file controller becomes usable by name from the CLI, scenario files and spawned or
+    Dask workers (each process imports this module, hence loads the plug-ins) once its
+    package declares, e.g. in ``pyproject.toml``::
+
+        [project.entry-points."fosmc.controllers"]
+        my_pid = "my_pid:SPEC"
+
+    The object named may be a :class:`ControllerSpec`, or a callable ``build(runs) ->
+    Controller`` (registered under the entry point's name, its docstring's first line as the
+    summary). A plug-in that fails to load is skipped with a warning naming it; a name that
+    is already registered is an error. Called once when this module is imported; returns the
+    names it registered.
+    """
+    import warnings
+    from importlib.metadata import entry_points
+
+    added = []
+    for ep in entry_points(group=ENTRY_POINT_GROUP):
+        if ep.name in CONTROLLERS and CONTROLLERS[ep.name].__dict__.get("_plugin") == ep.value:
+            continue  # loaded already
+        try:
+            obj = ep.load()
+        except Exception as exc:  # a broken plug-in must not break fosmc
+            warnings.warn(f"controller plug-in {ep.name!r} ({ep.value}) failed to load: {exc}", RuntimeWarning,
+                          stacklevel=2)
+            continue
+        if isinstance(obj, ControllerSpec):
+            spec = obj
+        elif callable(obj):
+            doc = (getattr(obj, "__doc__", None) or "").strip().splitlines()
+            spec = ControllerSpec(ep.name, doc[0] if doc else f"plug-in {ep.value}", obj)
+        else:
+            warnings.warn(f"controller plug-in {ep.name!r} ({ep.value}) is neither a ControllerSpec nor callable",
+                          RuntimeWarning, stacklevel=2)
+            continue
+        register(spec)
+        object.__setattr__(spec, "_plugin", ep.value)
+        added.append(spec.name)
+    return added
+
+
+load_plugins()
