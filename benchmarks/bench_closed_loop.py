@@ -1,14 +1,26 @@
-"""Closed-loop cost: one 20 s run of the paper scenario, one controller step, and where the time goes.
+"""Closed-loop cost on the compiled kernels: one 20 s paper run beside its peers, batches,
+one controller step from Python, where a run's time goes, and the compile cost.
 
-Targets (issue "closed-loop"): a 20 s run at h = 1 ms with the proposed controller and the
-"fast" derivative in ≤ 0.5 s wall on this 2-core machine, and one controller step ≤ 20 µs.
+Targets (issue 9): one 20 s paper run (proposed, ``fast``) ≤ 25 ms after compile; a batch
+≤ 0.7 µs per run-step on one core; one controller ``step`` from Python ≤ 5 µs; first run on
+a fresh install (compilation included) no slower than before (~30 s).
+
+Peers (``benchmarks/peers.py``): the same loop as a plain script with scipy's ``solve_ivp``
+per control period and with python-control's ``input_output_response`` per period (run on
+1 s, scaled ×20). With ``FOSMC_BASELINE_PYTHON`` pointing at the interpreter of an install
+of the numpy implementation (b60ea09), its 20 s run is timed in the same benchmark run too.
 """
 
 from __future__ import annotations
 
+import os
 import statistics
+import subprocess
+import sys
+import tempfile
 import time
 import timeit
+from pathlib import Path
 
 import numpy as np
 
@@ -17,100 +29,174 @@ from fosmc.controllers import CONTROLLERS, Measurement, build_controller
 from fosmc.problem import Problem
 from fosmc.simulate import simulate
 
+HERE = Path(__file__).resolve().parent
+
 
 def _median(fn, number: int, repeats: int = 7) -> float:
     """Median seconds per call over ``repeats`` timings of ``number`` calls."""
     return statistics.median(timeit.repeat(fn, number=number, repeat=repeats)) / number
 
 
-def _components(scenario, batch: int) -> list[tuple[str, float]]:
-    problem = Problem.from_scenarios([scenario] * batch)
-    x = problem.x0.copy()
-    chi, chi_dot = problem.chart.from_state(x, check=False)
-    ref = problem.reference.sample(0.5).batched(batch)
-    meas = Measurement(chi, chi_dot)
-    tau = np.full((batch, 2), 0.1)
-    held = problem.plant.held(tau)
-    d = problem.disturbance.sample_grid(np.array([0.5]))[0]
-    n = 20000 if batch == 1 else 500
+def _wall(fn, repeats: int) -> float:
+    walls = []
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        fn()
+        walls.append(time.perf_counter() - t0)
+    return statistics.median(walls)
+
+
+def _breakdown(scenario) -> dict[str, float]:
+    """Seconds of one 20 s run spent tabulating time-only inputs vs inside the compiled loop."""
+    import fosmc.simulate as S
+
+    spent = {"tables": 0.0}
+    original = S._Tables.block
+
+    def timed(self, n0, nb):
+        t0 = time.perf_counter()
+        out = original(self, n0, nb)
+        spent["tables"] += time.perf_counter() - t0
+        return out
+
+    S._Tables.block = timed
+    try:
+        t0 = time.perf_counter()
+        res = simulate(scenario, "proposed", record=("error", "tau"))
+        spent["total"] = time.perf_counter() - t0
+        spent["loop"] = res.metadata["wall_time_s"]
+    finally:
+        S._Tables.block = original
+    spent["kernel"] = spent["loop"] - spent["tables"]
+    spent["outside"] = spent["total"] - spent["loop"]
+    return spent
+
+
+def _subprocess_wall(code: str, env: dict) -> float:
+    t0 = time.perf_counter()
+    subprocess.run([sys.executable, "-c", code], env=env, check=True, capture_output=True)
+    return time.perf_counter() - t0
+
+
+def _compile_cost() -> list[tuple[str, float]]:
+    """First-ever compile (empty cache folder) and warm start, in fresh processes."""
+    code = ("from fosmc.config import load_scenario; from fosmc.simulate import simulate; s = load_scenario('paper')"
+            ".replace({'time.final': 0.1});\nfor c in ('proposed', 'ntsmc'): simulate(s, c)")
     rows = []
-    for name in CONTROLLERS:
-        ctrl = build_controller(name, [scenario] * batch)
-        state = ctrl.init(batch, meas, ref)
-        rows.append((f"controller step: `{name}`", _median(lambda: ctrl.step(0.5, meas, ref, state), n)))
-    rows += [
-        ("plant right-hand side (one RK stage)", _median(lambda: held(0.5, x, d), n)),
-        ("RK4 step (4 stages + combination)", _median(lambda: problem.integrator.step(lambda s, y: held(s, y, d), 0.5, x, 1e-3), n)),
-        ("held torque: `plant.held(tau)`", _median(lambda: problem.plant.held(tau), n)),
-        ("measurement: `chart.from_state`", _median(lambda: problem.chart.from_state(x, check=False), n)),
-        ("reference sample", _median(lambda: problem.reference.sample(0.5).batched(batch), n)),
-        ("torque map: `chart.wheel_torques`", _median(lambda: problem.chart.wheel_torques(chi[:, 1], tau), n)),
-        ("disturbance, direct call", _median(lambda: problem.disturbance(0.5), n)),
-    ]
+    with tempfile.TemporaryDirectory() as cache:
+        env = dict(os.environ, NUMBA_CACHE_DIR=cache)
+        rows.append(("import + 0.1 s runs of `proposed` and `ntsmc`, empty cache (first-ever compile)",
+                     _subprocess_wall(code, env)))
+        rows.append(("the same, warm cache", statistics.median(_subprocess_wall(code, env) for _ in range(3))))
+        with tempfile.TemporaryDirectory() as out:
+            cli = [str(Path(sys.executable).with_name("fosmc")), "simulate", "paper", "--out", out + "/r",
+                   "--no-plot", "-c", "proposed"]
+            t0 = time.perf_counter()
+            subprocess.run(cli, env=env, check=True, capture_output=True)
+            rows.append(("`fosmc simulate paper -c proposed --no-plot` (20 s run, writes results), warm cache",
+                         time.perf_counter() - t0))
+            t0 = time.perf_counter()
+            subprocess.run([cli[0], "--help"], env=env, check=True, capture_output=True)
+            rows.append(("`fosmc --help`", time.perf_counter() - t0))
     return rows
 
 
 def run() -> str:
     scenario = load_scenario("paper")
-    lines = ["## closed loop — `fosmc.simulate` on the paper scenario", ""]
-    lines.append(
-        f"Paper scenario: h = {scenario.time.step * 1e3:g} ms, T = {scenario.time.final:g} s "
-        f"({scenario.time.n_steps} control periods), RK4, friction, 3 disturbance terms, "
-        f"derivative `{scenario.controller.derivative.method}` / `{scenario.controller.derivative.initial}`."
-    )
+    N = scenario.time.n_steps
+    simulate(scenario.replace({"time.final": 0.5}), "proposed")  # compile / load the cache first
+    simulate(scenario.replace({"time.final": 0.5}), "ntsmc")
+    lines = ["## closed loop — `fosmc.simulate` on the compiled kernels", ""]
+    lines.append(f"Paper scenario: h = {scenario.time.step * 1e3:g} ms, T = {scenario.time.final:g} s ({N} control "
+                 f"periods), RK4, friction, mismatch, 3 disturbance terms (sinusoid, step, 8-component noise), "
+                 f"derivative `fast` / `none`. All numbers of this section come from one run of this module.")
     lines.append("")
-    # Whole runs.
-    simulate(scenario.replace({"time.final": 0.5}), "proposed")  # warm caches and imports
+
+    # ---- one run beside the peers
     rows = []
     for name in ("proposed", "ntsmc"):
         for record in (("error", "tau"), None):
-            walls = []
-            for _ in range(3):
-                t0 = time.perf_counter()
-                simulate(scenario, name, record=record)
-                walls.append(time.perf_counter() - t0)
-            rows.append((name, "error, tau" if record else "all series (default)", statistics.median(walls)))
-    lines += ["### One 20 s run, B = 1 (median of 3)", "", "| controller | recorded | wall | per control period |", "|---|---|---|---|"]
-    for name, rec, wall in rows:
-        lines.append(f"| `{name}` | {rec} | {wall:.2f} s | {wall / scenario.time.n_steps * 1e6:.0f} µs |")
+            wall = _wall(lambda: simulate(scenario, name, record=record), 5)
+            rows.append((f"fosmc `{name}`", "error, tau" if record else "all series", wall))
+    peer_T = 1.0
+    sys.path.insert(0, str(HERE))
+    import peers
+
+    for integ, label in (("scipy", "script: numpy controller + `solve_ivp` (RK45) per period"),
+                         ("control", "script: numpy controller + python-control `input_output_response` per period")):
+        wall = _wall(lambda: peers.run(scenario, peer_T, integ), 1) * (scenario.time.final / peer_T)
+        rows.append((label, f"errors (run on {peer_T:g} s, ×{scenario.time.final / peer_T:g})", wall))
+    baseline = os.environ.get("FOSMC_BASELINE_PYTHON")
+    if baseline:
+        code = ("import time; from fosmc.config import load_scenario; from fosmc.simulate import simulate; "
+                "s = load_scenario('paper'); simulate(s.replace({'time.final': 0.5}), 'proposed'); "
+                "t = time.perf_counter(); simulate(s, 'proposed', record=('error', 'tau')); "
+                "print(time.perf_counter() - t)")
+        out = subprocess.run([baseline, "-c", code], check=True, capture_output=True, text=True)
+        rows.append(("fosmc b60ea09 (numpy hot path) `proposed`", "error, tau", float(out.stdout.strip())))
+    ref = rows[0][2]
+    lines += ["### One 20 s run, B = 1", "", "fosmc rows: median of 5 after compilation; peers: one run.", "",
+              "| implementation | recorded | wall | per control period | × fosmc `proposed` |", "|---|---|---|---|---|"]
+    for label, rec, wall in rows:
+        lines.append(f"| {label} | {rec} | {wall * 1e3:.1f} ms | {wall / N * 1e6:.2f} µs | {wall / ref:.2f} |")
     lines.append("")
-    # Batches: the same loop amortised over runs.
-    lines += ["### The same run in batches (proposed, error and tau recorded, one process)", "",
-              "| batch B | wall | per run | per run-step |", "|---|---|---|---|"]
-    short = scenario.replace({"time.final": 5.0})
-    for B in (1, 16, 64, 256):
-        t0 = time.perf_counter()
-        simulate([short] * B, "proposed", record=("error", "tau"))
-        wall = (time.perf_counter() - t0) * 4.0  # scaled to the 20 s horizon
-        lines.append(f"| {B} | {wall:.2f} s | {wall / B:.3f} s | {wall / B / scenario.time.n_steps * 1e6:.2f} µs |")
-    lines += ["", "(5 s runs, scaled ×4 to the 20 s horizon.)", ""]
-    # Components.
-    for batch in (1, 256):
-        comps = _components(scenario, batch)
-        lines += [f"### Per-call cost, B = {batch} (median)", "", "| part | per call |", "|---|---|"]
-        lines += [f"| {label} | {sec * 1e6:.2f} µs |" for label, sec in comps]
-        lines.append("")
-    lines += [
-        "### Why a single run misses its target",
-        "",
-        "Each control period makes roughly 300 numpy calls (the plant right-hand side alone is ~25 per RK4 stage, "
-        "four stages per period; the proposed controller ~40; measurement, torque map, limits and recording the "
-        "rest), and a numpy call costs ~0.3–0.5 µs on this machine whatever the array size. At B = 1 that "
-        "overhead is the whole cost; batches spread it over B runs (the table above). The hot path keeps every "
-        "array contiguous with constants broadcast to the batch once, and avoids BLAS reductions so that a run "
-        "gives the same bits alone or in any batch. Reaching 0.5 s for one run would take a compiled kernel "
-        "(e.g. numba) for the plant and controllers, which this project has not added as a dependency.",
-        "",
-    ]
-    one_run = next(w for n, r, w in rows if n == "proposed" and r.startswith("error"))
-    step = next(sec for label, sec in _components(scenario, 1) if label == "controller step: `proposed`")
-    lines += [
-        "### Targets",
-        "",
-        "| target | measured | status |",
-        "|---|---|---|",
-        f"| 20 s proposed run ≤ 0.5 s wall | {one_run:.2f} s | {'met' if one_run <= 0.5 else f'missed: {one_run / 0.5:.1f}× the target'} |",
-        f"| one controller step ≤ 20 µs | {step * 1e6:.1f} µs | {'met' if step <= 20e-6 else f'missed: {step / 20e-6:.1f}× the target'} |",
-        "",
-    ]
+
+    # ---- where one run's time goes
+    parts = sorted((_breakdown(scenario) for _ in range(5)), key=lambda d: d["total"])[2]
+    lines += ["### Where one run's time goes (proposed, error and tau; median run of 5)", "",
+              "| part | time | share |", "|---|---|---|"]
+    for key, label in (("kernel", "compiled loop (plant, RK4, controller, recording)"),
+                       ("tables", "time-only inputs tabulated in numpy per block (reference, τ_d at the RK4 stages)"),
+                       ("outside", "setup and series derivation (Problem, controller build, `_derive`)")):
+        lines.append(f"| {label} | {parts[key] * 1e3:.1f} ms | {parts[key] / parts['total']:.0%} |")
+    lines.append("")
+
+    # ---- batches
+    short = scenario.replace({"time.final": 2.0})
+    n_short = short.time.n_steps
+    lines += ["### Batches, one process, one core (proposed, error and tau recorded, 2 s runs)", "",
+              "| batch B | wall | per run-step |", "|---|---|---|"]
+    per_step = {}
+    for B in (1, 16, 256, 1000):
+        wall = _wall(lambda: simulate([short] * B, "proposed", record=("error", "tau")), 3 if B < 1000 else 1)
+        per_step[B] = wall / (B * n_short)
+        lines.append(f"| {B} | {wall * 1e3:.0f} ms | {per_step[B] * 1e6:.3f} µs |")
+    lines.append("")
+
+    # ---- one controller step from Python
+    problem = Problem.from_scenarios(scenario)
+    x = problem.x0.copy()
+    chi, chi_dot = problem.chart.from_state(x, check=False)
+    ref_s = problem.reference.sample(0.5)
+    meas = Measurement(chi, chi_dot)
+    steps = []
+    for name in CONTROLLERS:
+        ctrl = build_controller(name, scenario)
+        state = ctrl.init(1, meas, ref_s)
+        steps.append((name, _median(lambda: ctrl.step(0.5, meas, ref_s, state), 20000)))
+    lines += ["### One controller `step` called from Python, B = 1 (median)", "", "| controller | per call |",
+              "|---|---|"]
+    lines += [f"| `{name}` | {sec * 1e6:.2f} µs |" for name, sec in steps]
+    lines.append("")
+
+    # ---- compile cost
+    compile_rows = _compile_cost()
+    lines += ["### Compilation and start-up (fresh processes)", "", "| what | wall |", "|---|---|"]
+    lines += [f"| {label} | {sec:.2f} s |" for label, sec in compile_rows]
+    lines.append("")
+
+    one = rows[0][2]
+    step = max(sec for name, sec in steps)
+    first = compile_rows[0][1]
+
+    def status(value, target):
+        return "met" if value <= target else f"missed by {value / target - 1:.0%}"
+
+    lines += ["### Targets", "", "| target | measured | status |", "|---|---|---|",
+              f"| one 20 s paper run (proposed, fast) ≤ 25 ms after compile | {one * 1e3:.1f} ms | {status(one, 0.025)} |",
+              f"| batch ≤ 0.7 µs per run-step, one core (B = 1000) | {per_step[1000] * 1e6:.3f} µs | "
+              f"{status(per_step[1000], 0.7e-6)} |",
+              f"| one controller step from Python ≤ 5 µs (slowest controller) | {step * 1e6:.2f} µs | "
+              f"{status(step, 5e-6)} |",
+              f"| first run incl. compilation ≤ ~30 s | {first:.1f} s | {status(first, 30.0)} |", ""]
     return "\n".join(lines)

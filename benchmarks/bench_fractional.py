@@ -103,7 +103,7 @@ def _soe_table() -> str:
     rows = []
     block = fr.StreamingDerivative(ORDER, H, (1000,), method="fast").block
     for order in (0.3, 0.5, 0.9, 1.2, 1.5, 1.9):
-        fr._soe_tail_cached.cache_clear()
+        fr.soe._soe_tail_cached.cache_clear()
         t0 = time.perf_counter()
         s = fr.soe_tail(order, 8, 1e-9, 10**7)
         dt = time.perf_counter() - t0
@@ -191,7 +191,7 @@ def run() -> str:
     t = np.arange(n_off) * H
     f = (t / t[-1]) ** 3
     t_gl = _median_time(lambda: fr.gl_derivative(f, ORDER, H), 7, 3)
-    fr._lubich_weights_cached.cache_clear()
+    fr.weights._lubich_weights_cached.cache_clear()
     t0 = time.perf_counter()
     fr.gl_derivative(f, ORDER, H, weights="lubich2")
     t_lub_cold = time.perf_counter() - t0

@@ -19,7 +19,6 @@ from scipy.special import binom, gamma, rgamma
 
 from fosmc.fractional import (
     StreamingDerivative,
-    _gl_weight_at,
     gl_derivative,
     gl_weights,
     lubich_weights,
@@ -27,6 +26,7 @@ from fosmc.fractional import (
     short_memory_bound,
     soe_tail,
 )
+from fosmc.fractional.weights import _gl_weight_at
 
 ORDERS = [0.3, 0.5, 0.9, 1.2, 1.5, 1.9]
 
