@@ -59,14 +59,34 @@ class FOSMCState(ControllerState):
         self.weights = weights  # Ĥ, (B, N, 2), or None (no network)
         self.gains = gains  # the packed per-run gain rows (B, N_FOSMC) of the kernels
         self.kernel_args = kernel_args
-        self.r = np.zeros((batch, 2))  # sliding variable (3.1)
-        self.frac = np.zeros((batch, 2))  # D^{α+1} χ̄
-        self.h_hat = np.zeros((batch, 2))  # Ĥᵀ ξ
-        self.weight_norm = np.zeros(batch)  # ‖Ĥ‖_F per run
+        # the last diagnostics row per run: r, D^{α+1}χ̄, Ĥᵀξ, ‖Ĥ‖_F (see the properties)
+        self._diag = np.zeros((batch, _kc.N_DIAG_FOSMC))
+        self._step_args = None  # packed arguments of the compiled Python step, built on first use
+
+    @property
+    def r(self) -> np.ndarray:
+        """Sliding variable r (3.1) of the last step, (B, 2)."""
+        return self._diag[:, _kc.D_R:_kc.D_R + 2]
+
+    @property
+    def frac(self) -> np.ndarray:
+        """D^{α+1} χ̄ of the last step, (B, 2)."""
+        return self._diag[:, _kc.D_FRAC:_kc.D_FRAC + 2]
+
+    @property
+    def h_hat(self) -> np.ndarray:
+        """The network term Ĥᵀξ of the last step, (B, 2)."""
+        return self._diag[:, _kc.D_HHAT:_kc.D_HHAT + 2]
+
+    @property
+    def weight_norm(self) -> np.ndarray:
+        """Frobenius norm of Ĥ per run after the last update, (B,)."""
+        return self._diag[:, _kc.D_WNORM]
 
     def copy(self):
         new = super().copy()
         new.kernel_args = _rebind(new)
+        new._step_args = None
         return new
 
 
@@ -259,6 +279,16 @@ class FOSMC(Controller):
         args = (gains, _kc.SWITCH[self.switching]) + _fractional_arrays(derivative, batch) + net_args + (w_arg, self.h)
         return FOSMCState(derivative, weights, gains, batch, args)
 
+    @staticmethod
+    def _pack(state: FOSMCState):
+        """The packed arguments of :func:`fosmc.kernels.controllers.fosmc_step_batch`, cached in the state."""
+        (G, kind, method, BUF, p, L, w, T, E, muK, F0, HR, mode, use_net, mid, scale, centers, inv_s2, W,
+         h) = state.kernel_args
+        const, lay = _kc.pack_constants(kind, method, p, L, mode, use_net, w, T, E, muK, mid, scale, centers, inv_s2)
+        f0hr = np.ascontiguousarray(np.stack([F0, HR], axis=1))
+        state._step_args = (state.kernel_args, (G, BUF, W, f0hr, const, lay, h))
+        return state._step_args
+
     def step(
         self, t: float, measurement: Measurement, reference: ReferenceSample, state: FOSMCState
     ) -> tuple[np.ndarray, FOSMCState]:
@@ -266,20 +296,24 @@ class FOSMC(Controller):
         :func:`fosmc.kernels.controllers.fosmc_step_batch`."""
         B = measurement.chi.shape[0]
         d = state.derivative
-        n, m = (0, 0) if d is None else (d.n, getattr(d, "_m", 0))
-        if d is not None and d.method == "full" and n >= d._cap:
-            d._grow(n + 1)
-            state.kernel_args = _rebind(state)
+        if d is None:
+            n = m = 0
+        else:
+            n, m = d.n, d._m
+            if n >= d.memory and d.method == "full":
+                d._grow(n + 1)
+                state.kernel_args = _rebind(state)
+        args = state._step_args
+        if args is None or args[0] is not state.kernel_args:
+            args = self._pack(state)
         u = np.empty((B, 2))
         diag = np.empty((B, _kc.N_DIAG_FOSMC))
         m = _kc.fosmc_step_batch(measurement.chi, measurement.chi_dot, reference.chi, reference.chi_dot,
-                                 reference.chi_ddot, n, m, u, diag, *state.kernel_args)
+                                 reference.chi_ddot, n, m, u, diag, *args[1])
         if d is not None:
             d.n = n + 1
-            if d.method == "fast":
-                d._m = m
-        state.r, state.frac, state.h_hat = diag[:, 0:2], diag[:, 2:4], diag[:, 4:6]
-        state.weight_norm = diag[:, 6]
+            d._m = m
+        state._diag = diag
         return u, state
 
     #: Where each diagnostic sits in the kernels' diagnostics row.

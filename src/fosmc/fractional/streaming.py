@@ -255,6 +255,7 @@ class StreamingDerivative:
         # kernel arguments: f(0) and h f'(0) per channel (zeros where the mode does not use them)
         self._hr = np.zeros(self._C) if self._mode != 2 else self.h * self._rate
         self.n = 0
+        self._m = 0  # phase within a block ("fast"; stays 0 otherwise)
         self._reset_state()
 
     def _f0(self, first_sample):

@@ -16,9 +16,10 @@ __all__ = ["njit", "SWITCH_KINDS"]
 
 
 def njit(*args, **kwargs):
-    """``numba.njit`` with ``cache=True`` and ``nogil=True`` (never fastmath)."""
+    """``numba.njit`` with ``cache=True``, ``nogil=True`` and IEEE division (``error_model="numpy"``); never fastmath."""
     kwargs.setdefault("cache", True)
     kwargs.setdefault("nogil", True)
+    kwargs.setdefault("error_model", "numpy")  # IEEE division (x/0 = inf), no Python exception checks
     return numba.njit(*args, **kwargs)
 
 

@@ -111,19 +111,45 @@ def _ref_rows(RC, RCD, RCDD, b, ref):
 
 
 @njit
-def fosmc_step_batch(CHI, CHI_DOT, RC, RCD, RCDD, n, m, U, DIAG, G, kind, method, BUF, p, L, w, T, E, muK, F0, HR,
-                     mode, use_net, mid, scale, centers, inv_s2, W, h):
-    """``fosmc_step_run`` for every run: CHI, CHI_DOT (B, 2); RC, RCD, RCDD (B or 1, 2) the
-    reference; returns the fast method's next phase."""
-    xi = np.empty(centers.shape[0])
-    z = np.empty(max(centers.shape[1], 4))
+def fosmc_step_batch(CHI, CHI_DOT, RC, RCD, RCDD, n, m, U, DIAG, G, BUF, W, F0HR, CONST, LAY, h):
+    """``fosmc_step_run`` for every run, as the Python ``step`` calls it: CHI, CHI_DOT (B, 2);
+    RC, RCD, RCDD (B or 1, 2) the reference; returns the fast method's next phase.
+
+    Few arguments, because each costs a Python-to-numba conversion per call: the constant
+    tables travel in one array ``CONST`` with their offsets and sizes in ``LAY`` (see
+    :func:`pack_constants`), f(0) and h f'(0) of the fractional memory in ``F0HR`` (B, 2, 2)."""
+    kind, method, p, L, mode, use_net = LAY[0], LAY[1], LAY[2], LAY[3], LAY[4], LAY[5] != 0
+    w = CONST[LAY[6]:LAY[6] + LAY[7]]
+    K, RT = LAY[9], LAY[10]
+    T = CONST[LAY[8]:LAY[8] + K * RT].reshape((K, RT))
+    E = CONST[LAY[11]:LAY[11] + K * p].reshape((K, p))
+    muK = CONST[LAY[12]:LAY[12] + p]
+    N, D = LAY[14], LAY[15]
+    mid = CONST[LAY[13]:LAY[13] + D]
+    scale = CONST[LAY[16]:LAY[16] + D]
+    centers = CONST[LAY[17]:LAY[17] + N * D].reshape((N, D))
+    inv_s2 = CONST[LAY[18]:LAY[18] + N]
+    xi = np.empty(N)
+    z = np.empty(max(D, 4))
     ref = np.empty((3, 2))
     m_next = m
     for b in range(CHI.shape[0]):
         _ref_rows(RC, RCD, RCDD, b, ref)
-        m_next = fosmc_step_run(CHI[b], CHI_DOT[b], ref, G[b], kind, method, BUF[b], n, m, p, L, w, T, E, muK, F0[b],
-                                HR[b], mode, use_net, mid, scale, centers, inv_s2, W[b], xi, z, h, U[b], DIAG[b])
+        m_next = fosmc_step_run(CHI[b], CHI_DOT[b], ref, G[b], kind, method, BUF[b], n, m, p, L, w, T, E, muK,
+                                F0HR[b, 0], F0HR[b, 1], mode, use_net, mid, scale, centers, inv_s2, W[b], xi, z, h,
+                                U[b], DIAG[b])
     return m_next
+
+
+def pack_constants(kind, method, p, L, mode, use_net, w, T, E, muK, mid, scale, centers, inv_s2):
+    """``CONST`` and ``LAY`` of :func:`fosmc_step_batch` from the separate tables."""
+    parts = [np.ravel(a).astype(np.float64) for a in (w, T, E, muK, mid, scale, centers, inv_s2)]
+    offsets = np.cumsum([0] + [a.size for a in parts])
+    K, RT = T.shape
+    N, D = centers.shape
+    lay = [kind, method, p, L, mode, int(use_net), offsets[0], parts[0].size, offsets[1], K, RT, offsets[2],
+           offsets[3], offsets[4], N, D, offsets[5], offsets[6], offsets[7]]
+    return np.concatenate(parts), np.array(lay, dtype=np.int64)
 
 
 @njit
