@@ -7,4 +7,13 @@ Mathematical Modelling and Control 5(1):121-130, 2025, doi:10.3934/mmc.2025009.
 
 from fosmc._version import __version__
 
-__all__ = ["__version__"]
+
+def __getattr__(name):  # fosmc.Tracker without importing the controllers at `import fosmc`
+    if name == "Tracker":
+        from fosmc.tracker import Tracker
+
+        return Tracker
+    raise AttributeError(f"module 'fosmc' has no attribute {name!r}")
+
+
+__all__ = ["__version__", "Tracker"]

@@ -305,6 +305,64 @@ class NTSMCSettings(_Settings):
         return self
 
 
+class PlantSettings(_Settings):
+    """Which plant the controllers drive, and the physics-engine options (fosmc.plants.mujoco).
+
+    ``kind = "model"`` integrates fosmc's own (v, ω) plant; ``kind = "mujoco"`` drives an
+    MJCF robot generated from the true robot on MuJoCo, with wheels that grip by friction.
+    The other fields matter only for ``"mujoco"``; each choice is explained in
+    :mod:`fosmc.plants.mujoco`.
+    """
+
+    kind: Literal["model", "mujoco"] = Field("model", description="the plant: fosmc's model or MuJoCo")
+    wheel_friction: Annotated[float, _rule(lambda v: _finite(v) and 0 < v <= 100, "must lie in (0, 100]")] = Field(
+        20.0, description="sliding friction μ of the wheel tread on the floor (the floor carries 0: MuJoCo takes the max)"
+    )
+    timestep: Annotated[float, _rule(lambda v: _finite(v) and 0 < v <= 0.01, "must lie in (0, 0.01] s")] = Field(
+        2.5e-4, description="MuJoCo time step in s; must divide `time.step` into whole substeps"
+    )
+    integrator: Literal["Euler", "implicitfast", "RK4"] = Field("implicitfast", description="MuJoCo integrator")
+    cone: Literal["elliptic", "pyramidal"] = Field(
+        "elliptic", description="friction cone; pyramidal cones soften the normal contact at large μ"
+    )
+    solver: Literal["Newton", "CG", "PGS"] = Field("Newton", description="MuJoCo constraint solver")
+    iterations: Annotated[int, Field(ge=1, le=1000)] = Field(100, description="solver iterations")
+    tolerance: Annotated[float, _rule(lambda v: _finite(v) and 0 <= v < 1, "must lie in [0, 1)")] = Field(
+        1e-10, description="solver tolerance"
+    )
+    noslip_iterations: Annotated[int, Field(ge=0, le=1000)] = Field(
+        0, description="MuJoCo's no-slip post-pass iterations (0: off; removes the soft-contact creep)"
+    )
+    impratio: Annotated[float, _rule(lambda v: _finite(v) and v >= 1, "must be >= 1")] = Field(
+        1.0, description="friction-to-normal impedance ratio (elliptic cones)"
+    )
+    contact_timeconst: Annotated[float, _rule(lambda v: _finite(v) and 0 < v <= 1, "must lie in (0, 1] s")] | None = Field(
+        None, description="solref[0] of the contacts, s; none = 2 × `timestep`, the stiffest MuJoCo allows"
+    )
+    contact_dampratio: Annotated[float, _rule(lambda v: _finite(v) and 0 < v <= 10, "must lie in (0, 10]")] = Field(
+        1.0, description="solref[1] of the wheel contacts (1 = critically damped, no bounce)"
+    )
+    caster_share: Annotated[float, _rule(lambda v: 0 <= v < 1, "must lie in [0, 1)")] = Field(
+        0.2, description="share of the weight the two sprung casters carry at rest (the wheels carry the rest)"
+    )
+    caster_distance: Annotated[float, _rule(lambda v: _finite(v) and v > 0, "must be > 0")] = Field(
+        0.4, description="casters sit this far ahead of and behind the axle, m"
+    )
+    wheel_mass: Annotated[float, _rule(lambda v: _finite(v) and v > 0, "must be > 0")] = Field(
+        0.1, description="mass of each wheel, kg (part of `robot.mass`)"
+    )
+    wheel_spin_inertia: NonNegative | None = Field(
+        None, description="spin inertia of each wheel, kg·m²; none = a uniform disc, wheel_mass · r_w² / 2"
+    )
+
+    @model_validator(mode="after")
+    def _timeconst(self):
+        if self.contact_timeconst is not None and self.contact_timeconst < 2.0 * self.timestep:
+            raise ValueError(f"`plant.contact_timeconst` must be >= 2 × `plant.timestep` (MuJoCo's stability rule), got "
+                             f"{self.contact_timeconst!r} < 2 × {self.timestep!r}")
+        return self
+
+
 # ---------------------------------------------------------------------------- uncertainty (Monte Carlo)
 def _as_distribution(value):
     """``[lo, hi]`` is shorthand for ``{kind = "uniform", range = [lo, hi]}``."""
@@ -398,6 +456,7 @@ class Scenario(_Settings):
     stop: StopSettings = Field(default_factory=StopSettings)
     controller: ProposedSettings = Field(default_factory=ProposedSettings)
     ntsmc: NTSMCSettings = Field(default_factory=NTSMCSettings)
+    plant: PlantSettings = Field(default_factory=PlantSettings)
     uncertainty: UncertaintySettings | None = Field(None, description="Monte Carlo distributions (fosmc montecarlo)")
 
     @model_validator(mode="after")

@@ -53,6 +53,7 @@ STRUCTURAL_PATHS = (
     "ntsmc.q",
     "ntsmc.switching.kind",
     "friction.smoothing",
+    "plant.kind",
 )
 
 # Stream numbers of the per-run random generators.

@@ -143,6 +143,10 @@ def simulate(
     ctrl = build_controller(controller, problem.scenarios) if isinstance(controller, str) else controller
     if not isinstance(ctrl, Controller):
         raise TypeError(f"`controller` must be a registry name or a Controller, got {type(controller).__name__}")
+    if problem.scenarios[0].plant.kind == "mujoco":  # the robot on a physics engine: fosmc.plants.mujoco
+        from fosmc.plants.mujoco import simulate_mujoco
+
+        return simulate_mujoco(problem, ctrl, record=record, every=every, throw=throw, progress=progress)
     if int(every) != every or every < 1:
         raise ValueError(f"`every` must be an integer >= 1, got {every!r}")
     names = tuple(DEFAULT_SERIES + ctrl.diagnostics) if record is None else tuple(record)

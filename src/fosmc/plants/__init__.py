@@ -1,0 +1,1 @@
+"""Plants other than fosmc's own (v, ω) model: :mod:`fosmc.plants.mujoco` (a MuJoCo robot)."""

@@ -1,0 +1,622 @@
+"""The robot on a physics engine: an MJCF model generated from `RobotParams`, driven on MuJoCo.
+
+fosmc's own plant (:class:`fosmc.robot.DifferentialDrive`) *assumes* the nonholonomic
+constraint (2.2): the wheels never slip. Here nobody assumes it. The robot is a rigid
+chassis on a free joint, two wheels on hinge joints driven by torque motors and two casters,
+all resting on a floor under gravity; the wheels roll, or slip, because of contact friction
+that MuJoCo computes. With ample grip this must reproduce the model (the tests hold it to a
+tolerance that shrinks with the time step); with a realistic grip it shows which controller
+asks the floor for more traction than friction gives.
+
+The robot (one MJCF per run, built from the *true* robot: nominal × (1 + mismatch))
+--------------------------------------------------------------------------------------
+* **Chassis**: a free body whose frame sits at the axle midpoint at wheel-centre height,
+  x forward, y to the left. Its mass and yaw inertia are what is left of m and I once the
+  wheels and casters are counted, so that the **whole robot has mass m and yaw inertia I
+  about the axle midpoint** (checked from MuJoCo's joint-space mass matrix, ``mj_fullM``, in
+  the tests). Its centre of mass sits ``com_offset`` ahead of the axle, at axle height.
+* **Wheels**: ``wheel_mass`` each (part of m) with spin inertia ``wheel_spin_inertia`` (a
+  uniform disc, m_w r_w²/2, by default). The spin inertia is physics the (v, ω) model leaves
+  out: it adds 2 J/r_w² to the mass and 2 J R²/r_w² to the yaw inertia the motors accelerate
+  (0.8 % and 0.4 % with the defaults on the paper robot). The collision shape is a **sphere**
+  of the wheel radius: one contact point under the hub, exactly where a thin wheel touches,
+  with a normal that does not depend on chassis roll (a MuJoCo cylinder lying on a plane gives
+  an edge contact that chatters between points).
+* **Casters**: frictionless spheres (``condim = 1``) ``caster_distance`` ahead of and behind the
+  axle, each on a **preloaded vertical spring** (a slide joint with stiffness and damping). Four
+  rigid contacts on a rigid body share the weight in a way set by MuJoCo's contact softness
+  (the default puts ~60 % on the casters), and a caster gap lets the chassis pitch and bounce
+  under the wheel-torque reaction; a sprung caster fixes both: the casters carry
+  ``caster_share`` of the weight (spring preload plus their own weight) and the drive wheels
+  the rest, and under the pitching moment of traction the front and rear springs change by
+  equal and opposite amounts, so the wheel load stays put until the unloaded caster lifts
+  (at a total wheel torque of 2 × preload × caster_distance). The springs are stiff
+  (2·10⁴ N/m: 3 mrad of pitch per 10 N·m) and damped near critically for the pitch mode.
+
+Contacts (every choice, with its reason)
+----------------------------------------
+* **Friction by max.** MuJoCo combines the two geoms' friction by taking the max, so the
+  floor carries friction 0 and ``condim = 1`` and each wheel carries the grip μ =
+  ``wheel_friction`` (sliding; rolling and torsional 0) with ``condim = 3``: a point contact
+  with normal force and two-dimensional tangential friction (longitudinal traction and the
+  lateral force that *is* the nonholonomic constraint). ``condim = 4`` would add a torsional
+  scrub the model does not have. Wheels and casters carry ``priority = 1`` so their own
+  solref/solimp/condim apply to their contacts, not a mix with the floor's.
+* **Elliptic cones** by default: with pyramidal cones and a large μ the pyramid's edges make
+  the normal contact soft (the normal force is shared by the edge directions, whose
+  regularisation grows with μ), and the robot sinks and rocks. ``cone = "pyramidal"`` is
+  offered for comparison.
+* **solref** ``(contact_timeconst, contact_dampratio)`` = (2 × timestep, 1): critically damped
+  (no bounce) and as stiff as MuJoCo allows (it asks for a time constant of at least two
+  steps). Soft contacts let a gripping wheel creep (a slip velocity and a rolling loss that
+  grow with the time constant: with 5 ms instead, the open-loop speed drifts from the
+  model's by 0.4 % in 2 s); tying the time constant to the step makes MuJoCo converge to
+  the rolling model as the step shrinks. **solimp** (0.95, 0.99, 1 mm): stiff within a
+  millimetre of penetration. ``noslip_iterations`` > 0 adds MuJoCo's no-slip pass (little
+  change here once the contacts are this stiff).
+* **Time step** ``plant.timestep`` (default 0.25 ms, four per control period), the
+  ``implicitfast`` integrator (implicit in the damping of the caster springs), Newton solver.
+
+Forces of (2.1) that are not contacts
+-------------------------------------
+The disturbance τ_d and the friction F(q̇) stand on the *left* of (2.1),
+``M q̈ + V q̇ + F(q̇) + τ_d = B τ + Aᵀλ``, so the chassis receives the generalised force
+``−(F + τ_d)`` in q = [x, y, Θ]: a horizontal force ``−(F_x + d₁, F_y + d₂)`` at the axle
+midpoint and a yaw moment ``−(F_Θ + d₃)``, with F = [cosΘ f_v, sinΘ f_v, f_ω] from the
+measured ν = [v, ω] exactly as :meth:`fosmc.robot.DifferentialDrive.friction_q`. MuJoCo's
+``xfrc_applied`` acts at the body's centre of mass, so the moment is shifted by
+(r_origin − r_com) × force. Both are re-evaluated at every MuJoCo step (τ_d at the step's
+start time, F from the current velocity).
+
+Measurements are the chassis frame's: x, y of the axle midpoint, Θ the heading of the
+chassis' forward axis (unwrapped), ẋ, ẏ the velocity of the axle midpoint and Θ̇ the
+vertical angular velocity. What ``simulate`` does around the plant is done here the same way,
+through the same :class:`fosmc.tracker.Tracker`: sensor noise added to the measurement,
+the nominal chart τ = (TᵀB)⁻¹u, the symmetric torque limit, torques held over the control
+period (zero-order hold), and the stop rules (non-finite state, heading in the singular
+band, tracking error beyond ``stop.max_error``; and here also MuJoCo reporting an unstable
+step) ending a run as a failed result with its message, never an exception (unless
+``throw``).
+
+References
+----------
+.. [1] E. Todorov, T. Erez, Y. Tassa, "MuJoCo: A physics engine for model-based control",
+   IROS 2012; MuJoCo documentation, "Computation" (soft contacts, friction cones) and
+   "XML reference" (geom priority, condim, solref, solimp).
+.. [2] Kumar & Chaudhary 2025, eq. (2.1)–(2.2).
+"""
+
+from __future__ import annotations
+
+import math
+import time as _time
+from typing import Callable, Sequence
+
+import numpy as np
+
+from fosmc.robot import RobotParams
+
+__all__ = ["GRAVITY", "MujocoRobot", "build_mjcf", "mass_properties", "simulate_mujoco", "MUJOCO_SERIES"]
+
+#: Standard gravity, m/s².
+GRAVITY = 9.81
+#: Series recorded on MuJoCo beside the usual ones.
+MUJOCO_SERIES = ("lateral_slip", "wheel_slip", "traction", "normal_force")
+
+_CASTER_MASS = 0.05  # kg each
+_CASTER_RADIUS = 0.02  # m
+_CASTER_STIFFNESS = 2.0e4  # N/m
+_SOLIMP = "0.95 0.99 0.001"
+
+
+def _scalar_params(params: RobotParams, b: int) -> dict[str, float]:
+    out = {}
+    for name in ("mass", "inertia", "wheel_radius", "half_axle", "com_offset", "viscous_v", "viscous_omega",
+                 "coulomb_v", "coulomb_omega"):
+        value = np.asarray(getattr(params, name), dtype=float)
+        out[name] = float(value if value.ndim == 0 else value[b])
+    out["coulomb_smoothing"] = float(params.coulomb_smoothing)
+    return out
+
+
+def mass_properties(robot: dict, plant) -> dict[str, float]:
+    """How m and I are shared out between chassis, wheels and casters (the MJCF's inertials).
+
+    Parameters
+    ----------
+    robot : dict
+        One run's true robot (``mass``, ``inertia``, ``wheel_radius``, ``half_axle``, ``com_offset``).
+    plant : fosmc.config.PlantSettings
+
+    Returns
+    -------
+    dict
+        ``chassis_mass``, ``chassis_com`` (m ahead of the axle), ``chassis_izz`` (about its own
+        centre of mass), ``wheel_mass``, ``wheel_spin``, ``wheel_izz``, ``caster_mass``,
+        ``caster_preload`` (N per caster spring).
+
+    Raises
+    ------
+    ValueError
+        If the wheels and casters alone outweigh m or out-turn I, or the caster share is
+        smaller than the casters' own weight; the message names the field.
+    """
+    m, inertia, rw, R, d = (robot[k] for k in ("mass", "inertia", "wheel_radius", "half_axle", "com_offset"))
+    m_w, L = plant.wheel_mass, plant.caster_distance
+    spin = plant.wheel_spin_inertia if plant.wheel_spin_inertia is not None else 0.5 * m_w * rw * rw
+    wheel_izz = 0.25 * m_w * rw * rw  # a disc about a diameter
+    m_c = m - 2.0 * m_w - 2.0 * _CASTER_MASS
+    if m_c <= 0.1 * m:
+        raise ValueError(f"`plant.wheel_mass` = {m_w!r} kg leaves too little of `robot.mass` = {m:g} kg for the chassis")
+    d_c = m * d / m_c  # the whole robot's centre of mass sits d ahead of the axle
+    caster_izz = 0.4 * _CASTER_MASS * _CASTER_RADIUS**2
+    i_c = inertia - m_c * d_c**2 - 2.0 * (m_w * R * R + wheel_izz) - 2.0 * (_CASTER_MASS * L * L + caster_izz)
+    if i_c <= 0.0:
+        raise ValueError(f"`robot.inertia` = {inertia:g} kg·m² is smaller than the wheels and casters alone give "
+                         f"(wheels at ±{R:g} m, casters at ±`plant.caster_distance` = {L:g} m)")
+    preload = 0.5 * plant.caster_share * m * GRAVITY - _CASTER_MASS * GRAVITY
+    if preload < 0.0:
+        raise ValueError(f"`plant.caster_share` must be at least the casters' own weight share "
+                         f"{2 * _CASTER_MASS / m:.3g}, got {plant.caster_share!r}")
+    return {"chassis_mass": m_c, "chassis_com": d_c, "chassis_izz": i_c, "wheel_mass": m_w, "wheel_spin": spin,
+            "wheel_izz": wheel_izz, "caster_mass": _CASTER_MASS, "caster_izz": caster_izz, "caster_preload": preload}
+
+
+def build_mjcf(robot: dict, plant) -> str:
+    """The MJCF text of one run's robot (see the module docstring for every choice).
+
+    Parameters
+    ----------
+    robot : dict
+        The true robot of one run: ``mass``, ``inertia``, ``wheel_radius``, ``half_axle``,
+        ``com_offset`` (floats, SI units).
+    plant : fosmc.config.PlantSettings
+        Contact and solver options.
+
+    Returns
+    -------
+    str
+        An MJCF document; the chassis starts at the origin, heading along +x.
+    """
+    mp = mass_properties(robot, plant)
+    rw, R, L = robot["wheel_radius"], robot["half_axle"], plant.caster_distance
+    mu = plant.wheel_friction
+    timeconst = plant.contact_timeconst if plant.contact_timeconst is not None else 2.0 * plant.timestep
+    solref = f"{timeconst!r} {plant.contact_dampratio!r}"
+    m_c, d_c, i_c = mp["chassis_mass"], mp["chassis_com"], mp["chassis_izz"]
+    # Chassis roll and pitch inertia: not in the planar model; a plate's, I_xx = I_yy = I_zz / 2.
+    k = _CASTER_STIFFNESS
+    # Near-critical damping of the chassis pitch mode on the two springs: c = √(k_pitch J) / L².
+    pitch_inertia = 0.5 * i_c
+    damping = math.sqrt(2.0 * k * L * L * pitch_inertia) / (L * L)
+    springref = -mp["caster_preload"] / k  # the spring pushes the caster down with the preload at q = 0
+    caster_z = -(rw - _CASTER_RADIUS)
+
+    def wheel(name: str, side: float) -> str:
+        return (
+            f'<body name="wheel_{name}" pos="0 {side * R!r} 0">'
+            f'<joint name="wheel_{name}" type="hinge" axis="0 1 0" damping="0" armature="0"/>'
+            f'<inertial pos="0 0 0" mass="{mp["wheel_mass"]!r}" '
+            f'diaginertia="{mp["wheel_izz"]!r} {mp["wheel_spin"]!r} {mp["wheel_izz"]!r}"/>'
+            f'<geom name="wheel_{name}" type="sphere" size="{rw!r}" condim="3" friction="{mu!r} 0 0" priority="1" '
+            f'solref="{solref}" solimp="{_SOLIMP}"/>'
+            f'</body>'
+        )
+
+    def caster(name: str, x: float) -> str:
+        return (
+            f'<body name="caster_{name}" pos="{x!r} 0 {caster_z!r}">'
+            f'<joint name="caster_{name}" type="slide" axis="0 0 1" stiffness="{k!r}" springref="{springref!r}" '
+            f'damping="{damping!r}"/>'
+            f'<inertial pos="0 0 0" mass="{mp["caster_mass"]!r}" diaginertia="{mp["caster_izz"]!r} '
+            f'{mp["caster_izz"]!r} {mp["caster_izz"]!r}"/>'
+            f'<geom name="caster_{name}" type="sphere" size="{_CASTER_RADIUS!r}" condim="1" friction="0 0 0" '
+            f'priority="1" solref="{solref}" solimp="{_SOLIMP}"/>'
+            f'</body>'
+        )
+
+    return f"""<mujoco model="fosmc-differential-drive">
+  <compiler angle="radian" inertiafromgeom="false" autolimits="true"/>
+  <option timestep="{plant.timestep!r}" gravity="0 0 {-GRAVITY!r}" integrator="{plant.integrator}" cone="{plant.cone}"
+          solver="{plant.solver}" iterations="{plant.iterations}" tolerance="{plant.tolerance!r}"
+          noslip_iterations="{plant.noslip_iterations}" impratio="{plant.impratio!r}"/>
+  <worldbody>
+    <geom name="floor" type="plane" size="0 0 1" condim="1" friction="0 0 0"/>
+    <body name="chassis" pos="0 0 {rw!r}">
+      <freejoint name="chassis"/>
+      <inertial pos="{d_c!r} 0 0" mass="{m_c!r}" diaginertia="{0.5 * i_c!r} {0.5 * i_c!r} {i_c!r}"/>
+      <geom name="chassis" type="box" size="{max(L, 0.05)!r} {0.8 * R!r} 0.01" contype="0" conaffinity="0"/>
+      {wheel("right", -1.0)}
+      {wheel("left", 1.0)}
+      {caster("front", L)}
+      {caster("rear", -L)}
+    </body>
+  </worldbody>
+  <actuator>
+    <motor name="right" joint="wheel_right" gear="1"/>
+    <motor name="left" joint="wheel_left" gear="1"/>
+  </actuator>
+</mujoco>
+"""
+
+
+class MujocoRobot:
+    """One run's robot on MuJoCo: build, place, drive and measure it.
+
+    Parameters
+    ----------
+    robot : dict
+        The true robot of the run (see :func:`build_mjcf`) plus its friction law
+        (``viscous_v``, ``viscous_omega``, ``coulomb_v``, ``coulomb_omega``, ``coulomb_smoothing``).
+    plant : fosmc.config.PlantSettings
+    """
+
+    def __init__(self, robot: dict, plant) -> None:
+        import mujoco
+
+        self._mj = mujoco
+        self.robot, self.plant = dict(robot), plant
+        self.xml = build_mjcf(robot, plant)
+        self.model = mujoco.MjModel.from_xml_string(self.xml)
+        self.data = mujoco.MjData(self.model)
+        name = lambda kind, n: mujoco.mj_name2id(self.model, kind, n)  # noqa: E731
+        self.chassis = name(mujoco.mjtObj.mjOBJ_BODY, "chassis")
+        self.wheel_bodies = (name(mujoco.mjtObj.mjOBJ_BODY, "wheel_right"), name(mujoco.mjtObj.mjOBJ_BODY, "wheel_left"))
+        self.wheel_geoms = (name(mujoco.mjtObj.mjOBJ_GEOM, "wheel_right"), name(mujoco.mjtObj.mjOBJ_GEOM, "wheel_left"))
+        self.floor = name(mujoco.mjtObj.mjOBJ_GEOM, "floor")
+        jnt = lambda n: int(self.model.jnt_dofadr[name(mujoco.mjtObj.mjOBJ_JOINT, n)])  # noqa: E731
+        self.wheel_dofs = (jnt("wheel_right"), jnt("wheel_left"))
+        self._theta = 0.0
+        self._vel = np.zeros(6)
+        self._force = np.zeros(6)
+        self.unstable = False
+        self.caster_dofs = (jnt("caster_front"), jnt("caster_rear"))
+        self._calibrate()
+
+    def _calibrate(self, rounds: int = 3) -> None:
+        """Set the caster springs' preload screw so the casters carry exactly ``caster_share`` at rest.
+
+        The spring's rest length is designed for a robot whose contacts do not penetrate; the
+        soft contacts do, by a fraction of a millimetre that differs between wheels and
+        casters, and the stiff spring turns that into newtons. Settling, measuring the caster
+        load and correcting the rest length (``qpos_spring``) by the force error over the
+        stiffness converges in two or three rounds.
+        """
+        mj, m = self._mj, self.model
+        target = self.plant.caster_share * self.robot["mass"] * GRAVITY
+        adr = [int(m.jnt_qposadr[m.dof_jntid[dof]]) for dof in self.caster_dofs]
+        for _ in range(rounds):
+            self.place(0.0, 0.0, 0.0, 0.0, 0.0)
+            _, _, wheel_load = self.contacts(0.0)
+            caster_load = self.robot["mass"] * GRAVITY - wheel_load.sum()
+            correction = (target - caster_load) / 2.0 / _CASTER_STIFFNESS
+            for a in adr:
+                m.qpos_spring[a] -= correction
+        self.weight_share = wheel_load / (self.robot["mass"] * GRAVITY)
+
+    # ------------------------------------------------------------------ placement
+    def place(self, x: float, y: float, theta: float, v: float, omega: float, settle: float = 0.1) -> None:
+        """Put the robot at [x, y, Θ] moving with [v, ω], the wheels rolling, at rest vertically.
+
+        The vertical degrees of freedom (heave, pitch, roll, caster springs) are first settled
+        for ``settle`` seconds with the robot standing still, so a run starts from the
+        equilibrium penetration instead of a drop.
+        """
+        mj, m, d = self._mj, self.model, self.data
+        mj.mj_resetData(m, d)
+        for _ in range(max(1, round(settle / m.opt.timestep))):
+            mj.mj_step(m, d)
+        d.qvel[:] = 0.0
+        rw, R = self.robot["wheel_radius"], self.robot["half_axle"]
+        # Keep the settled height and tilt; set the planar pose and velocity.
+        qw, qx, qy, qz = d.qpos[3:7]
+        tilt = np.array([qw, qx, qy, qz])
+        yaw = np.array([math.cos(theta / 2), 0.0, 0.0, math.sin(theta / 2)])
+        quat = np.empty(4)
+        mj.mju_mulQuat(quat, yaw, tilt)
+        d.qpos[0], d.qpos[1] = x, y
+        d.qpos[3:7] = quat
+        d.qvel[0], d.qvel[1] = v * math.cos(theta), v * math.sin(theta)
+        d.qvel[5] = omega  # body-frame angular velocity; the chassis is (nearly) level
+        d.qvel[self.wheel_dofs[0]] = (v + R * omega) / rw
+        d.qvel[self.wheel_dofs[1]] = (v - R * omega) / rw
+        d.time = 0.0
+        mj.mj_forward(m, d)
+        self._theta = float(theta)
+        self.unstable = False
+
+    # ------------------------------------------------------------------ measurements
+    def measure(self) -> tuple[float, float, float, float, float, float]:
+        """[x, y, Θ, ẋ, ẏ, Θ̇] of the chassis frame (axle midpoint), Θ unwrapped."""
+        mj, d = self._mj, self.data
+        xmat = d.xmat[self.chassis]
+        heading = math.atan2(xmat[3], xmat[0])  # the forward axis' world x, y: xmat[0], xmat[3]
+        self._theta += math.remainder(heading - self._theta, 2.0 * math.pi)
+        mj.mj_objectVelocity(self.model, d, mj.mjtObj.mjOBJ_BODY, self.chassis, self._vel, 0)
+        pos = d.xpos[self.chassis]
+        return float(pos[0]), float(pos[1]), self._theta, float(self._vel[3]), float(self._vel[4]), float(self._vel[2])
+
+    def contacts(self, theta: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Per wheel [right, left]: slip (rim speed − ground speed, m/s), traction used |f_t| / (μ N), N (newtons)."""
+        mj, m, d = self._mj, self.model, self.data
+        normal, tangential = np.zeros(2), np.zeros(2)
+        for i in range(d.ncon):
+            c = d.contact[i]
+            for w, geom in enumerate(self.wheel_geoms):
+                if geom in (c.geom1, c.geom2):
+                    mj.mj_contactForce(m, d, i, self._force)
+                    normal[w] += self._force[0]
+                    tangential[w] += math.hypot(self._force[1], self._force[2])
+        mu = self.plant.wheel_friction
+        with np.errstate(divide="ignore", invalid="ignore"):
+            traction = np.where(normal > 0, tangential / (mu * normal), np.where(tangential > 0, np.inf, 0.0))
+        heading = np.array([math.cos(theta), math.sin(theta)])
+        slip = np.empty(2)
+        rw = self.robot["wheel_radius"]
+        for w in range(2):
+            mj.mj_objectVelocity(m, d, mj.mjtObj.mjOBJ_BODY, self.wheel_bodies[w], self._vel, 0)
+            slip[w] = rw * d.qvel[self.wheel_dofs[w]] - float(self._vel[3:5] @ heading)
+        return slip, traction, normal
+
+    # ------------------------------------------------------------------ driving
+    def advance(self, tau: tuple[float, float], disturbance: np.ndarray | None, steps: int) -> None:
+        """Hold the wheel torques for ``steps`` MuJoCo steps with τ_d and F(q̇) on the chassis.
+
+        Parameters
+        ----------
+        tau : (τ_R, τ_L)
+            Wheel torques in N·m.
+        disturbance : (steps, 3) array or None
+            τ_d = [d₁, d₂, d₃] at the start of each step, q-coordinates.
+        steps : int
+        """
+        mj, m, d, r = self._mj, self.model, self.data, self.robot
+        d.ctrl[0], d.ctrl[1] = tau
+        bv, bw, cv, cw = r["viscous_v"], r["viscous_omega"], r["coulomb_v"], r["coulomb_omega"]
+        inv_eps = 1.0 / r["coulomb_smoothing"]
+        frc = d.xfrc_applied[self.chassis]
+        bad = int(d.warning[mj.mjtWarning.mjWARN_BADQACC].number)
+        for k in range(steps):
+            x, y, theta, xd, yd, thd = self.measure()
+            c, s = math.cos(theta), math.sin(theta)
+            v = c * xd + s * yd
+            f_v = bv * v + cv * math.tanh(v * inv_eps)  # friction on ν = [v, ω], as DifferentialDrive.friction
+            f_w = bw * thd + cw * math.tanh(thd * inv_eps)
+            gx, gy, gth = c * f_v, s * f_v, f_w  # F(q̇) of (2.1) in q-coordinates
+            if disturbance is not None:
+                gx += disturbance[k, 0]
+                gy += disturbance[k, 1]
+                gth += disturbance[k, 2]
+            fx, fy, tz = -gx, -gy, -gth  # F and τ_d stand on the left of (2.1)
+            # Applied at the centre of mass: shift the moment by (r_origin − r_com) × force.
+            ox = d.xpos[self.chassis, 0] - d.xipos[self.chassis, 0]
+            oy = d.xpos[self.chassis, 1] - d.xipos[self.chassis, 1]
+            frc[0], frc[1], frc[2] = fx, fy, 0.0
+            frc[3], frc[4], frc[5] = 0.0, 0.0, tz + ox * fy - oy * fx
+            mj.mj_step(m, d)
+        if int(d.warning[mj.mjtWarning.mjWARN_BADQACC].number) > bad or not (
+                np.all(np.isfinite(d.qpos)) and np.all(np.isfinite(d.qvel))):
+            self.unstable = True
+
+    def save(self) -> tuple:
+        """The state to come back to (positions, velocities, time, warm start, unwrapped heading)."""
+        d = self.data
+        return d.qpos.copy(), d.qvel.copy(), d.act.copy(), d.qacc_warmstart.copy(), float(d.time), self._theta
+
+    def restore(self, saved: tuple) -> None:
+        d = self.data
+        d.qpos[:], d.qvel[:], d.act[:], d.qacc_warmstart[:], d.time, self._theta = saved
+        self._mj.mj_forward(self.model, d)
+
+
+def _check_timestep(problem) -> int:
+    first = problem.scenarios[0]
+    for i, s in enumerate(problem.scenarios):
+        if s.plant != first.plant:
+            raise ValueError(f"`plant` must be the same in every run of a batch on MuJoCo, got {first.plant!r} in run 0 "
+                             f"and {s.plant!r} in run {i}")
+    dt = first.plant.timestep
+    n = round(problem.h / dt)
+    if n < 1 or abs(n * dt - problem.h) > 1e-9 * problem.h:
+        raise ValueError(f"`plant.timestep` must divide `time.step` into whole substeps, got {dt!r} s into "
+                         f"{problem.h!r} s")
+    return n
+
+
+def simulate_mujoco(problem, controller, *, record: Sequence[str] | None = None, every: int = 1,
+                    throw: bool = False, progress: Callable[[int, int], None] | None = None):
+    """The closed loop of :func:`fosmc.simulate.simulate` with the robot on MuJoCo.
+
+    ``simulate`` calls this when ``plant.kind = "mujoco"``; the arguments and the
+    :class:`~fosmc.result.Result` are the same, with four more series: ``lateral_slip``
+    (n_t, B), −ẋ sinΘ + ẏ cosΘ in m/s (0 when (2.2) holds); ``wheel_slip`` (n_t, B, 2),
+    rim speed r_w φ̇ minus the ground speed of the wheel centre along the heading, m/s;
+    ``traction`` (n_t, B, 2), the share of friction used, |f_t| / (μ N) (1 = sliding);
+    ``normal_force`` (n_t, B, 2), N, in newtons. Each wheel pair is [right, left].
+
+    Parameters
+    ----------
+    problem : fosmc.problem.Problem
+    controller : Controller
+        A built controller (``simulate`` builds it from a registry name).
+    record, every, throw, progress
+        As in :func:`fosmc.simulate.simulate`.
+    """
+    from fosmc._version import __version__
+    from fosmc.result import Result
+    from fosmc.simulate import DEFAULT_SERIES, SimulationError
+    from fosmc.tracker import Tracker
+
+    substeps = _check_timestep(problem)
+    if int(every) != every or every < 1:
+        raise ValueError(f"`every` must be an integer >= 1, got {every!r}")
+    ctrl = controller
+    known = set(DEFAULT_SERIES) | set(ctrl.diagnostics) | set(MUJOCO_SERIES)
+    names = tuple(DEFAULT_SERIES + ctrl.diagnostics + MUJOCO_SERIES) if record is None else tuple(record)
+    for name in names:
+        if name not in known:
+            raise ValueError(f"`record` names an unknown series {name!r}; known: {', '.join(sorted(known))}")
+    plant_settings = problem.scenarios[0].plant
+    B, N, h = problem.batch_size, problem.n_steps, problem.h
+    robots = []
+    true = problem.plant.params
+    for b in range(B):
+        robot = MujocoRobot(_scalar_params(true, b), plant_settings)
+        x0 = problem.x0[b]
+        robot.place(*map(float, x0))
+        robots.append(robot)
+    tracker = Tracker.from_problem(problem, ctrl)
+    sensor = problem.sensor
+    if sensor is not None:
+        sensor.reset()
+    dt = plant_settings.timestep
+    max_error, min_abs_sin = problem.max_error, problem.min_abs_sin
+
+    n_rec = N // every + 1
+    rec: dict[str, np.ndarray] = {}
+    state_shape = {"x": (5,), "chi_dot": (2,), "u": (2,), "tau": (2,), "tau_command": (2,), "lateral_slip": (),
+                   "wheel_slip": (2,), "traction": (2,), "normal_force": (2,)}
+    for name in state_shape:
+        rec[name] = np.full((n_rec, B) + state_shape[name], np.nan)
+    diag: dict[str, np.ndarray] = {}
+    alive = np.ones(B, dtype=bool)
+    stop_index = np.full(B, n_rec, dtype=np.int64)
+    messages = ["reached the final time"] * B
+    saved = [r.save() for r in robots]
+    meas = np.empty((B, 6))
+    block, table, table_start = 250, None, 0
+    t0 = _time.perf_counter()
+    report_every = max(1, N // 100)
+    for n in range(N + 1):
+        t = n * h
+        for b, r in enumerate(robots):
+            meas[b] = r.measure()
+        ref = problem.reference.sample(t).batched(B)
+        chi = meas[:, 1:3].copy()
+        chi_dot = meas[:, [4, 5]].copy()
+        error = ref.chi - chi
+        for b in range(B):
+            if not alive[b]:
+                continue
+            why = None
+            if robots[b].unstable or not np.all(np.isfinite(meas[b])):
+                why = "MuJoCo reported an unstable step (non-finite or huge accelerations)"
+            elif abs(math.sin(meas[b, 2])) < min_abs_sin:
+                th = meas[b, 2]
+                why = (f"heading Θ = {th:.4f} rad ({math.degrees(th):.1f}°) entered the singular band "
+                       f"|sin Θ| < {min_abs_sin:g} of the chart χ = [y, Θ]")
+            elif np.any(np.abs(error[b]) > max_error[b]):
+                k = int(np.argmax(np.abs(error[b]) > max_error[b]))
+                label, unit = ("y", "m") if k == 0 else ("Θ", "rad")
+                why = (f"tracking error |χ̄_{label}| = {abs(error[b, k]):.4g} {unit} exceeded the bound "
+                       f"{max_error[b, k]:g} {unit} (stop.max_error)")
+            if why is not None:
+                messages[b] = f"stopped at t = {t:.4f} s: {why}"
+                stop_index[b] = -(-n // every)
+                alive[b] = False
+                if throw:
+                    raise SimulationError(f"run {b} {messages[b]}")
+                robots[b].restore(saved[b])  # hold the last valid state; its series become NaN
+                meas[b] = robots[b].measure()
+                chi[b], chi_dot[b] = meas[b, 1:3], meas[b, [4, 5]]
+        if sensor is not None:
+            noise_chi, noise_rate = sensor.next()
+            chi_m, chi_dot_m = chi + noise_chi, chi_dot + noise_rate
+        else:
+            chi_m, chi_dot_m = chi, chi_dot
+        if n == 0:
+            tracker.init(chi_m[:, 0], chi_m[:, 1], chi_dot_m[:, 0], chi_dot_m[:, 1], t0=0.0)
+        tau = tracker.step_arrays(t, chi_m, chi_dot_m, check=False)
+        if n % every == 0:
+            k = n // every
+            c, s = np.cos(meas[:, 2]), np.sin(meas[:, 2])
+            rec["x"][k] = np.column_stack([meas[:, 0], meas[:, 1], meas[:, 2], c * meas[:, 3] + s * meas[:, 4],
+                                           meas[:, 5]])
+            rec["chi_dot"][k] = chi_dot
+            rec["u"][k], rec["tau"][k], rec["tau_command"][k] = tracker.u, tau, tracker.tau_command
+            rec["lateral_slip"][k] = -s * meas[:, 3] + c * meas[:, 4]
+            for b, r in enumerate(robots):
+                rec["wheel_slip"][k, b], rec["traction"][k, b], rec["normal_force"][k, b] = r.contacts(meas[b, 2])
+            for name in ctrl.diagnostics:
+                if name in names:
+                    value = np.asarray(getattr(tracker.state, name))
+                    if name not in diag:
+                        diag[name] = np.full((n_rec,) + value.shape, np.nan)
+                    diag[name][k] = value
+        if n == N:
+            break
+        if problem.disturbance is not None and (table is None or n >= table_start + block):
+            table_start = n
+            end = min(n + block, N)
+            times = (np.arange(n * substeps, end * substeps) * dt)
+            table = problem.disturbance.sample_grid(times)  # (n_times, B, 3)
+        for b, r in enumerate(robots):
+            if not alive[b]:
+                continue
+            saved[b] = r.save()
+            dist = None
+            if table is not None:
+                i0 = (n - table_start) * substeps
+                dist = table[i0:i0 + substeps, b if table.shape[1] > 1 else 0]
+            r.advance((float(tau[b, 0]), float(tau[b, 1])), dist, substeps)
+        if progress is not None and n % report_every == 0:
+            progress(n, N)
+    if progress is not None:
+        progress(N, N)
+    wall = _time.perf_counter() - t0
+
+    t_grid = np.arange(n_rec) * (h * every)
+    series = _derive(names, rec, diag, t_grid, problem)
+    for b in np.flatnonzero(~alive):
+        for values in series.values():
+            values[stop_index[b]:, b] = np.nan
+    metadata = {
+        "fosmc_version": __version__,
+        "controller": ctrl.describe(),
+        "integrator": {"name": "mujoco", "timestep": dt, "substeps": substeps, "mujoco": _mujoco_version(),
+                       "options": plant_settings.model_dump(mode="json")},
+        "plant": "mujoco",
+        "h": h,
+        "every": every,
+        "wall_time_s": wall,
+        "seeds": [s.seed for s in problem.scenarios],
+        "runs": [s.to_dict() for s in problem.scenarios],
+    }
+    return Result(t=t_grid, series=series, success=alive, message=tuple(messages), controller=ctrl.name,
+                  metadata=metadata)
+
+
+def _mujoco_version() -> str:
+    import mujoco
+
+    return mujoco.__version__
+
+
+def _derive(names, rec, diag, t_grid, problem) -> dict[str, np.ndarray]:
+    """The requested series from the recorded ones (χ̇ is the measured one: it need not be v sinΘ here)."""
+    B = problem.batch_size
+    n_t = t_grid.shape[0]
+    ref = problem.reference.sample_grid(t_grid)
+    chi = rec["x"][:, :, 1:3].copy()
+    out: dict[str, np.ndarray] = {}
+    for name in names:
+        if name in rec:
+            out[name] = rec[name]
+        elif name in diag:
+            out[name] = diag[name]
+        elif name == "chi":
+            out[name] = chi
+        elif name in ("chi_d", "chi_d_dot", "chi_d_ddot"):
+            field = {"chi_d": "chi", "chi_d_dot": "chi_dot", "chi_d_ddot": "chi_ddot"}[name]
+            out[name] = np.broadcast_to(getattr(ref, field), (n_t, B, 2)).copy()
+        elif name == "error":
+            out[name] = ref.chi - chi
+        elif name == "error_rate":
+            out[name] = ref.chi_dot - rec["chi_dot"]
+        elif name == "tau_d":
+            out[name] = (np.zeros((n_t, B, 3)) if problem.disturbance is None else
+                         np.broadcast_to(problem.disturbance.sample_grid(t_grid), (n_t, B, 3)).copy())
+        elif name == "x_d":
+            x_d = problem.reference.x_position(t_grid, 0.0)[:, None] + problem.x0[None, :, 0]
+            out[name] = x_d[:, :, None]
+    return out

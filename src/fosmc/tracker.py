@@ -1,0 +1,300 @@
+"""A public one-sample control loop: measurement in, wheel torques out.
+
+:class:`Tracker` runs any fosmc controller one control period at a time, for a plant that
+fosmc does not integrate: MuJoCo (:mod:`fosmc.plants.mujoco`), a real robot, a notebook, a
+test harness. Each call does what :func:`fosmc.simulate.simulate` does around its plant, in
+the same order and with the same arithmetic::
+
+    measurement  χ = [y, Θ], χ̇ = [ẏ, Θ̇]                  (you give them)
+    reference    χ_d(t_n), χ̇_d(t_n), χ̈_d(t_n)              (the Tracker samples it)
+    control      u = controller.step(t_n, measurement, reference, state)
+    actuate      τ = sat((TᵀB)⁻¹ u) with the nominal chart and the torque limit
+
+Driving fosmc's own plant with it (RK4 under zero-order hold) reproduces ``simulate`` to
+1e-12 (``tests/test_tracker.py``).
+
+Timing. The controllers' Grünwald–Letnikov derivative and their discrete update law assume
+a uniform grid t_n = t₀ + n h. The Tracker therefore counts samples: the n-th call of
+:meth:`Tracker.step` is sample n and the controller is given t_n, never the wall-clock time.
+The ``t`` you pass is only checked: it must lie within ``jitter`` · h of t_n (default a
+quarter period). A late or early sample within that band is used as sample n (its timing
+error is the price of a fixed-rate law); outside it — a missed sample, a stalled loop, a
+clock that runs at the wrong rate — :class:`TimingError` is raised and nothing changes, so
+the caller can stop the robot or :meth:`Tracker.init` again.
+
+References
+----------
+.. [1] Kumar & Chaudhary 2025, eq. (3.1), (3.10), (4.1) (the control law the controllers implement).
+"""
+
+from __future__ import annotations
+
+import math
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+
+from fosmc.controllers import Controller, Measurement, build_controller
+from fosmc.robot import SINGULAR_SIN_THRESHOLD, ChartY, RobotParams, SingularChartError
+
+if TYPE_CHECKING:
+    from fosmc.config import Scenario
+    from fosmc.problem import Problem
+    from fosmc.trajectories import Reference
+
+__all__ = ["Tracker", "TimingError", "SingularChartError"]
+
+
+class TimingError(ValueError):
+    """``step`` was called at a time that is not the next control sample (within the jitter band)."""
+
+
+class Tracker:
+    """Run a controller one control period at a time: ``step(t, y, Θ, ẏ, Θ̇) -> (τ_R, τ_L)``.
+
+    Parameters
+    ----------
+    controller : Controller
+        A built controller (see :func:`fosmc.controllers.build_controller`); its control
+        period must equal ``h``.
+    nominal : RobotParams
+        The robot the controller knows: the chart τ = (TᵀB)⁻¹ u uses its wheel radius and half axle.
+    reference : Reference
+        χ_d(t) with its derivatives (:mod:`fosmc.trajectories`).
+    h : float
+        Control period in s (1e-3 for the shipped scenarios: a 1 kHz loop).
+    torque_limit : float or (B,) or (B, 1) array, optional
+        Symmetric wheel-torque limit in N·m (None: no limit).
+    min_abs_sin : float
+        Refuse a measured heading with |sin Θ| below this: the chart χ = [y, Θ] is singular at sin Θ = 0.
+    jitter : float
+        Accepted timing error of a sample, as a fraction of ``h`` (in [0, 0.5)).
+
+    Attributes
+    ----------
+    batch : int or None
+        Number of runs (robots) since :meth:`init`; None before.
+    u, tau_command, tau : (B, 2) arrays
+        The last controller output, the torque before the limit and after it.
+    state : ControllerState
+        The controller's state (NN weights, fractional memory); ``state.copy()`` checkpoints it.
+
+    Examples
+    --------
+    A 1 kHz loop on a real robot (``read_sensors`` and ``send_torques`` are yours)::
+
+        from fosmc import Tracker
+        tracker = Tracker.from_scenario("paper", "proposed")
+        y, th, yd, thd = read_sensors()
+        tracker.init(y, th, yd, thd)
+        for n in itertools.count():
+            t = n * tracker.h                 # or your clock, within a quarter period
+            tau_r, tau_l = tracker.step(t, y, th, yd, thd)
+            send_torques(tau_r, tau_l)
+            wait_until_next_tick()
+            y, th, yd, thd = read_sensors()
+    """
+
+    def __init__(self, controller: Controller, nominal: RobotParams, reference: "Reference", h: float, *,
+                 torque_limit=None, min_abs_sin: float = SINGULAR_SIN_THRESHOLD, jitter: float = 0.25) -> None:
+        if not isinstance(controller, Controller):
+            raise TypeError(f"`controller` must be a Controller, got {type(controller).__name__}")
+        if not (isinstance(h, (int, float, np.floating)) and math.isfinite(h) and h > 0):
+            raise ValueError(f"`h` must be a positive control period in s, got {h!r}")
+        if abs(controller.h - h) > 1e-12 * h:
+            raise ValueError(f"`h` = {h!r} s differs from the controller's control period {controller.h!r} s")
+        if not (0.0 <= jitter < 0.5):
+            raise ValueError(f"`jitter` must lie in [0, 0.5) control periods, got {jitter!r}")
+        if not isinstance(nominal, RobotParams):
+            raise TypeError(f"`nominal` must be a RobotParams, got {type(nominal).__name__}")
+        self.controller, self.nominal, self.reference = controller, nominal, reference
+        self.h, self.jitter = float(h), float(jitter)
+        self.chart = ChartY(nominal, min_abs_sin=min_abs_sin)
+        self.min_abs_sin = float(min_abs_sin)
+        if torque_limit is None:
+            self._limit_spec = None
+        else:
+            lim = np.asarray(torque_limit, dtype=float)
+            if lim.ndim > 2 or (lim.ndim == 2 and lim.shape[1] != 1) or not np.all(np.isfinite(lim)) or np.any(lim <= 0):
+                raise ValueError(f"`torque_limit` must be positive and finite, a scalar or one value per run, got {torque_limit!r}")
+            self._limit_spec = lim.reshape(-1) if lim.ndim else lim
+        self.batch: int | None = None
+        self.state: Any = None
+        self.u = self.tau_command = self.tau = None
+        self._scalar = False
+        self._n = 0
+        self._t0 = 0.0
+
+    # ------------------------------------------------------------------ builders
+    @classmethod
+    def from_problem(cls, problem: "Problem", controller: str | Controller | None = None, **options) -> "Tracker":
+        """A Tracker for a compiled :class:`~fosmc.problem.Problem` (what ``simulate`` runs)."""
+        if controller is None:
+            controller = problem.scenarios[0].controllers[0]
+        ctrl = build_controller(controller, problem.scenarios) if isinstance(controller, str) else controller
+        limit = None if problem.torque_limit is None else problem.torque_limit[:, 0]
+        options.setdefault("min_abs_sin", problem.min_abs_sin)
+        return cls(ctrl, problem.nominal, problem.reference, problem.h, torque_limit=limit, **options)
+
+    @classmethod
+    def from_scenario(cls, scenario: "str | Scenario", controller: str | None = None, **options) -> "Tracker":
+        """A Tracker for a scenario (a shipped name, a TOML path or a :class:`~fosmc.config.Scenario`).
+
+        ``controller`` is a registry name (default: the scenario's first controller). The
+        scenario's robot is the nominal model, its reference, control period, torque limit and
+        singular band are used; its plant, disturbance and noise are not (the real robot has its own).
+        """
+        from fosmc.config import Scenario, load_scenario
+        from fosmc.problem import Problem
+
+        scn = scenario if isinstance(scenario, Scenario) else load_scenario(scenario)
+        return cls.from_problem(Problem.from_scenarios(scn), controller, **options)
+
+    # ------------------------------------------------------------------ the loop
+    def init(self, y, theta, y_dot, theta_dot, *, t0: float = 0.0, batch: int | None = None) -> None:
+        """Start (or restart) the loop from the first measurement, taken at time ``t0``.
+
+        Parameters
+        ----------
+        y, theta, y_dot, theta_dot : float or (B,) arrays
+            The measured χ = [y, Θ] (m, rad) and χ̇ = [ẏ, Θ̇] (m/s, rad/s) at ``t0``. All four
+            have one shape: scalars are one robot (``step`` then takes and returns floats),
+            (B,) arrays are B robots.
+        t0 : float
+            Time of this first sample; sample n is due at t0 + n h.
+        batch : int, optional
+            The number of robots you mean; given, the shapes must agree with it.
+
+        Notes
+        -----
+        The first :meth:`step` must then be called at ``t0`` with the same measurement (as
+        ``simulate`` does at t = 0): ``init`` builds the controller state, ``step`` controls.
+        """
+        if not (isinstance(t0, (int, float, np.floating)) and math.isfinite(t0)):
+            raise ValueError(f"`t0` must be a finite time in s, got {t0!r}")
+        chi, chi_dot, scalar = self._arrays((y, theta, y_dot, theta_dot), expect=None)
+        B = chi.shape[0]
+        if batch is not None and batch != B:
+            raise ValueError(f"`batch` = {batch!r} but the measurements describe {B} run(s) (shape {np.shape(y)}); "
+                             f"pass one scalar or one (B,) array per quantity")
+        limit = None
+        if self._limit_spec is not None:
+            spec = self._limit_spec
+            if spec.ndim == 1 and spec.shape[0] not in (1, B):
+                raise ValueError(f"`torque_limit` gives {spec.shape[0]} values for {B} run(s)")
+            limit = np.ascontiguousarray(np.broadcast_to(spec.reshape(-1, 1) if spec.ndim else spec, (B, 2)))
+        self._guard(chi[:, 1])
+        self.batch, self._scalar, self._limit = B, scalar, limit
+        self._neg_limit = None if limit is None else -limit
+        self._n, self._t0 = 0, float(t0)
+        ref = self.reference.sample(self._t0).batched(B)
+        self.state = self.controller.init(B, Measurement(chi, chi_dot), ref)
+        self.u = self.tau_command = self.tau = None
+
+    def step(self, t, y, theta, y_dot, theta_dot):
+        """One control period: the wheel torques for the measurement taken at ``t``.
+
+        Parameters
+        ----------
+        t : float
+            The sample time in s; must be within ``jitter`` · h of the next sample t₀ + n h.
+        y, theta, y_dot, theta_dot : float or (B,) arrays
+            The measurement, in the shape given to :meth:`init`.
+
+        Returns
+        -------
+        (τ_R, τ_L)
+            Right and left wheel torques in N·m after the torque limit: floats for one robot
+            started with scalars, else two (B,) arrays.
+
+        Raises
+        ------
+        RuntimeError
+            Before :meth:`init`.
+        ValueError
+            A measurement of the wrong shape or non-finite.
+        TimingError
+            ``t`` is not the next sample.
+        SingularChartError
+            A measured heading lies in the chart's singular band |sin Θ| < ``min_abs_sin``.
+        """
+        if self.batch is None:
+            raise RuntimeError("Tracker.step called before Tracker.init: call init(y, Θ, ẏ, Θ̇) with the first "
+                               "measurement first")
+        chi, chi_dot, _ = self._arrays((y, theta, y_dot, theta_dot), expect=self.batch)
+        tau = self.step_arrays(t, chi, chi_dot)
+        if self._scalar:
+            return float(tau[0, 0]), float(tau[0, 1])
+        return tau[:, 0].copy(), tau[:, 1].copy()
+
+    def step_arrays(self, t, chi: np.ndarray, chi_dot: np.ndarray, *, check: bool = True) -> np.ndarray:
+        """:meth:`step` on (B, 2) arrays χ, χ̇, returning τ (B, 2); ``check=False`` skips the singular guard.
+
+        The fast path for drivers that already hold arrays (the MuJoCo loop, which stops
+        a run in the singular band itself, as ``simulate`` does).
+        """
+        if self.batch is None:
+            raise RuntimeError("Tracker.step called before Tracker.init: call init(y, Θ, ẏ, Θ̇) with the first "
+                               "measurement first")
+        if chi.shape != (self.batch, 2) or chi_dot.shape != (self.batch, 2):
+            raise ValueError(f"`chi` and `chi_dot` must have shape ({self.batch}, 2), got {chi.shape} and {chi_dot.shape}")
+        t_n = self._t0 + self._n * self.h
+        if not (isinstance(t, (int, float, np.floating)) and abs(t - t_n) <= self.jitter * self.h):
+            raise TimingError(
+                f"`t` = {t!r} s is not sample {self._n} of the {1 / self.h:g} Hz loop, due at {t_n!r} s "
+                f"(accepted within ±{self.jitter:g} h = ±{self.jitter * self.h:g} s); a missed or stalled sample "
+                f"breaks the controller's fixed-rate memory: call init again to restart")
+        if check:
+            self._guard(chi[:, 1])
+        measurement = Measurement(chi, chi_dot)
+        ref = self.reference.sample(t_n).batched(self.batch)
+        u, self.state = self.controller.step(t_n, measurement, ref, self.state)
+        tau_command = self.chart.wheel_torques(measurement.chi[:, 1], u)  # τ = (TᵀB)⁻¹ u, nominal chart
+        tau = tau_command if self._limit is None else np.minimum(np.maximum(tau_command, self._neg_limit), self._limit)
+        self.u, self.tau_command, self.tau = u, tau_command, tau
+        self._n += 1
+        return tau
+
+    @property
+    def sample(self) -> int:
+        """Index n of the next sample (0 right after :meth:`init`)."""
+        return self._n
+
+    # ------------------------------------------------------------------ checks
+    def _guard(self, theta: np.ndarray) -> None:
+        if not np.all(np.abs(np.sin(theta)) >= self.min_abs_sin):
+            raise SingularChartError(self.chart.describe_singular(theta) + ": the controller cannot act there "
+                                     "(M̄ = diag(m / sin²Θ, I) blows up); steer the robot out of it by other means")
+
+    @staticmethod
+    def _arrays(values, expect: int | None):
+        names = ("y", "theta", "y_dot", "theta_dot")
+        arrays = []
+        for name, value in zip(names, values):
+            try:
+                arr = np.asarray(value, dtype=float)
+            except (TypeError, ValueError):
+                raise ValueError(f"`{name}` must be a number or a (B,) array of numbers, got {value!r}") from None
+            if arr.ndim > 1:
+                raise ValueError(f"`{name}` must be a scalar or a (B,) array (one value per robot), got shape "
+                                 f"{arr.shape}; pass y, Θ, ẏ, Θ̇ as four separate arguments, not a [y, Θ] vector")
+            arrays.append(arr)
+        shapes = {a.shape for a in arrays}
+        if len(shapes) > 1:
+            raise ValueError("`y`, `theta`, `y_dot`, `theta_dot` must share one shape (scalars for one robot, (B,) "
+                             f"for B robots), got {', '.join(f'{n} {a.shape}' for n, a in zip(names, arrays))}")
+        shape = arrays[0].shape
+        B = 1 if shape == () else shape[0]
+        if B == 0:
+            raise ValueError("the measurements are empty arrays: give at least one robot")
+        if expect is not None and B != expect:
+            raise ValueError(f"the Tracker was started for {expect} robot(s) but the measurements describe {B} "
+                             f"(shape {shape}); a flat [y, Θ] is not two robots: pass y, Θ, ẏ, Θ̇ separately")
+        for name, a in zip(names, arrays):
+            if not np.all(np.isfinite(a)):
+                raise ValueError(f"`{name}` must be finite, got {a.tolist()!r}")
+        chi = np.empty((B, 2))
+        chi_dot = np.empty((B, 2))
+        chi[:, 0], chi[:, 1] = arrays[0], arrays[1]
+        chi_dot[:, 0], chi_dot[:, 1] = arrays[2], arrays[3]
+        return chi, chi_dot, shape == ()
