@@ -328,7 +328,7 @@ class PlantSettings(_Settings):
     solver: Literal["Newton", "CG", "PGS"] = Field("Newton", description="MuJoCo constraint solver")
     iterations: Annotated[int, Field(ge=1, le=1000)] = Field(100, description="solver iterations")
     tolerance: Annotated[float, _rule(lambda v: _finite(v) and 0 <= v < 1, "must lie in [0, 1)")] = Field(
-        1e-10, description="solver tolerance"
+        1e-8, description="solver tolerance (MuJoCo's default)"
     )
     noslip_iterations: Annotated[int, Field(ge=0, le=1000)] = Field(
         0, description="MuJoCo's no-slip post-pass iterations (0: off; removes the soft-contact creep)"

@@ -271,6 +271,7 @@ class MujocoRobot:
         self._force = np.zeros(6)
         self.unstable = False
         self.caster_dofs = (jnt("caster_front"), jnt("caster_rear"))
+        self._com_ahead = mass_properties(robot, plant)["chassis_com"]  # the chassis body's own centre of mass
         self._calibrate()
 
     def _calibrate(self, rounds: int = 3) -> None:
@@ -327,35 +328,42 @@ class MujocoRobot:
 
     # ------------------------------------------------------------------ measurements
     def measure(self) -> tuple[float, float, float, float, float, float]:
-        """[x, y, Θ, ẋ, ẏ, Θ̇] of the chassis frame (axle midpoint), Θ unwrapped."""
-        mj, d = self._mj, self.data
-        xmat = d.xmat[self.chassis]
-        heading = math.atan2(xmat[3], xmat[0])  # the forward axis' world x, y: xmat[0], xmat[3]
+        """[x, y, Θ, ẋ, ẏ, Θ̇] of the chassis frame (axle midpoint), Θ unwrapped.
+
+        Read from the free joint's qpos/qvel, which are current after ``mj_step`` (the body
+        poses and velocities MuJoCo caches are those of the step's start): qvel[0:3] is the
+        world velocity of the body frame origin, qvel[3:6] the angular velocity in the body frame.
+        """
+        q, qd = self.data.qpos, self.data.qvel
+        w, a, b, c = q[3], q[4], q[5], q[6]
+        heading = math.atan2(2.0 * (a * b + w * c), 1.0 - 2.0 * (b * b + c * c))  # the forward axis' azimuth
         self._theta += math.remainder(heading - self._theta, 2.0 * math.pi)
-        mj.mj_objectVelocity(self.model, d, mj.mjtObj.mjOBJ_BODY, self.chassis, self._vel, 0)
-        pos = d.xpos[self.chassis]
-        return float(pos[0]), float(pos[1]), self._theta, float(self._vel[3]), float(self._vel[4]), float(self._vel[2])
+        # World-vertical angular velocity: the third row of the rotation matrix times ω_body.
+        yaw_rate = 2.0 * (a * c - w * b) * qd[3] + 2.0 * (b * c + w * a) * qd[4] + (1.0 - 2.0 * (a * a + b * b)) * qd[5]
+        return float(q[0]), float(q[1]), self._theta, float(qd[0]), float(qd[1]), float(yaw_rate)
 
     def contacts(self, theta: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """Per wheel [right, left]: slip (rim speed − ground speed, m/s), traction used |f_t| / (μ N), N (newtons)."""
+        """Per wheel [right, left]: slip (rim speed − ground speed, m/s), traction used |f_t| / (μ N), N (newtons).
+
+        Runs ``mj_forward`` first so the contact forces belong to the current state.
+        """
         mj, m, d = self._mj, self.model, self.data
+        mj.mj_forward(m, d)
         normal, tangential = np.zeros(2), np.zeros(2)
-        for i in range(d.ncon):
-            c = d.contact[i]
-            for w, geom in enumerate(self.wheel_geoms):
-                if geom in (c.geom1, c.geom2):
-                    mj.mj_contactForce(m, d, i, self._force)
-                    normal[w] += self._force[0]
-                    tangential[w] += math.hypot(self._force[1], self._force[2])
+        geoms = d.contact.geom
+        for w, geom in enumerate(self.wheel_geoms):
+            for i in np.flatnonzero((geoms[:, 0] == geom) | (geoms[:, 1] == geom)):
+                mj.mj_contactForce(m, d, int(i), self._force)
+                normal[w] += self._force[0]
+                tangential[w] += math.hypot(self._force[1], self._force[2])
         mu = self.plant.wheel_friction
         with np.errstate(divide="ignore", invalid="ignore"):
             traction = np.where(normal > 0, tangential / (mu * normal), np.where(tangential > 0, np.inf, 0.0))
-        heading = np.array([math.cos(theta), math.sin(theta)])
-        slip = np.empty(2)
-        rw = self.robot["wheel_radius"]
-        for w in range(2):
-            mj.mj_objectVelocity(m, d, mj.mjtObj.mjOBJ_BODY, self.wheel_bodies[w], self._vel, 0)
-            slip[w] = rw * d.qvel[self.wheel_dofs[w]] - float(self._vel[3:5] @ heading)
+        _, _, _, xd, yd, thd = self.measure()
+        v = math.cos(theta) * xd + math.sin(theta) * yd
+        rw, R = self.robot["wheel_radius"], self.robot["half_axle"]
+        qd = d.qvel
+        slip = np.array([rw * qd[self.wheel_dofs[0]] - (v + R * thd), rw * qd[self.wheel_dofs[1]] - (v - R * thd)])
         return slip, traction, normal
 
     # ------------------------------------------------------------------ driving
@@ -389,8 +397,7 @@ class MujocoRobot:
                 gth += disturbance[k, 2]
             fx, fy, tz = -gx, -gy, -gth  # F and τ_d stand on the left of (2.1)
             # Applied at the centre of mass: shift the moment by (r_origin − r_com) × force.
-            ox = d.xpos[self.chassis, 0] - d.xipos[self.chassis, 0]
-            oy = d.xpos[self.chassis, 1] - d.xipos[self.chassis, 1]
+            ox, oy = -self._com_ahead * c, -self._com_ahead * s  # r_origin − r_com, horizontal
             frc[0], frc[1], frc[2] = fx, fy, 0.0
             frc[3], frc[4], frc[5] = 0.0, 0.0, tz + ox * fy - oy * fx
             mj.mj_step(m, d)
