@@ -342,6 +342,9 @@ class PlantSettings(_Settings):
     contact_dampratio: Annotated[float, _rule(lambda v: _finite(v) and 0 < v <= 10, "must lie in (0, 10]")] = Field(
         1.0, description="solref[1] of the wheel contacts (1 = critically damped, no bounce)"
     )
+    max_wheel_slip: Annotated[float, _rule(lambda v: _finite(v) and v > 0, "must be > 0")] = Field(
+        0.5, description="stop a run whose wheel slips (rim speed − ground speed) faster than this, m/s: traction lost"
+    )
     caster_share: Annotated[float, _rule(lambda v: 0 <= v < 1, "must lie in [0, 1)")] = Field(
         0.2, description="share of the weight the two sprung casters carry at rest (the wheels carry the rest)"
     )

@@ -68,14 +68,21 @@ measured ν = [v, ω] exactly as :meth:`fosmc.robot.DifferentialDrive.friction_q
 (r_origin − r_com) × force. Both are re-evaluated at every MuJoCo step (τ_d at the step's
 start time, F from the current velocity).
 
+Lost traction ends a run. The motors are ideal torque sources (as in the model), so a wheel
+whose torque exceeds μ N r_w spins up without bound, and MuJoCo's convex soft-contact model
+pushes a fast-sliding contact apart: the robot hops on its spinning wheels and nothing after
+that is physics. A run is therefore stopped, as failed, as soon as a wheel slips faster than
+``plant.max_wheel_slip`` (0.5 m/s; a gripping wheel creeps at < 1 mm/s here), with the wheel,
+the slip and the reason in its message.
+
 Measurements are the chassis frame's: x, y of the axle midpoint, Θ the heading of the
 chassis' forward axis (unwrapped), ẋ, ẏ the velocity of the axle midpoint and Θ̇ the
 vertical angular velocity. What ``simulate`` does around the plant is done here the same way,
 through the same :class:`fosmc.tracker.Tracker`: sensor noise added to the measurement,
 the nominal chart τ = (TᵀB)⁻¹u, the symmetric torque limit, torques held over the control
 period (zero-order hold), and the stop rules (non-finite state, heading in the singular
-band, tracking error beyond ``stop.max_error``; and here also MuJoCo reporting an unstable
-step) ending a run as a failed result with its message, never an exception (unless
+band, tracking error beyond ``stop.max_error``; and here also a wheel slipping faster than
+``plant.max_wheel_slip``, and MuJoCo reporting an unstable step) ending a run as a failed result with its message, never an exception (unless
 ``throw``).
 
 References
@@ -359,12 +366,15 @@ class MujocoRobot:
         mu = self.plant.wheel_friction
         with np.errstate(divide="ignore", invalid="ignore"):
             traction = np.where(normal > 0, tangential / (mu * normal), np.where(tangential > 0, np.inf, 0.0))
-        _, _, _, xd, yd, thd = self.measure()
+        return self.wheel_slip(self.measure()), traction, normal
+
+    def wheel_slip(self, measurement) -> np.ndarray:
+        """[right, left] rim speed r_w φ̇ minus the ground speed of the wheel centre along the heading, m/s."""
+        _, _, theta, xd, yd, thd = measurement
         v = math.cos(theta) * xd + math.sin(theta) * yd
         rw, R = self.robot["wheel_radius"], self.robot["half_axle"]
-        qd = d.qvel
-        slip = np.array([rw * qd[self.wheel_dofs[0]] - (v + R * thd), rw * qd[self.wheel_dofs[1]] - (v - R * thd)])
-        return slip, traction, normal
+        qd = self.data.qvel
+        return np.array([rw * qd[self.wheel_dofs[0]] - (v + R * thd), rw * qd[self.wheel_dofs[1]] - (v - R * thd)])
 
     # ------------------------------------------------------------------ driving
     def advance(self, tau: tuple[float, float], disturbance: np.ndarray | None, steps: int) -> None:
@@ -478,6 +488,7 @@ def simulate_mujoco(problem, controller, *, record: Sequence[str] | None = None,
         sensor.reset()
     dt = plant_settings.timestep
     max_error, min_abs_sin = problem.max_error, problem.min_abs_sin
+    max_slip = plant_settings.max_wheel_slip
 
     n_rec = N // every + 1
     rec: dict[str, np.ndarray] = {}
@@ -502,12 +513,20 @@ def simulate_mujoco(problem, controller, *, record: Sequence[str] | None = None,
         chi = meas[:, 1:3].copy()
         chi_dot = meas[:, [4, 5]].copy()
         error = ref.chi - chi
+        wheel_slip = np.empty((B, 2))
+        for b, r in enumerate(robots):
+            wheel_slip[b] = r.wheel_slip(meas[b])
         for b in range(B):
             if not alive[b]:
                 continue
             why = None
             if robots[b].unstable or not np.all(np.isfinite(meas[b])):
                 why = "MuJoCo reported an unstable step (non-finite or huge accelerations)"
+            elif np.any(np.abs(wheel_slip[b]) > max_slip):
+                w = int(np.argmax(np.abs(wheel_slip[b])))
+                why = (f"the {('right', 'left')[w]} wheel lost traction: it slips at {wheel_slip[b, w]:+.3g} m/s "
+                       f"(rim speed − ground speed), beyond `plant.max_wheel_slip` = {max_slip:g} m/s; the "
+                       f"controller asks the floor for more than μ N r_w")
             elif abs(math.sin(meas[b, 2])) < min_abs_sin:
                 th = meas[b, 2]
                 why = (f"heading Θ = {th:.4f} rad ({math.degrees(th):.1f}°) entered the singular band "
