@@ -120,6 +120,15 @@ def tune_command(
             typer.echo(f"{path} = {value:.3g}" if isinstance(value, float) else f"{path} = {value}")
 
 
+def _with_plant(scn, plant: Optional[str]):
+    """The scenario with ``plant.kind`` set from ``--plant`` (checked like any scenario field)."""
+    if plant is None:
+        return scn
+    if plant not in ("model", "mujoco"):
+        fail(f"`--plant` must be 'model' or 'mujoco', got {plant!r}")
+    return scn.replace({"plant.kind": plant})
+
+
 @app.command("simulate")
 def simulate_command(
     scenario: str = typer.Argument(..., help="Scenario TOML file, or the name of a shipped scenario (e.g. paper)."),
@@ -128,6 +137,9 @@ def simulate_command(
     ),
     out: Path = typer.Option(Path("results/simulate"), "--out", "-o", help="Output folder."),
     plot: bool = typer.Option(True, "--plot/--no-plot", help="Write a quick-look figure."),
+    plant: Optional[str] = typer.Option(
+        None, "--plant", help="model (fosmc's plant) or mujoco (the robot on MuJoCo); default: the scenario's `plant.kind`."
+    ),
 ) -> None:
     """Simulate a scenario: writes each result (.npz + .json), metrics.json and quicklook.png."""
     from fosmc.controllers import CONTROLLERS
@@ -135,7 +147,7 @@ def simulate_command(
     from fosmc.result import atomic_write_text
     from fosmc.simulate import simulate
 
-    scn = _load(scenario)
+    scn = _with_plant(_load(scenario), plant)
     names = list(controller) if controller else list(scn.controllers)
     for name in names:
         if name not in CONTROLLERS:

@@ -36,6 +36,10 @@ SERIES_COMPONENTS: dict[str, tuple[str, ...]] = {
     "frac": ("y", "theta"),
     "h_hat": ("y", "theta"),
     "weight_norm": (),
+    "lateral_slip": (),  # the MuJoCo plant's contact series (fosmc.plants.mujoco)
+    "wheel_slip": ("right", "left"),
+    "traction": ("right", "left"),
+    "normal_force": ("right", "left"),
 }
 
 #: Units of the standard series, for tables and axis labels.
