@@ -68,7 +68,7 @@ def section(context: Any = None) -> tuple[str, list[Path]]:
     ----------
     context : dict or object, optional
         ``folder`` (or ``out``): where the figures go (default: the current folder);
-        ``quick``: shorter MuJoCo runs (0.5 s).
+        ``quick``: every run 0.5 s long (the model table included).
 
     Returns
     -------
@@ -185,6 +185,8 @@ def section(context: Any = None) -> tuple[str, list[Path]]:
 
     # 3. The traction scenario: Table 1 on both plants and the claims.
     traction = load_scenario("traction")
+    if quick:  # the whole-horizon model table too is cut to the quick horizon
+        traction = traction.replace({"time.final": final})
     mj_traction = traction.replace({"time.final": final, "plant.kind": "mujoco"})
     short_model = traction.replace({"time.final": final})
     lim = traction.actuator.torque_limit
