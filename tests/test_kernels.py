@@ -236,3 +236,45 @@ def test_entry_point_plugin_registers_a_controller(tmp_path):
     assert out.returncode == 0 and out.stdout.strip() == "ok", out.stderr
     cli = subprocess.run([sys.executable, "-m", "fosmc.cli", "controllers"], env=env, capture_output=True, text=True)
     assert "user_pd" in cli.stdout, cli.stdout + cli.stderr
+
+
+def test_compiled_rk45_is_scipys_rk45():
+    """Issue 9.3: the compiled Dormand–Prince with solve_ivp's error control against scipy's RK45
+    (through the Python-level driver) on the same closed loop."""
+
+    class ScipyRK45(RK45):
+        """The same integrator; a subclass goes through the Python-level driver and solve_ivp."""
+
+    s = scenario(**{"time.final": 0.3, "time.integrator": "rk45", "sensor.noise_chi": [0.0, 0.0],
+                    "sensor.noise_chi_dot": [0.0, 0.0], "disturbance.terms": [
+                        {"kind": "sinusoid", "amplitude": [1.0, 1.0, 0.5], "frequency": [0.5, 0.5, 0.5]},
+                        {"kind": "step", "amplitude": [2.0, 0.0, 1.0], "start": 0.1},
+                        {"kind": "decaying", "amplitude": [0.5, 0.5, 0.2], "rate": 2.0},
+                        {"kind": "noise", "std": [0.2, 0.2, 0.1], "cutoff": 5.0}]})
+    problem = Problem.from_scenarios([s, apply_overrides(s, {"seed": 5, "mismatch.mass": 0.4})])
+    compiled = simulate(problem, "proposed", record=("x", "u"))
+    scipy_problem = Problem(**{**problem.__dict__, "integrator": ScipyRK45(rtol=s.time.rtol, atol=s.time.atol)})
+    reference = simulate(scipy_problem, "proposed", record=("x", "u"))
+    assert compiled.metadata["driver"] == "compiled" and reference.metadata["driver"] == "python"
+    assert compiled.all_success and reference.all_success
+    np.testing.assert_allclose(compiled.x, reference.x, rtol=0, atol=1e-12)
+    np.testing.assert_allclose(compiled.u, reference.u, rtol=1e-9, atol=1e-9)
+
+
+def test_kernel_disturbance_equals_sample_grid():
+    from fosmc.kernels import disturbance as kd
+
+    s = scenario(**{"disturbance.terms": [
+        {"kind": "sinusoid", "amplitude": [1.0, 1.0, 0.5], "frequency": [0.5, 0.5, 0.5], "phase": [0.1, 0.2, 0.3]},
+        {"kind": "step", "amplitude": [2.0, 0.0, 1.0], "start": 0.1, "stop": 0.7},
+        {"kind": "decaying", "amplitude": [0.5, 0.5, 0.2], "rate": 2.0, "frequency": [1.0, 1.0, 2.0]},
+        {"kind": "noise", "std": [0.2, 0.2, 0.1], "cutoff": 5.0}]})
+    runs = [s, apply_overrides(s, {"seed": 2, "disturbance.terms.0.amplitude": [0.3, 0.2, 0.1]})]
+    problem = Problem.from_scenarios(runs)
+    t = np.linspace(0.0, 1.0, 97)
+    grid = np.broadcast_to(problem.disturbance.sample_grid(t), (t.size, 2, 3))
+    packed = kd.pack(problem.disturbance, 2)
+    out = np.empty((2, 3))
+    for i, ti in enumerate(t):
+        kd.tau_d_batch(ti, *packed, out)
+        np.testing.assert_allclose(out, grid[i], rtol=1e-13, atol=1e-14)

@@ -116,6 +116,12 @@ class RK4(Integrator):
 class RK45(Integrator):
     """scipy's adaptive Dormand–Prince RK45 (MATLAB's ode45) over each control period.
 
+    :func:`fosmc.simulate.simulate` runs this integrator compiled
+    (:func:`fosmc.kernels.dp45.dp45_period`: the same method and error control, checked
+    against this class in ``tests/test_kernels.py``); :meth:`step` below, through
+    :func:`scipy.integrate.solve_ivp`, serves the Python-level driver (a controller written in
+    plain Python, or a subclass) and is the reference the compiled one is held to.
+
     Each run of the batch is integrated on its own — adaptive step sizes must not depend on
     the other runs, so that a run gives the same bits alone or in any batch — and restarted
     at every sample because the held torque jumps there. A run that RK45 cannot advance comes

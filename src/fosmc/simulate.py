@@ -24,7 +24,8 @@ import numpy as np
 from fosmc._version import __version__
 from fosmc.config import Scenario
 from fosmc.controllers import Controller, Measurement, build_controller
-from fosmc.integrators import RK4
+from fosmc.integrators import RK4, RK45
+from fosmc.kernels import disturbance as _kd
 from fosmc.kernels import loop as _kl
 from fosmc.kernels import plant as _kp
 from fosmc.problem import Problem
@@ -94,6 +95,13 @@ class _Tables:
 
 def _why(problem: Problem, x_bad: np.ndarray, ref_chi: np.ndarray, b: int, t: float, code: int) -> str:
     """The message of a run that stopped at time t with reason ``code`` (fosmc.kernels.loop)."""
+    if code == _kl.RK45_TOO_SMALL_STEP:
+        return (f"stopped at t = {t:.4f} s: RK45 failed on [{t - problem.h:.6g}, {t:.6g}] s: Required step size is "
+                f"less than spacing between numbers.")
+    if code == _kl.RK45_BUDGET:
+        steps = getattr(problem.integrator, "max_steps", "?")
+        return (f"stopped at t = {t:.4f} s: RK45 exceeded its step budget of {steps} steps inside the control period "
+                f"[{t - problem.h:.6g}, {t:.6g}] s (a stiff or diverging run; loosen time.rtol/time.atol or use rk4)")
     if code == _kl.NONFINITE_CONTROL:
         return (f"stopped at t = {t:.4f} s: the controller output u or the network weights became non-finite "
                 f"(gains too large for this step or model? e.g. controller.A, P1, learning_rate)")
@@ -184,9 +192,10 @@ def simulate(
     if problem.sensor is not None:
         problem.sensor.reset()
     rk4 = isinstance(integrator, RK4) and type(integrator).step is RK4.step
+    rk45 = type(integrator) is RK45  # a subclass (e.g. a test double) goes through the Python-level driver
     tables = _Tables(problem, integrator.substeps if rk4 else None)
     n_rec = N // every + 1
-    compiled = rk4 and callable(getattr(ctrl, "run_block", None))
+    compiled = (rk4 or rk45) and callable(getattr(ctrl, "run_block", None))
     t0 = _time.perf_counter()
     with np.errstate(all="ignore"):  # failures are detected explicitly
         driver = _run_compiled if compiled else _run_python
@@ -275,18 +284,28 @@ def _run_compiled(problem, ctrl, loop_names, every, n_rec, tables, throw, progre
     stop_ref = np.full((B, 2), np.nan)
     state = None
     has_d = problem.disturbance is not None
+    integrator = problem.integrator
+    if isinstance(integrator, RK45):
+        integ_args = (_kl.DP45, integrator.rtol, integrator.atol, integrator.max_steps) + _kd.pack(problem.disturbance, B)
+        substeps = 1
+    else:
+        integ_args = (_kl.RK4, 0.0, 0.0, 0) + _kd.pack(None, B)
+        substeps = tables.substeps
     for n0 in range(0, N + 1, _BLOCK):
         nb = min(_BLOCK, N + 1 - n0)
         ref, dist, noise = tables.block(n0, nb)
+        if dist is None:
+            dist = np.zeros((nb, 3, 1, 3))
         if state is None:
             state = _first_state(problem, ctrl, ref, noise)
         running = STOP[:, 1] == _kl.RUNNING
-        ctrl.run_block(state, n0, nb, N, h, every, X, STOP, XBAD, ref, dist, has_d, noise, pp, tables.substeps,
-                       half_rw, inv_R, limit, has_limit, problem.min_abs_sin, max_error,
+        ctrl.run_block(state, n0, nb, N, h, every, X, STOP, XBAD, ref, dist, has_d, noise, pp, substeps,
+                       half_rw, inv_R, limit, has_limit, problem.min_abs_sin, max_error, integ_args,
                        rec["x"], rec["u"], rec["tau"], rec["tau_command"], rec_diag)
         new = np.flatnonzero(running & (STOP[:, 1] != _kl.RUNNING))
         for b in new:
-            stop_ref[b] = ref[STOP[b, 0] - n0, 0]
+            k = STOP[b, 0] - n0
+            stop_ref[b] = ref[k, 0] if k < nb else problem.reference.sample_grid(np.array([STOP[b, 0] * h])).chi[0, 0]
         if throw and new.size:
             b = int(new[0])
             raise SimulationError(f"run {b} {_why(problem, XBAD, stop_ref[b], b, STOP[b, 0] * h, STOP[b, 1])}")

@@ -153,11 +153,11 @@ class NTSMC(Controller):
     diagnostic_columns = {"r": (0, 2)}
 
     def run_block(self, state: NTSMCState, n0, nb, N, h, every, X, STOP, XBAD, REF, DIST, has_d, NOISE, PP, substeps,
-                  HALF_RW, INV_R, LIMIT, has_limit, min_abs_sin, MAX_ERR, RX, RU, RTAU, RCMD, RDIAG) -> None:
+                  HALF_RW, INV_R, LIMIT, has_limit, min_abs_sin, MAX_ERR, integ_args, RX, RU, RTAU, RCMD, RDIAG) -> None:
         """Samples n0 … n0 + nb − 1 of the closed loop, compiled (:func:`fosmc.kernels.loop.ntsmc_block`)."""
         G, kind, ratio, has_offset = state.kernel_args
         _kl.ntsmc_block(n0, nb, N, h, every, X, STOP, XBAD, REF, DIST, has_d, NOISE, PP, substeps, HALF_RW, INV_R,
-                        LIMIT, has_limit, min_abs_sin, MAX_ERR, G, kind, ratio, has_offset, RX, RU, RTAU, RCMD, RDIAG)
+                        LIMIT, has_limit, min_abs_sin, MAX_ERR, *integ_args, G, kind, ratio, has_offset, RX, RU, RTAU, RCMD, RDIAG)
 
     def describe(self) -> dict[str, Any]:
         return {

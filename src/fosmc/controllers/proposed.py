@@ -320,7 +320,7 @@ class FOSMC(Controller):
     diagnostic_columns = {"r": (0, 2), "frac": (2, 4), "h_hat": (4, 6), "weight_norm": 6}
 
     def run_block(self, state: FOSMCState, n0, nb, N, h, every, X, STOP, XBAD, REF, DIST, has_d, NOISE, PP, substeps,
-                  HALF_RW, INV_R, LIMIT, has_limit, min_abs_sin, MAX_ERR, RX, RU, RTAU, RCMD, RDIAG) -> None:
+                  HALF_RW, INV_R, LIMIT, has_limit, min_abs_sin, MAX_ERR, integ_args, RX, RU, RTAU, RCMD, RDIAG) -> None:
         """Samples n0 … n0 + nb − 1 of the closed loop, compiled (:func:`fosmc.kernels.loop.fosmc_block`)."""
         d = state.derivative
         if d is not None and d.method == "full" and n0 + nb > d._cap:
@@ -330,7 +330,7 @@ class FOSMC(Controller):
          h_ctrl) = state.kernel_args
         m0 = d._m if d is not None and d.method == "fast" else 0
         _kl.fosmc_block(n0, nb, N, h, every, X, STOP, XBAD, REF, DIST, has_d, NOISE, PP, substeps, HALF_RW, INV_R,
-                        LIMIT, has_limit, min_abs_sin, MAX_ERR, G, kind, method, BUF, m0, p, L, w, T, E, muK, F0, HR,
+                        LIMIT, has_limit, min_abs_sin, MAX_ERR, *integ_args, G, kind, method, BUF, m0, p, L, w, T, E, muK, F0, HR,
                         mode, use_net, mid, scale, centers, inv_s2, W, h_ctrl, RX, RU, RTAU, RCMD, RDIAG)
         if d is not None:
             d.n = n0 + nb

@@ -25,10 +25,25 @@ import numpy as np
 
 from fosmc.kernels._jit import njit
 from fosmc.kernels.controllers import D_WNORM, fosmc_step_run, ntsmc_step_run
+from fosmc.kernels.dp45 import OK, dp45_period
 from fosmc.kernels.plant import measure_run, rk4_period, torque_run
 
 # Stop reason codes (STOP[b, 1]); 0 = running.
 RUNNING, NONFINITE_STATE, SINGULAR, ERROR_BOUND, NONFINITE_CONTROL = 0, 1, 2, 3, 4
+RK45_TOO_SMALL_STEP, RK45_BUDGET = 5, 6  # RK45 gave up on the period before the stop sample
+
+# Integrators of the compiled loop.
+RK4, DP45 = 0, 1
+
+
+@njit
+def advance(x, tau, pp, dist, has_d, h, substeps, k1, k2, k3, k4, xs, integ, b, t, rtol, atol, max_steps, DK, DP, DS):
+    """x over [t, t + h) with τ held: RK4 on the tabulated τ_d, or RK45; returns a stop code."""
+    if integ == RK4:
+        rk4_period(x, tau, pp, dist, has_d, h, substeps, k1, k2, k3, k4, xs)
+        return RUNNING
+    code, _ = dp45_period(x, tau, pp, b, DK, DP, DS, t, h, rtol, atol, max_steps)
+    return RUNNING if code == OK else RK45_TOO_SMALL_STEP + code - 1
 
 
 @njit
@@ -67,7 +82,7 @@ def _record(k, b, x, u, tau_cmd, tau, diag, RX, RU, RTAU, RCMD, RDIAG):
 
 @njit
 def fosmc_block(n0, nb, N, h, every, X, STOP, XBAD, REF, DIST, has_d, NOISE, PP, substeps, HALF_RW, INV_R, LIMIT,
-                has_limit, min_abs_sin, MAX_ERR,
+                has_limit, min_abs_sin, MAX_ERR, integ, rtol, atol, max_steps, DK, DP, DS,
                 G, kind, method, BUF, m0, p, L, w, T, E, muK, F0, HR, mode,
                 use_net, mid, scale, centers, inv_s2, W, h_ctrl,
                 RX, RU, RTAU, RCMD, RDIAG):
@@ -103,12 +118,17 @@ def fosmc_block(n0, nb, N, h, every, X, STOP, XBAD, REF, DIST, has_d, NOISE, PP,
                 _record(n // every, b, x, u, tau_cmd, tau, diag, RX, RU, RTAU, RCMD, RDIAG)
             if n == N:
                 break
-            rk4_period(x, tau, PP[b], DIST[i, :, bd, :], has_d, h, substeps, k1, k2, k3, k4, xs)
+            code = advance(x, tau, PP[b], DIST[i, :, bd, :], has_d, h, substeps, k1, k2, k3, k4, xs, integ, b, n * h,
+                           rtol, atol, max_steps, DK, DP, DS)
+            if code != RUNNING:  # the run stops at the next sample, as if its state had become NaN
+                STOP[b, 0], STOP[b, 1] = n + 1, code
+                XBAD[b, :] = x
+                break
 
 
 @njit
 def ntsmc_block(n0, nb, N, h, every, X, STOP, XBAD, REF, DIST, has_d, NOISE, PP, substeps, HALF_RW, INV_R, LIMIT,
-                has_limit, min_abs_sin, MAX_ERR,
+                has_limit, min_abs_sin, MAX_ERR, integ, rtol, atol, max_steps, DK, DP, DS,
                 G, kind, ratio, has_offset,
                 RX, RU, RTAU, RCMD, RDIAG):
     """Samples n0 … n0 + nb − 1 of every running run with NTSMC."""
@@ -139,4 +159,9 @@ def ntsmc_block(n0, nb, N, h, every, X, STOP, XBAD, REF, DIST, has_d, NOISE, PP,
                 _record(n // every, b, x, u, tau_cmd, tau, s, RX, RU, RTAU, RCMD, RDIAG)
             if n == N:
                 break
-            rk4_period(x, tau, PP[b], DIST[i, :, bd, :], has_d, h, substeps, k1, k2, k3, k4, xs)
+            code = advance(x, tau, PP[b], DIST[i, :, bd, :], has_d, h, substeps, k1, k2, k3, k4, xs, integ, b, n * h,
+                           rtol, atol, max_steps, DK, DP, DS)
+            if code != RUNNING:  # the run stops at the next sample, as if its state had become NaN
+                STOP[b, 0], STOP[b, 1] = n + 1, code
+                XBAD[b, :] = x
+                break
