@@ -165,7 +165,10 @@ class OracleFOSMC:
 
     The state is a plain dict of lists; after each step it holds, per run, ``r``, ``H`` (Ĥ
     used at the *next* sample), ``h_hat`` (Ĥᵀξ used in this u), ``xi`` and ``g_max`` (the
-    largest |g| the GL sum has seen per channel, for the error bounds of the fast methods).
+    largest |g| the GL sum has seen per channel, for the error bounds of the fast methods),
+    ``terms_u`` (each term of (3.10) separately), and ``size_r``/``size_u``, the sums of the
+    absolute values of the terms of (3.1) and (3.10): bookkeeping for the comparison
+    tolerances only (rounding happens at the size of the terms), not part of the law.
     """
 
     def __init__(self, scenarios, *, fractional: bool = True, delta: bool = True, network: bool = True) -> None:

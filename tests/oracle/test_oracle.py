@@ -329,10 +329,14 @@ def test_oracle_in_closed_loop_reproduces_simulate(name):
     mine = closed_loop(problem, oracle_for(name, runs))
     result = simulate(runs, name, record=("chi", "u", "tau", "tau_command"))
     assert result.all_success
-    np.testing.assert_allclose(result["chi"], mine["chi"], rtol=0, atol=1e-9)
-    for key in ("u", "tau", "tau_command"):
-        scale = np.abs(mine[key]).max(axis=0)
-        np.testing.assert_allclose(result[key], mine[key], rtol=0, atol=1e-9 * scale.max(), err_msg=key)
+    # Measured today: χ within 1.3e-15, u within 2.3e-15 of its peak, τ within 2e-15 of the peak
+    # commanded torque (the raw-GL spike, ~1e4 N·m), for both controllers.
+    np.testing.assert_allclose(result["chi"], mine["chi"], rtol=0, atol=1e-12, err_msg="chi")
+    peak_u = np.abs(mine["u"]).max(axis=0)  # (B, 2)
+    assert np.all(np.abs(result["u"] - mine["u"]) <= RTOL * peak_u), "u"
+    peak_tau = np.abs(mine["tau_command"]).max(axis=(0, 2))[None, :, None]  # τ before the clip sets the scale
+    for key in ("tau", "tau_command"):
+        assert np.all(np.abs(result[key] - mine[key]) <= RTOL * peak_tau), key
     # Teeth: saturation acts (the raw-GL spike), and both wheels and both channels move.
     limit = np.array([s.actuator.torque_limit for s in runs])[None, :, None]
     if name == "proposed":
