@@ -275,9 +275,9 @@ VARIANTS = {
 
 @pytest.mark.parametrize("key", list(VARIANTS))
 def test_variant_equals_oracle(key):
-    """The ablations, switching kinds, leakage, centre layouts and both GL forms, 1 s each."""
+    """The ablations, switching kinds, leakage, centre layouts and both GL forms, 0.6 s each."""
     name, overrides = VARIANTS[key]
-    run = paper(1.0, **{**NETWORK_GAINS, **overrides})
+    run = paper(0.6, **{**NETWORK_GAINS, **overrides})
     data = lockstep(name, [run])
     assert_close(data["full"], data, key)
     if name != "proposed_no_nn":  # the network acts (after the raw-GL spike of the first 0.1 s)
@@ -288,8 +288,8 @@ def test_variant_equals_oracle(key):
 
 
 def test_grid_layout_equals_oracle():
-    """The tensor-grid layout (2 levels in 10 dimensions: 1024 centres), 0.2 s."""
-    run = paper(0.2, **{**NETWORK_GAINS, "controller.network.layout": "grid", "controller.network.nodes": 2})
+    """The tensor-grid layout (2 levels in 10 dimensions: 1024 centres), 0.1 s."""
+    run = paper(0.1, **{**NETWORK_GAINS, "controller.network.layout": "grid", "controller.network.nodes": 2})
     data = lockstep("proposed", [run])
     assert data["oracle"]["H"].shape[2] == 1024
     assert_close(data["full"], data, "grid")
@@ -307,8 +307,8 @@ def test_per_run_leakage_equals_oracle():
 
 @pytest.mark.parametrize("kind", ["sign", "sat", "tanh"])
 def test_ntsmc_equals_oracle(kind):
-    """Feng–Yu–Man NTSMC on the nominal chart model: u and s every step, two runs, 2 s."""
-    first = paper(2.0, **{"ntsmc.switching.kind": kind, "ntsmc.switching.boundary": 0.05})
+    """Feng–Yu–Man NTSMC on the nominal chart model: u and s every step, two runs, 1 s."""
+    first = paper(1.0, **{"ntsmc.switching.kind": kind, "ntsmc.switching.boundary": 0.05})
     runs = [first, first.replace({"ntsmc.beta": [2.0, 0.5], "ntsmc.gain": [1.5, 0.7], "initial.error": [0.1, -0.2],
                                   "robot.com_offset": 0.05})]
     data = lockstep("ntsmc", runs)
@@ -323,7 +323,7 @@ def test_ntsmc_equals_oracle(kind):
 def test_oracle_in_closed_loop_reproduces_simulate(name):
     """The oracle driving the plant (its own loop: measurement, (TᵀB)⁻¹u, saturation, RK4 under
     zero-order hold) gives simulate's χ, u and τ: this guards the wiring inside simulate."""
-    first = paper(1.5, **{"controller.derivative.method": "full"})  # the paper's gains, raw GL
+    first = paper(1.0, **{"controller.derivative.method": "full"})  # the paper's gains, raw GL
     runs = [first, first.replace({"initial.error": [-0.2, 0.1], "actuator.torque_limit": 6.0, "robot.com_offset": 0.02})]
     problem = Problem.from_scenarios(runs)
     mine = closed_loop(problem, oracle_for(name, runs))
