@@ -1,0 +1,60 @@
+"""The issue-8 mutation check, by hand: ``python tests/oracle/mutants.py`` from the repository root.
+
+Applies each mutant of issue 8 item 1 to the shipped source, runs the oracle and golden tests,
+prints which tests failed, and puts the file back exactly as it was (from memory, in a
+``finally``; uncommitted edits survive). Every mutant must make at least one test fail; the
+script exits 1 if one does not, or if a mutant's target text is no longer found (then update the
+edit below to the new code, keeping its meaning).
+"""
+
+import re
+import subprocess
+import sys
+from pathlib import Path
+
+P, R = Path("src/fosmc/controllers/proposed.py"), Path("src/fosmc/rbf.py")
+MUTANTS = {
+    "Ĥᵀξ dropped from (3.10)": [(P, "            u += state.h_hat  # Ĥᵀξ of (3.10)", "            pass  # MUTANT")],
+    "(4.1) sign reversed": [
+        (R, "np.add(weights, g[:, :, None] * r[:, None, :], out=weights)",
+         "np.subtract(weights, g[:, :, None] * r[:, None, :], out=weights)"),
+        (R, 'np.add(weights, np.einsum("bn,bk->bnk", g, r), out=weights)',
+         'np.subtract(weights, np.einsum("bn,bk->bnk", g, r), out=weights)'),
+    ],
+    "Qχ̄ dropped from Δ": [(P, "            u += k.Q * e  # Qχ̄ of Δ", "            pass  # MUTANT")],
+    "r/(2π) for r/(2π²)": [(P, "self._inv_2pi2 = 1.0 / (2.0 * pi**2)", "self._inv_2pi2 = 1.0 / (2.0 * pi)")],
+    "χ̄ and χ̄̇ swapped in the network input": [(P, "z = np.concatenate([e, e_dot,", "z = np.concatenate([e_dot, e,")],
+    "fractional order + 0.1": [(P, "                self.alpha + 1.0,", "                self.alpha + 1.1,")],
+}
+
+
+def main() -> int:
+    survivors = []
+    for name, edits in MUTANTS.items():
+        originals = {path: path.read_text(encoding="utf-8") for path, _, _ in edits}
+        try:
+            for path, old, new in edits:
+                text = path.read_text(encoding="utf-8")
+                if text.count(old) != 1:
+                    print(f"{name}: target text not found once in {path}: {old!r}")
+                    return 1
+                path.write_text(text.replace(old, new), encoding="utf-8")
+            out = subprocess.run([sys.executable, "-m", "pytest", "-W", "error", "-q", "-p", "no:cacheprovider",
+                                  "tests/oracle", "tests/test_golden.py"], capture_output=True, text=True).stdout
+        finally:
+            for path, text in originals.items():
+                path.write_text(text, encoding="utf-8")
+        failed = re.findall(r"^FAILED (\S+)", out, re.M)
+        print(f"{name}: {len(failed)} failed")
+        for test in failed:
+            print(f"    {test}")
+        if not failed:
+            survivors.append(name)
+    if survivors:
+        print(f"SURVIVED: {', '.join(survivors)}")
+        return 1
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
