@@ -12,18 +12,14 @@ import subprocess
 import sys
 from pathlib import Path
 
-P, R = Path("src/fosmc/controllers/proposed.py"), Path("src/fosmc/rbf.py")
+P, K, R = Path("src/fosmc/controllers/proposed.py"), Path("src/fosmc/kernels/controllers.py"), Path("src/fosmc/kernels/rbf.py")
 MUTANTS = {
-    "Ĥᵀξ dropped from (3.10)": [(P, "            u += state.h_hat  # Ĥᵀξ of (3.10)", "            pass  # MUTANT")],
-    "(4.1) sign reversed": [
-        (R, "np.add(weights, g[:, :, None] * r[:, None, :], out=weights)",
-         "np.subtract(weights, g[:, :, None] * r[:, None, :], out=weights)"),
-        (R, 'np.add(weights, np.einsum("bn,bk->bnk", g, r), out=weights)',
-         'np.subtract(weights, np.einsum("bn,bk->bnk", g, r), out=weights)'),
-    ],
-    "Qχ̄ dropped from Δ": [(P, "            u += k.Q * e  # Qχ̄ of Δ", "            pass  # MUTANT")],
+    "Ĥᵀξ dropped from (3.10)": [(K, "        u[0] += hh[0]\n        u[1] += hh[1]\n", "        pass  # MUTANT\n")],
+    "(4.1) sign reversed": [(R, "H[i, k] = H[i, k] * decay + g * r[k]", "H[i, k] = H[i, k] * decay - g * r[k]")],
+    "Qχ̄ dropped from Δ": [(K, "        u[k] += g[F_Q + k] * e[k]\n", "        pass  # MUTANT\n")],
     "r/(2π) for r/(2π²)": [(P, "self._inv_2pi2 = 1.0 / (2.0 * pi**2)", "self._inv_2pi2 = 1.0 / (2.0 * pi)")],
-    "χ̄ and χ̄̇ swapped in the network input": [(P, "z = np.concatenate([e, e_dot,", "z = np.concatenate([e_dot, e,")],
+    # χ̄ and χ̄̇ live in z[0:2] and z[2:4], the network input's first entries: swapping the slots swaps the input
+    "χ̄ and χ̄̇ swapped in the network input": [(K, "    e = z[0:2]\n    e_dot = z[2:4]\n", "    e = z[2:4]\n    e_dot = z[0:2]\n")],
     "fractional order + 0.1": [(P, "                self.alpha + 1.0,", "                self.alpha + 1.1,")],
 }
 

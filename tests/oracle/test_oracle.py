@@ -295,9 +295,6 @@ def test_grid_layout_equals_oracle():
     assert_close(data["full"], data, "grid")
 
 
-@pytest.mark.xfail(raises=ValueError, strict=True,
-                   reason="issue 8.7: per-run leakage in a batch crashes RBFNetwork.update ('truth value ... "
-                          "ambiguous'); remove this marker when the fix lands")
 def test_per_run_leakage_equals_oracle():
     first = paper(0.3, **{**NETWORK_GAINS, "controller.network.leakage": 0.5})
     runs = [first, first.replace({"controller.network.leakage": 1.0})]
