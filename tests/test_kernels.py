@@ -166,29 +166,45 @@ def test_shipped_table1_values_unchanged():
         assert l2[0] == pytest.approx(y, abs=5e-5) and l2[1] == pytest.approx(theta, abs=5e-5)
 
 
-def test_read_only_install_caches_in_the_user_folder(tmp_path):
-    """numba's locators: when the package folder cannot hold __pycache__, the compiled code goes
-    to the per-user cache (here HOME is a temporary folder). The folder is made unusable by a
-    file named __pycache__, which stops even root (file permissions do not)."""
-    pkg = tmp_path / "site"
-    pkg.mkdir()
-    (pkg / "mod_ro.py").write_text(textwrap.dedent("""
-        from fosmc.kernels._jit import njit
-
-        @njit
-        def twice(x):
-            return 2.0 * x
-    """))
-    (pkg / "__pycache__").write_text("not a folder")
+def test_kernels_cache_in_a_user_folder_keyed_by_their_sources(tmp_path):
+    """The compiled kernels go to a per-user folder, whatever the install (a read-only
+    site-packages included), named after a hash of every kernel source: here HOME is a
+    temporary folder, and a cached index file appears there after a run."""
     home = tmp_path / "home"
     home.mkdir()
     env = {k: v for k, v in os.environ.items() if k not in ("NUMBA_CACHE_DIR", "XDG_CACHE_HOME")}
-    env.update(HOME=str(home), PYTHONPATH=str(pkg) + os.pathsep + env.get("PYTHONPATH", ""))
-    code = "import mod_ro; assert mod_ro.twice(2.0) == 4.0; print(mod_ro.twice._cache._cache_path)"
+    env["HOME"] = str(home)
+    code = textwrap.dedent("""
+        import numpy as np
+        from fosmc import kernels
+        from fosmc.kernels import plant
+        x = np.zeros((1, 5)); out = np.empty((1, 5))
+        plant.rhs_batch(x, np.zeros((1, 2)), np.ones((1, plant.N_PLANT)), np.zeros((1, 3)), True, out)
+        print(kernels.CACHE_DIR); print(plant.rhs_batch._cache._cache_path)
+    """)
     out = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True, check=True)
-    path = out.stdout.strip()
-    assert path.startswith(str(home)), path
-    assert any(name.endswith(".nbi") for name in os.listdir(path))
+    folder, path = out.stdout.split()
+    from fosmc import kernels
+
+    assert folder == str(home / ".cache" / "fosmc" / f"kernels-{kernels.source_hash()}")
+    assert path.startswith(folder)
+    assert any(name.startswith("plant.rhs_batch") and name.endswith(".nbi") for name in os.listdir(path))
+
+
+def test_editing_any_kernel_changes_the_cache_folder(tmp_path):
+    """numba keys a cache entry on its own file; a caller compiled against an older callee in
+    another file would be loaded stale. The folder hash covers every kernel source."""
+    import shutil
+
+    from fosmc import kernels
+
+    copy = tmp_path / "kernels"
+    shutil.copytree(os.path.dirname(kernels.__file__), copy, ignore=shutil.ignore_patterns("__pycache__"))
+    before = kernels.source_hash(copy)
+    assert before == kernels.source_hash()
+    rbf = copy / "rbf.py"
+    rbf.write_text(rbf.read_text().replace("decay + g * r[k]", "decay - g * r[k]"))
+    assert kernels.source_hash(copy) != before
 
 
 PLUGIN = '''

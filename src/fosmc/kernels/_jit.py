@@ -1,11 +1,7 @@
-"""The decorator every kernel uses, and where compiled kernels are cached.
+"""The decorator every kernel uses.
 
-``njit(cache=True)`` writes the machine code next to the source (``__pycache__``) when that
-folder is writable. For a read-only install (a system site-packages, a container image)
-numba's own cache locators fall back to a per-user folder (``$XDG_CACHE_HOME/numba`` or
-``~/.cache/numba``, numba's ``_UserWideCacheLocator``); ``NUMBA_CACHE_DIR`` overrides both.
-``tests/test_kernels.py`` checks the fallback. Spawned workers (local process pools, Dask)
-load the cached code instead of compiling per task.
+``cache=True`` writes the machine code to :data:`fosmc.kernels.CACHE_DIR` (a per-user folder
+named after a hash of the kernel sources; see :mod:`fosmc.kernels`).
 """
 
 from __future__ import annotations
