@@ -101,7 +101,27 @@ def _compile_cost() -> list[tuple[str, float]]:
     return rows
 
 
+class _PlainPython:
+    """A controller seen only through the Python protocol (no compiled block): the
+    Python-level driver's cost, with the shipped controller's compiled step inside."""
+
+    def __new__(cls, inner):
+        from fosmc.controllers import Controller
+
+        class Plain(Controller):
+            name, diagnostics = inner.name, inner.diagnostics
+
+            def init(self, batch, measurement, reference):
+                return inner.init(batch, measurement, reference)
+
+            def step(self, t, measurement, reference, state):
+                return inner.step(t, measurement, reference, state)
+
+        return Plain(inner.h)
+
+
 def run() -> str:
+    load_before = os.getloadavg()
     scenario = load_scenario("paper")
     N = scenario.time.n_steps
     simulate(scenario.replace({"time.final": 0.5}), "proposed")  # compile / load the cache first
@@ -118,6 +138,22 @@ def run() -> str:
         for record in (("error", "tau"), None):
             wall = _wall(lambda: simulate(scenario, name, record=record), 5)
             rows.append((f"fosmc `{name}`", "error, tau" if record else "all series", wall))
+    wall = _wall(lambda: simulate(scenario, _PlainPython(build_controller("proposed", scenario)),
+                                  record=("error", "tau")), 3)
+    rows.append(("fosmc, Python-level driver (`proposed` behind a plain-Python controller)", "error, tau", wall))
+    rk45 = scenario.replace({"time.integrator": "rk45"})
+    simulate(rk45.replace({"time.final": 0.1}), "proposed", record=("error",))
+    rows.append(("fosmc `proposed`, RK45 compiled (Dormand–Prince, rtol 1e-9, atol 1e-11)", "error",
+                 _wall(lambda: simulate(rk45, "proposed", record=("error",)), 3)))
+    from fosmc.integrators import RK45
+
+    class ScipyRK45(RK45):
+        pass
+
+    short45 = Problem.from_scenarios(rk45.replace({"time.final": 1.0}))
+    short45 = Problem(**{**short45.__dict__, "integrator": ScipyRK45(rtol=rk45.time.rtol, atol=rk45.time.atol)})
+    rows.append(("fosmc `proposed`, RK45 through scipy `solve_ivp` (Python-level driver)", "error (1 s, ×20)",
+                 _wall(lambda: simulate(short45, "proposed", record=("error",)), 1) * 20))
     peer_T = 1.0
     sys.path.insert(0, str(HERE))
     import peers
@@ -192,6 +228,11 @@ def run() -> str:
     def status(value, target):
         return "met" if value <= target else f"missed by {value / target - 1:.0%}"
 
+    load_after = os.getloadavg()
+    lines += [f"Machine load during this run (1-minute load average on {os.cpu_count()} cores): {load_before[0]:.1f} "
+              f"at the start, {load_after[0]:.1f} at the end; other sessions shared the cores, so absolute "
+              "times are inflated by roughly the load over the core count; the ratios within a table were "
+              "measured minutes apart under that same load.", ""]
     lines += ["### Targets", "", "| target | measured | status |", "|---|---|---|",
               f"| one 20 s paper run (proposed, fast) ≤ 25 ms after compile | {one * 1e3:.1f} ms | {status(one, 0.025)} |",
               f"| batch ≤ 0.7 µs per run-step, one core (B = 1000) | {per_step[1000] * 1e6:.3f} µs | "

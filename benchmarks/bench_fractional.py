@@ -39,9 +39,9 @@ def _median_time(fn, repeats: int, number: int) -> float:
 def _prefill(d: fr.StreamingDerivative, n: int, C: int, rng) -> str:
     """Bring ``d`` to ``n`` samples seen; returns a note on how."""
     chunk = rng.standard_normal((min(n, 8192 if C > 1 else 65536), C)).reshape(-1, *d.shape)
-    if d.method == "full" and C > 1:
-        # the O(n) dot product costs the same for any values: allocate the history (zeros,
-        # i.e. the state after n zero samples) instead of an n x 1000 FFT prefill
+    if d.method == "full":
+        # the O(n) sum costs the same for any values: allocate the history (zeros, i.e. the
+        # state after n zero samples) instead of pushing n samples at O(n) each
         d._grow(n + 64)
         d.n = n
         return "history allocated (zeros)"
@@ -297,11 +297,10 @@ def run() -> str:
         _target("`fast`, 1000 channels, per channel-sample", fC * 1e6, TARGET_FAST_PER_CH_US, "µs"),
         _target("offline `gl_derivative`, n = 1e5", t_gl * 1e3, TARGET_OFFLINE_MS, "ms"),
         "",
-        "Spread of the `fast` rows at n = 1e6 over four runs on 2026-12-12 (load average 0.5-2.5, "
-        "other jobs sharing the two cores): 1 channel 2.95-4.9 µs, 1000 channels 44-90 ns/ch; best of 11 "
-        "repeats on a quiet machine 2.6-3.7 µs and 34-39 ns/ch. The exact (fixed-order) sums are more "
-        "sensitive to a loaded machine than the former BLAS calls, so the 1000-channel target is met on an "
-        "idle machine and missed under load (before: 7-11 ns/ch).",
+        "Since the numba kernels (fosmc.kernels.fractional) replaced the numpy sums, an `update` is one "
+        "compiled call: the 1-channel time is mostly the Python-to-numba call, the 1000-channel time the "
+        "arithmetic itself (a sequential sum per channel). The previous numpy numbers (2026-12-12, "
+        "quiet machine): fast 1 channel 2.6-3.7 µs, 1000 channels 34-39 ns/ch.",
         "",
         f"Ratios at n = 1e6, 1 channel: full/fast = {costs['full', 1, 10**6] / f1:.0f}×, short/fast = "
         f"{costs['short', 1, 10**6] / f1:.1f}×; 1000 channels: short/fast = "
@@ -311,19 +310,19 @@ def run() -> str:
         "",
         "A run computed inside a batch of B runs must equal the same run computed alone to the last bit "
         "(order 1.5, `initial=\"caputo\"` with per-run rates; runs 0, B/2 and B-1 compared over every step). "
-        "Every sum over time or over the exponential modes uses a summation order fixed by construction "
-        "per channel instead of BLAS: `full`/`short` store the history channel-major and sum each "
-        "channel by numpy's pairwise summation along the time axis; `fast` stores it time-major and sums "
-        "row after row; the FFT paths of `update_block` transform one channel at a time.",
+        "Every sum over time or over the exponential modes is a plain sequential loop per channel in a "
+        "numba kernel (no BLAS, no reduction across channels), and `update_block` is the same kernel "
+        "called sample after sample, so a channel's value cannot depend on the other channels.",
         "",
         _batch_exactness(),
         "",
-        "### Cost of exactness: per-update time, previous BLAS implementation → now",
+        "### Cost of exactness (history): BLAS implementation → the numpy fixed-order sums it was replaced by",
         "",
         "The previous implementation reduced with BLAS `dot`/`gemv`/`gemm` (fused multiply-add, cache "
         "blocking) and differed by ~1e-15 relative between batch sizes; the fixed-order sums are numpy "
         "elementwise products plus a separate summation pass, about 2× the work and memory traffic, and "
-        "numpy's small-array overhead on top. Recorded once, not re-measured by this run: both versions "
+        "numpy's small-array overhead on top (both are now replaced by the numba kernels). Recorded once, "
+        "not re-measured by this run: both versions "
         "timed alternately, configuration by configuration, in one process (best of 3 rounds; "
         f"{_EXACTNESS_COST_DATE}); the numpy version suffers more from a loaded machine than BLAS "
         "(`fast`, 1000 channels: 34-39 ns/ch, best of 11, when the machine was quiet). `fast` now uses one block length K = 16 for every "

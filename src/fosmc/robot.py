@@ -417,9 +417,9 @@ class DifferentialDrive:
 
         Notes
         -----
-        The hot path of every simulation. Arrays are kept C-contiguous with constants
-        broadcast to the batch once (:meth:`_batch_constants`): numpy pays per call, and
-        broadcasting a (2,) constant over (B, 2) costs several times a same-shape operation.
+        The arithmetic is :func:`fosmc.kernels.plant.rhs_run` (compiled), the one the
+        closed loop uses; this wrapper serves integrators called from Python (RK45 through
+        scipy, tests).
         """
         tau = np.ascontiguousarray(tau, dtype=np.float64)
         B = tau.shape[0]
@@ -607,13 +607,13 @@ class ChartY:
         (B, 2) array
             [τ_R, τ_L] in N·m: ``(r_w/2) (sinΘ u₁ ± u₂ / R)``.
         """
-        along = np.sin(theta)
-        along *= u[:, 0]  # sin Θ u₁
-        turn = u[:, 1] * self._inv_R  # u₂ / R
+        u = np.ascontiguousarray(u, dtype=np.float64)
+        B = u.shape[0]
+        theta = np.ascontiguousarray(np.broadcast_to(np.asarray(theta, dtype=np.float64), (B,)))
+        half_rw = self._half_rw_pair(B)[:, 0].copy()
+        inv_R = np.ascontiguousarray(np.broadcast_to(np.asarray(self._inv_R, dtype=np.float64).reshape(-1), (B,)))
         tau = np.empty_like(u)
-        np.add(along, turn, out=tau[:, 0])
-        np.subtract(along, turn, out=tau[:, 1])
-        tau *= self._half_rw_pair(u.shape[0])
+        _kp.torque_batch(theta, u, half_rw, inv_R, half_rw, False, tau, np.empty_like(u))
         return tau
 
     def _half_rw_pair(self, batch: int) -> np.ndarray:

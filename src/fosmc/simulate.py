@@ -9,9 +9,21 @@ Sampled-data loop on the control grid t_n = n h, n = 0 … N::
     advance   x(t_{n+1}) from x(t_n) with τ held, by the integrator
 
 A run that leaves the valid region (non-finite state, heading in the chart's singular band,
-tracking error beyond ``stop.max_error``) is stopped: its state is frozen, its series hold
-NaN from that sample on, ``success`` is False and ``message`` says when and why. Other runs
-of the batch go on. ``throw=True`` raises :class:`SimulationError` instead.
+tracking error beyond ``stop.max_error``, a non-finite controller output or network weight,
+an RK45 period that fails or exceeds its step budget) is stopped: its series hold NaN from
+that sample on, ``success`` is False and ``message`` says when and why. Other runs of the
+batch go on. ``throw=True`` raises :class:`SimulationError` instead.
+
+Two drivers over the same compiled kernels (:mod:`fosmc.kernels`):
+
+* **compiled** — the shipped controllers (they provide ``run_block``) with RK4 or RK45: the
+  whole loop runs in :mod:`fosmc.kernels.loop`, one run after another inside each block of
+  :data:`_BLOCK` control periods; only the time-only inputs (reference, τ_d at the RK4 stage
+  times, sensor noise) are tabulated in numpy per block.
+* **Python-level** — any other controller (one written in plain Python: it only needs the
+  ``init``/``step`` protocol) or integrator: the same loop one sample at a time in Python,
+  calling the same compiled measurement, stop test, torque map and RK4 kernels, so a shipped
+  controller behind a plain-Python wrapper gives the same run (``tests/test_kernels.py``).
 """
 
 from __future__ import annotations
