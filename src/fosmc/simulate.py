@@ -70,15 +70,15 @@ class _Tables:
     """Time-only inputs for blocks of control periods, vectorised over time.
 
     ``block(n0, nb)`` returns the reference ``REF`` (nb, 3, 2) at t_n = n h, the disturbance
-    ``DIST`` at the RK4 stage times of each period (nb, 3 substeps, B or 1, 3; None for an
-    adaptive integrator) and the sensor noise ``NOISE`` (nb, B or 1, 4). Both drivers use
+    ``DIST`` at the RK4 stage times of each period (B or 1, nb, 3 substeps, 3; None for an
+    adaptive integrator) and the sensor noise ``NOISE`` (B or 1, nb, 4), run-major. Both drivers use
     these same tables, so they see the same numbers.
     """
 
     def __init__(self, problem: Problem, substeps: int | None):
         self.problem, self.substeps = problem, substeps
-        self._zero_dist = np.zeros((_BLOCK, 3 * (substeps or 1), 1, 3))
-        self._zero_noise = np.zeros((_BLOCK, 1, 4))
+        self._zero_dist = np.zeros((1, _BLOCK, 3 * (substeps or 1), 3))
+        self._zero_noise = np.zeros((1, _BLOCK, 4))
 
     def block(self, n0: int, nb: int):
         p, h = self.problem, self.problem.h
@@ -88,7 +88,7 @@ class _Tables:
         dist = None
         if self.substeps is not None:
             if p.disturbance is None:
-                dist = self._zero_dist[:nb]
+                dist = self._zero_dist[:, :nb]
             else:
                 S = self.substeps
                 dt = h / S
@@ -96,12 +96,12 @@ class _Tables:
                 ti = t[:, None] + np.arange(S)[None, :] * dt  # substep starts t + i dt
                 times = np.stack([ti, ti + half, ti + dt], axis=2).reshape(nb, 3 * S)
                 values = np.asarray(p.disturbance.sample_grid(times.reshape(-1)))
-                dist = np.ascontiguousarray(values.reshape(nb, 3 * S, values.shape[-2], 3))
+                dist = np.ascontiguousarray(values.reshape(nb, 3 * S, values.shape[-2], 3).transpose(2, 0, 1, 3))
         if p.sensor is None:
-            noise = self._zero_noise[:nb]
+            noise = self._zero_noise[:, :nb]
         else:
             rows = [np.concatenate(p.sensor.next(), axis=1) for _ in range(nb)]
-            noise = np.ascontiguousarray(np.stack(rows))
+            noise = np.ascontiguousarray(np.stack(rows, axis=1))
         return ref, dist, noise
 
 
@@ -278,7 +278,7 @@ def _first_state(problem, ctrl, ref, noise):
     """The controller's initial state from the first measurement, as both drivers build it."""
     B = problem.batch_size
     chi, chi_dot = np.empty((B, 2)), np.empty((B, 2))
-    _kp.measure_batch(problem.x0, noise[0], chi, chi_dot)
+    _kp.measure_batch(problem.x0, noise[:, 0], chi, chi_dot)
     sample = ReferenceSample(ref[0, 0][None], ref[0, 1][None], ref[0, 2][None]).batched(B)
     return ctrl.init(B, Measurement(chi, chi_dot), sample)
 
@@ -307,7 +307,7 @@ def _run_compiled(problem, ctrl, loop_names, every, n_rec, tables, throw, progre
         nb = min(_BLOCK, N + 1 - n0)
         ref, dist, noise = tables.block(n0, nb)
         if dist is None:
-            dist = np.zeros((nb, 3, 1, 3))
+            dist = np.zeros((1, nb, 3, 3))
         if state is None:
             state = _first_state(problem, ctrl, ref, noise)
         running = STOP[:, 1] == _kl.RUNNING
@@ -361,7 +361,7 @@ def _run_python(problem, ctrl, loop_names, every, n_rec, tables, throw, progress
                 if throw:
                     b = int(new[0])
                     raise SimulationError(f"run {b} {_why(problem, XBAD, stop_ref[b], b, t, STOP[b, 1])}")
-            _kp.measure_batch(x, noise[i], chi, chi_dot)
+            _kp.measure_batch(x, noise[:, i], chi, chi_dot)
             sample = ReferenceSample(ref[i, 0][None], ref[i, 1][None], ref[i, 2][None]).batched(B)
             if state is None:
                 state = ctrl.init(B, Measurement(chi.copy(), chi_dot.copy()), sample)
@@ -389,7 +389,7 @@ def _run_python(problem, ctrl, loop_names, every, n_rec, tables, throw, progress
                 break
             x_prev = x.copy()
             if rk4:
-                _kp.rk4_batch(x, tau, pp, dist[i], disturbance is not None, h, tables.substeps)
+                _kp.rk4_batch(x, tau, pp, dist[:, i], disturbance is not None, h, tables.substeps)
             else:
                 held = problem.plant.held(tau.copy())  # zero-order hold over [t_n, t_n + h)
                 dfun = (lambda s: None) if disturbance is None else disturbance

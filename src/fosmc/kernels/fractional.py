@@ -17,6 +17,8 @@ References
 
 from __future__ import annotations
 
+import numpy as np
+
 from fosmc.kernels._jit import njit
 
 __all__ = ["shift", "full_push", "short_push", "fast_push"]
@@ -71,22 +73,30 @@ def fast_push(Z, n, m, p, L, T, E, muK, f, f0, h_rate, mode, out):
     S_j ← Σ_i λ_j^{K−1−i} x_i + λ_j^K S_j (``E[i, j]``, ``muK[j]``), and the last L − 1 samples
     become the previous block. Returns the next phase."""
     K = T.shape[0]
+    C = Z.shape[0]
     last = p + L - 1 + m
-    for c in range(Z.shape[0]):
+    for c in range(C):
         Z[c, last] = shift(f[c], f0[c], h_rate[c], n, mode)
-        y = 0.0
-        for r in range(last + 1):
-            y += T[m, r] * Z[c, r]
-        out[c] = y
+        out[c] = 0.0
+    # out_c = Σ_r T[m, r] Z[c, r], rows in order; the channels inner, so their sums (each in
+    # the same order as alone) proceed side by side
+    for r in range(last + 1):
+        weight = T[m, r]
+        for c in range(C):
+            out[c] += weight * Z[c, r]
     m += 1
     if m == K:
-        for c in range(Z.shape[0]):
+        acc = np.empty(p)
+        for c in range(C):
+            # S_j ← Σ_i λ_j^{K−1−i} x_i + λ_j^K S_j, i in order; the modes inner (independent sums)
             for j in range(p):
-                s = 0.0
-                for i in range(K):
-                    s += E[i, j] * Z[c, p + i]
-                s += muK[j] * Z[c, j]
-                Z[c, j] = s
+                acc[j] = 0.0
+            for i in range(K):
+                x = Z[c, p + i]
+                for j in range(p):
+                    acc[j] += E[i, j] * x
+            for j in range(p):
+                Z[c, j] = acc[j] + muK[j] * Z[c, j]
             for r in range(L - 1):
                 Z[c, p + r] = Z[c, p + K + r]
         m = 0

@@ -11,8 +11,9 @@ For each run b and sample t_n = n h of the block (DESIGN.md §1, :mod:`fosmc.sim
     advance   RK4 over [t_n, t_n + h) with τ held
 
 Time-only inputs come tabulated per block from Python (vectorised over time): the reference
-``REF`` (nb, 3, 2), the disturbance at the RK4 stage times ``DIST`` (nb, 3 substeps, B or 1,
-3) and the sensor noise ``NOISE`` (nb, B or 1, 4). A run that stops keeps its stop sample
+``REF`` (nb, 3, 2), the disturbance at the RK4 stage times ``DIST`` (B or 1, nb, 3 substeps,
+3) and the sensor noise ``NOISE`` (B or 1, nb, 4), run-major so that a run reads its own
+rows contiguously. A run that stops keeps its stop sample
 and reason code in ``STOP`` (B, 2) and its state at that sample in ``XBAD``; it is skipped
 from then on.
 """
@@ -96,8 +97,8 @@ def fosmc_block(n0, nb, N, h, every, X, STOP, XBAD, REF, DIST, has_d, NOISE, PP,
         if STOP[b, 1] != RUNNING:
             continue
         x = X[b]
-        bd = b if DIST.shape[2] > 1 else 0
-        bn = b if NOISE.shape[1] > 1 else 0
+        bd = b if DIST.shape[0] > 1 else 0
+        bn = b if NOISE.shape[0] > 1 else 0
         m = m0
         for i in range(nb):
             n = n0 + i
@@ -106,7 +107,7 @@ def fosmc_block(n0, nb, N, h, every, X, STOP, XBAD, REF, DIST, has_d, NOISE, PP,
                 STOP[b, 0], STOP[b, 1] = n, code
                 XBAD[b, :] = x
                 break
-            measure_run(x, NOISE[i, bn], chi, chi_dot)
+            measure_run(x, NOISE[bn, i], chi, chi_dot)
             m = fosmc_step_run(chi, chi_dot, REF[i], G[b], kind, method, BUF[b], n, m, p, L, w, T, E, muK, F0[b],
                                HR[b], mode, use_net, mid, scale, centers, inv_s2, W[b], xi, z, h_ctrl, u, diag)
             if not (math.isfinite(u[0]) and math.isfinite(u[1]) and math.isfinite(diag[D_WNORM])):
@@ -118,7 +119,7 @@ def fosmc_block(n0, nb, N, h, every, X, STOP, XBAD, REF, DIST, has_d, NOISE, PP,
                 _record(n // every, b, x, u, tau_cmd, tau, diag, RX, RU, RTAU, RCMD, RDIAG)
             if n == N:
                 break
-            code = advance(x, tau, PP[b], DIST[i, :, bd, :], has_d, h, substeps, k1, k2, k3, k4, xs, integ, b, n * h,
+            code = advance(x, tau, PP[b], DIST[bd, i], has_d, h, substeps, k1, k2, k3, k4, xs, integ, b, n * h,
                            rtol, atol, max_steps, DK, DP, DS)
             if code != RUNNING:  # the run stops at the next sample, as if its state had become NaN
                 STOP[b, 0], STOP[b, 1] = n + 1, code
@@ -139,8 +140,8 @@ def ntsmc_block(n0, nb, N, h, every, X, STOP, XBAD, REF, DIST, has_d, NOISE, PP,
         if STOP[b, 1] != RUNNING:
             continue
         x = X[b]
-        bd = b if DIST.shape[2] > 1 else 0
-        bn = b if NOISE.shape[1] > 1 else 0
+        bd = b if DIST.shape[0] > 1 else 0
+        bn = b if NOISE.shape[0] > 1 else 0
         for i in range(nb):
             n = n0 + i
             code = check_run(x, REF[i], min_abs_sin, MAX_ERR[b])
@@ -148,7 +149,7 @@ def ntsmc_block(n0, nb, N, h, every, X, STOP, XBAD, REF, DIST, has_d, NOISE, PP,
                 STOP[b, 0], STOP[b, 1] = n, code
                 XBAD[b, :] = x
                 break
-            measure_run(x, NOISE[i, bn], chi, chi_dot)
+            measure_run(x, NOISE[bn, i], chi, chi_dot)
             ntsmc_step_run(chi, chi_dot, REF[i], G[b], kind, ratio, has_offset, u, s)
             if not (math.isfinite(u[0]) and math.isfinite(u[1])):
                 STOP[b, 0], STOP[b, 1] = n, NONFINITE_CONTROL
@@ -159,7 +160,7 @@ def ntsmc_block(n0, nb, N, h, every, X, STOP, XBAD, REF, DIST, has_d, NOISE, PP,
                 _record(n // every, b, x, u, tau_cmd, tau, s, RX, RU, RTAU, RCMD, RDIAG)
             if n == N:
                 break
-            code = advance(x, tau, PP[b], DIST[i, :, bd, :], has_d, h, substeps, k1, k2, k3, k4, xs, integ, b, n * h,
+            code = advance(x, tau, PP[b], DIST[bd, i], has_d, h, substeps, k1, k2, k3, k4, xs, integ, b, n * h,
                            rtol, atol, max_steps, DK, DP, DS)
             if code != RUNNING:  # the run stops at the next sample, as if its state had become NaN
                 STOP[b, 0], STOP[b, 1] = n + 1, code

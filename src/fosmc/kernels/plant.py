@@ -119,11 +119,11 @@ def rhs_batch(X, TAU, PP, D, has_d, out):
 
 @njit
 def rk4_batch(X, TAU, PP, DIST, has_d, h, substeps):
-    """``rk4_period`` for every run, in place: DIST (3 substeps, B or 1, 3)."""
+    """``rk4_period`` for every run, in place: DIST (B or 1, 3 substeps, 3)."""
     k1, k2, k3, k4, xs = np.empty(5), np.empty(5), np.empty(5), np.empty(5), np.empty(5)
     for b in range(X.shape[0]):
-        bd = b if DIST.shape[1] > 1 else 0
-        rk4_period(X[b], TAU[b], PP[b], DIST[:, bd, :], has_d, h, substeps, k1, k2, k3, k4, xs)
+        bd = b if DIST.shape[0] > 1 else 0
+        rk4_period(X[b], TAU[b], PP[b], DIST[bd], has_d, h, substeps, k1, k2, k3, k4, xs)
 
 
 @njit
