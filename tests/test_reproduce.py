@@ -19,6 +19,7 @@ from typer.testing import CliRunner
 from fosmc.cli import app
 from fosmc.config import apply_overrides, load_scenario
 from fosmc.experiments import reproduce as rp
+from fosmc.experiments.paper import csv_name
 from fosmc.metrics import summary
 from fosmc.result import Result
 
@@ -67,9 +68,24 @@ def test_table_equals_metrics_recomputed_from_saved_series(quick):
         metrics = summary(res)
         for name in TABLE_KEYS:
             assert row[name] == float(metrics[name][0]), (key, name)
-            assert float(csv_rows[key][name]) == row[name], (key, name)
+            assert float(csv_rows[key][csv_name(name)]) == row[name], (key, name)
         assert row["paper_l2_y"] == rp.PAPER_TABLE1[key]["l2_y"]
         assert csv_rows[key]["mode"] == "quick"
+
+
+def test_table1_csv_reads_as_numbers_with_units_in_the_names(quick):
+    import pandas as pd
+
+    table = pd.read_csv(quick / "table1.csv")
+    numeric = [csv_name(k) for k in TABLE_KEYS] + ["paper_L2_y_m", "paper_L2_theta_rad"]
+    assert list(table.columns[2:2 + len(numeric)]) == numeric
+    for column in numeric:
+        assert table[column].dtype == np.float64, column
+    assert table["success"].dtype == bool and table["success"].all()
+    assert list(table["controller"]) == list(rp.MAIN_CONTROLLERS)
+    rows = {r["key"]: r for r in json.loads((quick / "table1.json").read_text(encoding="utf-8"))["rows"]}
+    for _, row in table.iterrows():
+        assert row["L2_y_m"] == rows[row["controller"]]["l2_y"]  # full precision, no rounding
 
 
 def test_figures_are_valid_images_and_report_is_self_contained(quick):

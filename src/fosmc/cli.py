@@ -54,6 +54,11 @@ def _load(scenario: str):
         fail(str(exc))
 
 
+#: ``--quiet`` of the long commands: no progress bar (it is off anyway when stderr is not a terminal).
+_Quiet = Annotated[bool, typer.Option("--quiet", "-q", help="No progress bar on stderr (none is drawn when stderr "
+                                      "is not a terminal either).")]
+
+
 def progress_bar():
     """A rich progress bar with ETA, quiet when the output is not a terminal."""
     from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn, TimeRemainingColumn
@@ -102,9 +107,11 @@ def tune_command(
     rounds: int = typer.Option(3, help="Rounds per structural option."),
     shrink: float = typer.Option(0.5, help="Box shrink factor per round."),
     seed: int = typer.Option(0, help="Seed of the Sobol scrambling."),
+    quiet: _Quiet = False,
 ) -> None:
     """Tune gains by the documented procedure (fosmc.experiments.tuning) and print them as TOML."""
     from fosmc.experiments.tuning import SEARCH_SPACES, tune
+    from fosmc.progress import progress_bar as bar_for
 
     scn = _load(scenario)
     names = list(controller) if controller else list(SEARCH_SPACES)
@@ -112,8 +119,9 @@ def tune_command(
         if name not in SEARCH_SPACES:
             fail(f"`--controller` must be one of {', '.join(SEARCH_SPACES)}, got {name!r}")
     for name in names:
-        result = tune(scn, name, budget=budget, rounds=rounds, shrink=shrink, seed=seed,
-                      progress=lambda line: console.print(line, highlight=False))
+        with bar_for(console, quiet=quiet) as advance:
+            result = tune(scn, name, budget=budget, rounds=rounds, shrink=shrink, seed=seed,
+                          progress=lambda line: console.print(line, highlight=False), on_progress=advance)
         typer.echo(f"# {name}: J = {result.score:.6g} (start {result.initial_score:.6g}), "
                    f"{result.evaluations} simulations")
         for path, value in result.best.items():
@@ -178,6 +186,8 @@ def reproduce_command(
     quick: bool = typer.Option(False, "--quick", help="A short horizon and fewer checks (≤ 10 s), labelled QUICK everywhere."),
     scenario: str = typer.Option("paper", "--scenario", "-s", help="Scenario TOML file or shipped name."),
     workers: int = typer.Option(2, "--workers", "-j", min=1, help="Worker processes (the numbers do not depend on it)."),
+    animation: bool = typer.Option(True, "--animation/--no-animation", help="Write animation.gif (the robot from above)."),
+    quiet: _Quiet = False,
 ) -> None:
     """Reproduce the paper's Table 1 and Figures 1–5, with a report that tests its claims.
 
@@ -191,26 +201,17 @@ def reproduce_command(
 
     from fosmc.config import ScenarioError
     from fosmc.experiments.reproduce import reproduce
+    from fosmc.progress import progress_bar as bar_for
 
     def terminated(signum, frame):  # SIGTERM cleans up like Ctrl-C: no half-written folder stays
         raise KeyboardInterrupt
 
     in_main_thread = threading.current_thread() is threading.main_thread()
     previous = signal.signal(signal.SIGTERM, terminated) if in_main_thread else None
-    tasks: dict = {}
     try:
-        with progress_bar() as bar:
-
-            def on_plan(specs, base) -> None:
-                for spec in specs:
-                    tasks[spec.key] = bar.add_task(f"{spec.key:26s}", total=spec.scenario(base).time.n_steps)
-
-            def on_progress(key: str, done: int, total: int) -> None:
-                if key in tasks:
-                    bar.update(tasks[key], completed=done, total=total)
-
-            rep = reproduce(out, scenario=scenario, quick=quick, workers=workers, progress=on_progress,
-                            on_plan=on_plan)
+        with bar_for(console, quiet=quiet) as advance:
+            rep = reproduce(out, scenario=scenario, quick=quick, workers=workers, progress=advance,
+                            animation=animation)
     except ScenarioError as exc:
         fail(str(exc))
     except KeyboardInterrupt:
@@ -282,7 +283,7 @@ def _study_executor(executor: Optional[str], workers: Optional[int], scheduler: 
 
 
 def _run_study_command(study_kwargs: dict, scenario: str, grid: list[str], out: Optional[Path], default_out: str,
-                       chunk_size: Optional[int], executor, force: bool, plot: bool) -> None:
+                       chunk_size: Optional[int], executor, force: bool, plot: bool, quiet: bool = False) -> None:
     from concurrent.futures.process import BrokenProcessPool
 
     from fosmc.config import ScenarioError
@@ -309,11 +310,12 @@ def _run_study_command(study_kwargs: dict, scenario: str, grid: list[str], out: 
     console.print(f"{study.kind} of {scn.name!r}: {what} × {len(study.controllers)} controller(s) "
                   f"= {plan.n_tasks} simulations on {executor.name} → {folder}/", highlight=False)
     try:
-        with progress_bar() as bar:
-            task = bar.add_task(f"{study.kind:10s}", total=plan.n_tasks)
+        from fosmc.progress import progress_bar as bar_for
+
+        with bar_for(console, quiet=quiet, units="simulations") as advance:
             result = run_study(study, folder, executor, chunk_size=chunk_size, force=force, plot=plot,
                                command=command_line(), plan=plan,
-                               progress=lambda done, total: bar.update(task, completed=done))
+                               progress=lambda done, total: advance(done, total, f"{study.kind}: simulations"))
     except StudyInterrupted as exc:
         fail(str(exc), code=130)
     except StudyFolderError as exc:
@@ -387,6 +389,7 @@ def montecarlo_command(
     save_series: _SaveSeries = False,
     plot: _Plot = True,
     force: _Force = False,
+    quiet: _Quiet = False,
 ) -> None:
     """Monte Carlo: RUNS draws from the scenario's uncertainty table, every controller on each.
 
@@ -398,7 +401,8 @@ def montecarlo_command(
     """
     ex = _study_executor(executor, workers, scheduler, dask_workers)
     _run_study_command(dict(kind="montecarlo", controllers=tuple(controller or ()), runs=runs, seed=seed,
-                            save_series=save_series), scenario, [], out, "montecarlo", chunk_size, ex, force, plot)
+                            save_series=save_series), scenario, [], out, "montecarlo", chunk_size, ex, force, plot,
+                       quiet)
 
 
 @app.command("sweep")
@@ -418,6 +422,7 @@ def sweep_command(
     save_series: _SaveSeries = False,
     plot: _Plot = True,
     force: _Force = False,
+    quiet: _Quiet = False,
 ) -> None:
     """Parameter sweep: every combination of the --grid values, each validated before anything runs.
 
@@ -427,7 +432,8 @@ def sweep_command(
     """
     ex = _study_executor(executor, workers, scheduler, dask_workers)
     _run_study_command(dict(kind="sweep", controllers=tuple(controller or ()), runs=runs, seed=seed,
-                            save_series=save_series), scenario, list(grid), out, "sweep", chunk_size, ex, force, plot)
+                            save_series=save_series), scenario, list(grid), out, "sweep", chunk_size, ex, force, plot,
+                       quiet)
 # ============================================================================ end of scale section
 
 

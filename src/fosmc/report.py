@@ -1,11 +1,17 @@
 """Tables and reports of the reproduction, in Markdown, CSV, JSON and self-contained HTML.
 
-The report is built once as a list of blocks (headings, paragraphs, lists, tables, figures)
-from the analysis dict of :func:`fosmc.experiments.reproduce.analyse`, then rendered twice:
-to ``report.md`` (figures linked) and to ``report.html`` (figures embedded as base64 PNG,
-inline CSS, no external resources). Both therefore say exactly the same thing.
+The report is built once as a list of blocks (headings, paragraphs, lists, tables, figures,
+collapsible appendices) from the analysis dict of :func:`fosmc.experiments.analysis.analyse`,
+then rendered twice: to ``report.md`` (figures linked) and to ``report.html`` (figures
+embedded as base64 PNG, inline CSS, no external resources). Both therefore say exactly the
+same thing. The results come first — the verdicts in short, Table 1, the figures, the claims
+— and what was run, with every setting and its reason, is an appendix (a ``<details>``
+element in the HTML).
 
-Inline markup inside block text: ``**bold**``, ```code```, ``[text](href)``.
+Extra sections from other modules (:mod:`fosmc.experiments.sections`) arrive as Markdown;
+:func:`parse_markdown` reads the subset the blocks can hold, so they render the same way.
+
+Inline markup inside block text: ``**bold**``, ```code```, ``[text](href)``, ``*emphasis*``.
 """
 
 from __future__ import annotations
@@ -21,10 +27,13 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Sequence
 
+from fosmc._json import jsonable as _jsonable
+from fosmc.experiments.paper import TABLE_COLUMNS, csv_name
 from fosmc.plots import SHORT_NAMES
 from fosmc.result import atomic_write_text
 
-__all__ = ["Block", "build_report", "render_markdown", "render_html", "table1_markdown", "table1_csv", "write_report"]
+__all__ = ["Block", "build_report", "parse_markdown", "render_markdown", "render_html", "table1_markdown",
+           "table1_csv", "write_report"]
 
 DOCS = "docs/reproduction.md"
 PAPER = ("N. Kumar, K. S. Chaudhary, \"Position tracking control of nonholonomic mobile robots via H∞-based "
@@ -69,6 +78,7 @@ class Block:
     headers: list = field(default_factory=list)
     rows: list = field(default_factory=list)
     src: str = ""
+    children: list = field(default_factory=list)
 
 
 def H(level: int, text: str) -> Block:
@@ -95,6 +105,104 @@ def NOTE(text: str) -> Block:
     return Block("note", text)
 
 
+def DETAILS(summary: str, children: Sequence[Block]) -> Block:
+    """A collapsible part: ``<details>`` in HTML, a heading and its blocks in Markdown."""
+    return Block("details", summary, children=list(children))
+
+
+def LINK(text: str) -> Block:
+    """A paragraph that is a link list (kept apart so the tests and readers find it)."""
+    return Block("p", text)
+
+
+# ============================================================================ Markdown in
+_TABLE_RULE = re.compile(r"^\|?\s*:?-{3,}:?\s*(\|\s*:?-{3,}:?\s*)*\|?\s*$")
+_IMAGE = re.compile(r"^!\[([^\]]*)\]\(([^)\s]+)\)\s*$")
+
+
+def _cells(line: str) -> list[str]:
+    line = line.strip()
+    if line.startswith("|"):
+        line = line[1:]
+    if line.endswith("|") and not line.endswith("\\|"):
+        line = line[:-1]
+    return [c.strip().replace("\\|", "|") for c in re.split(r"(?<!\\)\|", line)]
+
+
+def parse_markdown(text: str) -> list[Block]:
+    """Blocks from the Markdown subset of report sections.
+
+    Reads ATX headings (``#`` … ``######``), paragraphs (consecutive lines joined), ``-`` or
+    ``*`` list items (a line indented under an item continues it), pipe tables with a
+    ``---`` rule, ``>`` notes, and a line that is only an image ``![caption](file.png)``
+    (a figure). Inline markup is left to the renderers. Anything else is a paragraph.
+    """
+    blocks: list[Block] = []
+    lines = text.replace("\r\n", "\n").split("\n")
+    i, para = 0, []
+
+    def flush() -> None:
+        if para:
+            blocks.append(P(" ".join(x.strip() for x in para)))
+            para.clear()
+
+    while i < len(lines):
+        line = lines[i]
+        stripped = line.strip()
+        if not stripped:
+            flush()
+            i += 1
+            continue
+        heading = re.match(r"^(#{1,6})\s+(.*?)\s*#*\s*$", stripped)
+        if heading:
+            flush()
+            blocks.append(H(len(heading.group(1)), heading.group(2)))
+            i += 1
+            continue
+        image = _IMAGE.match(stripped)
+        if image:
+            flush()
+            blocks.append(FIG(image.group(2), image.group(1)))
+            i += 1
+            continue
+        if stripped.startswith("|") and i + 1 < len(lines) and _TABLE_RULE.match(lines[i + 1].strip()):
+            flush()
+            headers = _cells(stripped)
+            rows = []
+            i += 2
+            while i < len(lines) and lines[i].strip().startswith("|"):
+                rows.append(_cells(lines[i]))
+                i += 1
+            blocks.append(T(headers, rows))
+            continue
+        if stripped.startswith(">"):
+            flush()
+            quoted = []
+            while i < len(lines) and lines[i].strip().startswith(">"):
+                quoted.append(lines[i].strip()[1:].strip())
+                i += 1
+            blocks.append(NOTE(" ".join(q for q in quoted if q)))
+            continue
+        if re.match(r"^[-*]\s+", stripped):
+            flush()
+            items: list[str] = []
+            while i < len(lines):
+                current = lines[i]
+                if re.match(r"^\s*[-*]\s+", current) and not current.startswith((" " * 2, "\t")):
+                    items.append(re.sub(r"^\s*[-*]\s+", "", current).strip())
+                elif current.startswith((" ", "\t")) and current.strip() and items:
+                    items[-1] += " " + current.strip()
+                else:
+                    break
+                i += 1
+            blocks.append(UL(items))
+            continue
+        para.append(line)
+        i += 1
+    flush()
+    return blocks
+
+
 # ============================================================================ rendering
 def _md_cell(text: str) -> str:
     return text.replace("|", "\\|").replace("\n", " ")
@@ -119,6 +227,9 @@ def render_markdown(blocks: Sequence[Block]) -> str:
             out.append("\n".join(lines))
         elif b.kind == "figure":
             out.append(f"![{b.text}]({b.src})\n\n*{b.text}*")
+        elif b.kind == "details":
+            out.append(f"## {b.text}")
+            out.append(render_markdown(b.children).rstrip("\n"))
         else:  # pragma: no cover
             raise ValueError(f"unknown block kind {b.kind!r}")
     return "\n\n".join(out) + "\n"
@@ -149,14 +260,16 @@ text-align:left;vertical-align:top}th{background:#f3f3f3}tr:nth-child(even) td{b
 code{background:#f2f2f2;padding:0 .2rem;border-radius:3px;font-size:.9em}
 blockquote{border-left:4px solid #d9822b;background:#fff7ee;margin:1rem 0;padding:.5rem 1rem}
 figure{margin:1rem 0}figure img{max-width:100%;border:1px solid #eee}figcaption{font-style:italic;font-size:.9rem}
+details{margin:2rem 0;border:1px solid #ddd;border-radius:4px;padding:.3rem .8rem}
+summary{font-size:1.3rem;font-weight:600;cursor:pointer;padding:.3rem 0}
 """
 
 
-def render_html(blocks: Sequence[Block], folder: Path, title: str) -> str:
-    """A self-contained HTML page: inline CSS, figures embedded as base64 PNG."""
-    out = ["<!DOCTYPE html>", '<html lang="en"><head><meta charset="utf-8">',
-           '<meta name="viewport" content="width=device-width, initial-scale=1">',
-           f"<title>{html.escape(title)}</title><style>{_CSS}</style></head><body>"]
+_MIME = {".png": "image/png", ".gif": "image/gif", ".jpg": "image/jpeg", ".jpeg": "image/jpeg", ".svg": "image/svg+xml"}
+
+
+def _html_blocks(blocks: Sequence[Block], folder: Path) -> list[str]:
+    out = []
     for b in blocks:
         if b.kind == "h":
             out.append(f"<h{b.level}>{_inline(b.text)}</h{b.level}>")
@@ -172,12 +285,26 @@ def render_html(blocks: Sequence[Block], folder: Path, title: str) -> str:
             out.append(f"<table><thead><tr>{head}</tr></thead><tbody>{body}</tbody></table>")
         elif b.kind == "figure":
             path = folder / b.src
-            if path.is_file():
+            mime = _MIME.get(path.suffix.lower())
+            if path.is_file() and mime:
                 data = base64.b64encode(path.read_bytes()).decode("ascii")
-                img = f'<img alt="{html.escape(b.text)}" src="data:image/png;base64,{data}">'
+                img = f'<img alt="{html.escape(b.text)}" src="data:{mime};base64,{data}">'
             else:
                 img = f"<p>(figure {html.escape(b.src)} missing)</p>"
             out.append(f"<figure>{img}<figcaption>{_inline(b.text)}</figcaption></figure>")
+        elif b.kind == "details":
+            out.append(f"<details><summary>{_inline(b.text)}</summary>")
+            out += _html_blocks(b.children, folder)
+            out.append("</details>")
+    return out
+
+
+def render_html(blocks: Sequence[Block], folder: Path, title: str) -> str:
+    """A self-contained HTML page: inline CSS, figures embedded as base64 data URIs."""
+    out = ["<!DOCTYPE html>", '<html lang="en"><head><meta charset="utf-8">',
+           '<meta name="viewport" content="width=device-width, initial-scale=1">',
+           f"<title>{html.escape(title)}</title><style>{_CSS}</style></head><body>"]
+    out += _html_blocks(blocks, Path(folder))
     out.append("</body></html>")
     return "\n".join(out) + "\n"
 
@@ -197,8 +324,6 @@ def _banner(analysis: dict) -> list[str]:
 
 def table1_markdown(analysis: dict) -> str:
     """``table1.md``: our Table 1 beside the paper's, plus peak torque, energy and chattering."""
-    from fosmc.experiments.reproduce import TABLE_COLUMNS
-
     s = analysis["scenario"]
     out = [f"# Table 1. L²-norm for position tracking errors{' (QUICK)' if analysis['mode'] == 'quick' else ''}", ""]
     out += [f"> {line}" for line in _banner(analysis)]
@@ -221,18 +346,27 @@ def table1_markdown(analysis: dict) -> str:
 
 
 def table1_csv(analysis: dict) -> str:
-    """``table1.csv``: one row per controller, full-precision numbers (``repr`` of the float)."""
-    from fosmc.experiments.reproduce import TABLE_COLUMNS
+    """``table1.csv``: one row per controller, every number at full precision (``repr`` of the float).
 
+    One header row and no units row, so every numeric column reads as numbers (pandas:
+    float64); the unit is in the column's name (``L2_y_m``, ``peak_torque_Nm``; ``N2m2s`` is
+    N²·m²·s). Columns: ``controller``, ``label``, the Table 1 metrics
+    (:data:`fosmc.experiments.paper.TABLE_COLUMNS`), the paper's two values, ``success``
+    (true/false), ``mode`` (quick/full), ``message``. A failed run's numbers are empty
+    (NaN when read).
+    """
     buffer = io.StringIO()
     writer = csv.writer(buffer, lineterminator="\n")
-    units = {"l2_y": "m", "l2_theta": "rad"} | {k: u for k, _, u in TABLE_COLUMNS}
-    cols = [k for k, _, _ in TABLE_COLUMNS]
-    writer.writerow(["controller", "label", *cols, "paper_l2_y", "paper_l2_theta", "success", "mode", "message"])
-    writer.writerow(["", "unit", *[units[c] for c in cols], "m", "rad", "", "", ""])
+    keys = [k for k, _, _ in TABLE_COLUMNS] + ["paper_l2_y", "paper_l2_theta"]
+    writer.writerow(["controller", "label", *[csv_name(k) for k in keys], "success", "mode", "message"])
+
+    def cell(x) -> str:
+        x = float("nan") if x in (None, "NaN") else float(x)
+        return "" if math.isnan(x) else repr(x)
+
     for r in analysis["table1"]:
-        writer.writerow([r["key"], r["label"], *[repr(float(r[c])) for c in cols], repr(r["paper_l2_y"]),
-                         repr(r["paper_l2_theta"]), str(bool(r["success"])).lower(), analysis["mode"], r["message"]])
+        writer.writerow([r["key"], r["label"], *[cell(r[k]) for k in keys], str(bool(r["success"])).lower(),
+                         analysis["mode"], r["message"]])
     return buffer.getvalue()
 
 
@@ -245,7 +379,6 @@ def _verdict_text(v: str) -> str:
 
 def build_report(analysis: dict) -> list[Block]:
     """The report's blocks (see the module docstring)."""
-    from fosmc.experiments.reproduce import TABLE_COLUMNS
     from fosmc.plots import FIGURE_CAPTIONS
 
     s = analysis["scenario"]
@@ -254,7 +387,7 @@ def build_report(analysis: dict) -> list[Block]:
     b += [NOTE(line) for line in _banner(analysis)]
     b.append(P(f"This report sets the results of `fosmc` {analysis['fosmc_version']} beside {PAPER}. The paper "
                "leaves its robot parameters, trajectory, gains, α, network settings, initial conditions and "
-               "disturbance unstated (\"taken from [24]\"); every choice made here is listed below, with its reason, "
+               "disturbance unstated (\"taken from [24]\"); every choice made here is listed in the appendix, with its reason, "
                f"and explained in `{DOCS}`. The paper's ordering of the controllers is a claim to test, not a "
                "result to arrange: all controllers face the same scenario and torque limit, and their gains come "
                "from one documented procedure."))
@@ -271,17 +404,17 @@ def build_report(analysis: dict) -> list[Block]:
     summary = f"Of the paper's {len(claims)} claims tested here, " + ", ".join(parts[:-1]) + " and " + parts[-1]
     summary += f" ({counts['not evaluated']} could not be evaluated)." if counts["not evaluated"] else "."
     b.append(H(2, "In short"))
-    b.append(P(summary + " Table 1 and the details are in §2 and §4."))
+    b.append(P(summary + " Table 1 is in §1, the figures in §2, the evidence for each claim in §3; what was run, with every setting and its reason, is in the appendix."))
     b.append(UL([f"({c['id']}) {c['claim']} — {_verdict_text(c['verdict'])}" for c in claims]))
 
     # ------------------------------------------------------------------ 1. what was run
-    b.append(H(2, "1. What was run"))
+    appendix_start = len(b)
     b.append(UL([
         f"Scenario `{s['name']}`" + (f" ({s['source']})" if s["source"] != s["name"] else "") + f": {s['description']}",
         f"Horizon T = {s['final_s']:g} s, control period h = {s['step_s'] * 1e3:g} ms, plant integrator "
         f"{s['integrator'].upper()} per control period (zero-order hold), seed {s['seed']}.",
         f"Fractional order α = {s['alpha']:g}; D^(α+1) by Grünwald–Letnikov (`{s['derivative_method']}` memory), "
-        f"initial form **{s['derivative_form']}** for Table 1 and Figures 1–5 (the other form is a check in §5.1).",
+        f"initial form **{s['derivative_form']}** for Table 1 and Figures 1–5 (the other form is a check in §4.1).",
         f"Torque limit {num(s['torque_limit'])} N·m per wheel, the same for every controller.",
         "Series and metrics of every run are saved under `runs/` (`.npz` + `.json`, "
         "`fosmc.result.Result.load`); every number below is recomputed from them.",
@@ -304,8 +437,11 @@ def build_report(analysis: dict) -> list[Block]:
             b.append(P("Notes in the scenario file:"))
             b.append(UL([(f"before `[{n['section']}]`: " if n["section"] else "") + n["text"] for n in notes]))
 
+    appendix = b[appendix_start:]
+    del b[appendix_start:]
+
     # ------------------------------------------------------------------ 2. Table 1
-    b.append(H(2, "2. Table 1, beside the paper"))
+    b.append(H(2, "1. Table 1, beside the paper"))
     headers = ["Controller", "L²[χ̄₁] ours (m)", "L²[χ̄₁] paper (m)", "L²[χ̄₂] ours (rad)", "L²[χ̄₂] paper (rad)"]
     headers += [f"{label} ({unit})" for key, label, unit in TABLE_COLUMNS[2:]]
     b.append(T(headers, [[r["label"], num(r["l2_y"]), num(r["paper_l2_y"]), num(r["l2_theta"]),
@@ -322,18 +458,27 @@ def build_report(analysis: dict) -> list[Block]:
                "tested."))
 
     # ------------------------------------------------------------------ 3. figures
-    b.append(H(2, "3. Figures 1–5"))
-    b.append(P("Existing controller (NTSMC) dashed blue, proposed with Δ = 0 dash-dotted orange, proposed solid "
-               "green; the desired signals in grey. Captions are the paper's."))
+    b.append(H(2, "2. Figures 1–5"))
+    b.append(P("Existing controller (NTSMC) dashed blue, proposed with Δ = 0 dash-dotted orange with markers, "
+               "proposed solid green; the desired signals in grey. Captions are the paper's. With the shipped gains "
+               "the Δ = 0 curve lies almost on the proposed one: Figures 1 and 2 therefore carry a panel of their "
+               "difference (Δ = 0 minus proposed), and an inset of the first seconds, where the transient is. "
+               "Figure 5 shows each wheel torque raw (thin) with its moving RMS (bold) on one shared scale, and "
+               "zoomed windows below where the chattering can be read."))
     figures = analysis.get("figures", {})
     for n in range(1, 6):
         if str(n) in figures:
             b.append(FIG(f"figure{n}.png", f"Figure {n}. {FIGURE_CAPTIONS[n]}"))
         else:
             b.append(P(f"Figure {n} was not drawn: no main run completed."))
+    if "animation" in figures:
+        name = figures["animation"][0]
+        b.append(P(f"**Animation:** [{name}]({name}) — the proposed controller's robot seen from above at true scale "
+                   "(chassis, wheels, heading), its desired pose as a dotted ghost and the reference path dashed "
+                   "(`fosmc animate runs/proposed` makes it for any saved run with the pose recorded)."))
 
     # ------------------------------------------------------------------ 4. claims
-    b.append(H(2, "4. The paper's claims, one by one"))
+    b.append(H(2, "3. The paper's claims, one by one"))
     b.append(P("Each claim is turned into a measurable check, stated before the numbers. A verdict is **holds** "
                "when every comparison goes the paper's way, **partly holds** when some do, **does not hold** "
                "when none does. Two numbers within 1 % of each other are *indistinguishable*: such a comparison "
@@ -351,9 +496,9 @@ def build_report(analysis: dict) -> list[Block]:
 
     # ------------------------------------------------------------------ 5. checks
     ck = analysis["checks"]
-    b.append(H(2, "5. Further checks"))
+    b.append(H(2, "4. Further checks"))
     d = ck["derivative"]
-    b.append(H(3, "5.1 Raw Grünwald–Letnikov versus the initial-corrected (Caputo) derivative"))
+    b.append(H(3, "4.1 Raw Grünwald–Letnikov versus the initial-corrected (Caputo) derivative"))
     b.append(P(f"With χ̄(0) ≠ 0 the raw GL sum of order γ = α + 1 carries χ̄(0)·t^(−γ)/Γ(1−γ), which on the "
                f"grid puts a term of order h^(−γ)·χ̄(0) into r at the first samples. The initial-corrected form "
                f"applies GL to χ̄ − χ̄(0) − t·χ̄̇(0) (the Caputo derivative) and has no such term. The scenario uses "
@@ -367,14 +512,14 @@ def build_report(analysis: dict) -> list[Block]:
         b.append(FIG("check_derivative.png", "The proposed controller with each derivative form over the first "
                      "half second: largest commanded wheel torque (log scale) and the errors."))
 
-    b.append(H(3, "5.2 Ablations"))
+    b.append(H(3, "4.2 Ablations"))
     b.append(P("Same gains, one piece removed (the paper reports only Δ = 0): the integer-order surface r = χ̄̇ + Aχ̄ "
                "(no D^(α+1)), and Ĥ ≡ 0 (no RBF network)." + (" Quick mode runs no further ablations." if quick else "")))
     b.append(T(["controller", "L²[χ̄₁] (m)", "L²[χ̄₂] (rad)", "peak |τ| (N·m)", "∫‖τ‖² dt", "TV[τ_R]", "TV[τ_L]"],
                [[a["label"], num(a["l2_y"]), num(a["l2_theta"]), num(a["peak_torque"]), num(a["control_energy"]),
                  num(a["chattering_right"]), num(a["chattering_left"])] for a in ck["ablations"]]))
 
-    b.append(H(3, "5.3 Time step: h against h/2"))
+    b.append(H(3, "4.3 Time step: h against h/2"))
     tol = ck["step_tolerance"]
     passes = [t["passes"] for t in ck["timestep"]]
     b.append(P(f"Each controller run again with the control period halved (the GL derivative, the controller and "
@@ -392,7 +537,7 @@ def build_report(analysis: dict) -> list[Block]:
 
     integ = ck["integrator"]
     if integ:
-        b.append(H(3, "5.4 RK4 against RK45"))
+        b.append(H(3, "4.4 RK4 against RK45"))
         horizon = ("the whole horizon" if integ["full_horizon"] else
                    f"the first {integ['horizon_s']:g} s only (RK45 on the whole horizon would not fit the time budget; "
                    "an RK4 run on the same short horizon is the reference)")
@@ -406,7 +551,7 @@ def build_report(analysis: dict) -> list[Block]:
                    f"largest pointwise |y_RK4 − y_RK45| = {num(integ['max_chi_diff'][0])} m, |Θ_RK4 − Θ_RK45| = "
                    f"{num(integ['max_chi_diff'][1])} rad, |τ_RK4 − τ_RK45| = {num(integ['max_tau_diff'])} N·m."))
 
-    b.append(H(3, "5.5 The H∞ inequality (3.9)"))
+    b.append(H(3, "4.5 The H∞ inequality (3.9)"))
     b.append(P("(3.9): ∫₀ᵀ χ̄ᵀPχ̄ dt ≤ rᵀ(0)M̄(0)r(0) + χ̄ᵀ(0)Qχ̄(0) + π²∫₀ᵀ‖g₃‖² dt, evaluated on the recorded "
                "series with P = QA/2 (from QA = 2P in the proof of Theorem 4.1), Q, A and π (the attenuation level) "
                "of the scenario, M̄(0) = TᵀMT of the true robot at the initial heading, r(0) the recorded sliding "
@@ -430,34 +575,68 @@ def build_report(analysis: dict) -> list[Block]:
                    "easier to satisfy with the raw derivative for a reason that has nothing to do with "
                    "disturbance attenuation. The initial-corrected row is the more telling test."))
 
+    # ------------------------------------------------------------------ sections from other modules
+    b += section_blocks(analysis)
+
     # ------------------------------------------------------------------ 6. timing
     tm = analysis.get("timing", {})
-    b.append(H(2, "6. Timing"))
+    b.append(H(2, "5. Timing"))
     ph = tm.get("phases_s", {})
+    extra = "".join(f", {name} {_secs(ph[name])}" for name in ("figures after the runs", "report sections")
+                    if name in ph)
     b.append(P(f"Wall time of the whole command up to this report: {_secs(tm.get('total_s'))} "
-               f"({tm.get('workers', '?')} worker process(es) on {tm.get('cpu_count', '?')} CPU(s)): simulations and "
-               f"figures (drawn in a worker as soon as the main runs are saved) "
+               f"({tm.get('workers', '?')} worker process(es), executor `{tm.get('executor', 'local')}`, on "
+               f"{tm.get('cpu_count', '?')} CPU(s)): simulations and figures (drawn in the main process as soon as "
+               f"their runs are saved, {_secs(tm.get('figures_s'))} of it) "
                f"{_secs(ph.get('simulations and figures'))}, analysis of the saved series "
-               f"{_secs(ph.get('analysis'))}. Budget: ≤ 60 s for the full command, ≤ 10 s for `--quick`. Run wall "
-               "times are measured inside the worker processes and include saving the series."))
+               f"{_secs(ph.get('analysis'))}{extra}. Budget: ≤ 60 s for the full command, ≤ 10 s for `--quick`. Run "
+               "wall times are measured inside the worker processes and include saving the series."))
     b.append(T(["run", "wall time", "CPU time"], [[f"`{r['key']}`", _secs(r["wall_time_s"]), _secs(r.get("cpu_time_s"))]
                                                 for r in analysis["runs"]]))
     cpu = sum(float(r.get("cpu_time_s") or 0.0) for r in analysis["runs"] if not _isnan(r.get("cpu_time_s")))
     b.append(P(f"The runs used {_secs(cpu)} of CPU in all; wall times above CPU times mean the workers shared the "
                "cores with other processes."))
+    if analysis.get("sections"):
+        b.append(T(["report section", "wall time", "status"],
+                   [[f"`{x['provider']}`", _secs(x["wall_time_s"]), "FAILED" if x["error"] else "ok"]
+                    for x in analysis["sections"]]))
 
     # ------------------------------------------------------------------ 7. files
-    b.append(H(2, "7. Files"))
+    b.append(H(2, "6. Files"))
     b.append(UL([
-        "`table1.md`, `table1.csv`, `table1.json` — Table 1 with control effort (CSV/JSON at full precision)",
-        "`figure1.png` … `figure5.png` and `.pdf` — Figures 1–5; `check_derivative.png/.pdf` — §5.1",
+        "`table1.md`, `table1.csv`, `table1.json` — Table 1 with control effort (CSV/JSON at full precision; the "
+        "CSV has one header row, units in the column names such as `L2_y_m`, so every number reads as a float)",
+        "`figure1.png` … `figure5.png` and `.pdf` — Figures 1–5; `check_derivative.png/.pdf` — §4.1",
+        "`animation.gif` — the proposed run seen from above (`fosmc animate`)",
         "`report.md`, `report.html` (self-contained), `report.json` (every number of this report)",
         "`scenario.toml` — the exact scenario of Table 1 (read back with `fosmc.config.load_scenario`)",
         "`runs/<run>.npz` + `.json` — the saved series of every run",
     ]))
     b.append(P(f"Regenerate with `fosmc reproduce{' --quick' if quick else ''}`; the choices are explained in "
                f"`{DOCS}`."))
+    # ------------------------------------------------------------------ appendix
+    b.append(DETAILS("Appendix. What was run: the scenario, every setting with its reason, the runs", appendix))
     return b
+
+
+def section_blocks(analysis: dict) -> list[Block]:
+    """The blocks of the extra sections (:mod:`fosmc.experiments.sections`) in ``analysis["sections"]``.
+
+    Each section's Markdown is read by :func:`parse_markdown`; a figure it lists but does not
+    show is appended; a section that failed is a visible note with the error.
+    """
+    out: list[Block] = []
+    for section in analysis.get("sections") or []:
+        if section.get("error"):
+            out.append(H(2, f"Section `{section['provider']}` failed"))
+            out.append(NOTE(f"INCOMPLETE: the report section `{section['provider']}` raised "
+                            f"{section['error'].splitlines()[0]}"))
+            continue
+        blocks = parse_markdown(section["markdown"])
+        shown = {x.src for x in blocks if x.kind == "figure"}
+        blocks += [FIG(name, f"({section['provider']}) {name}") for name in section["figures"] if name not in shown]
+        out += blocks
+    return out
 
 
 def _isnan(x) -> bool:
@@ -473,12 +652,6 @@ def _ordering(rows: Sequence[dict], key: str) -> str:
     if any(math.isnan(v) for v, _ in vals):
         return "(incomplete)"
     return " < ".join(SHORT_NAMES.get(k, k) for _, k in sorted(vals))
-
-
-def _jsonable(obj):
-    from fosmc.experiments.reproduce import _jsonable as convert
-
-    return convert(obj)
 
 
 def write_report(folder: str | Path, analysis: dict) -> list[Path]:

@@ -145,6 +145,7 @@ def tune(
     chattering_weight: float = CHATTERING_WEIGHT,
     start: dict[str, float] | None = None,
     progress: Callable[[str], None] | None = None,
+    on_progress: Callable[[float, float, str], None] | None = None,
 ) -> TuningResult:
     """Tune ``controller``'s gains on ``scenario`` by the procedure of the module docstring.
 
@@ -173,6 +174,9 @@ def tune(
         not used, so the outcome does not depend on them.
     progress : callable, optional
         Called with a one-line status after each round.
+    on_progress : callable, optional
+        ``on_progress(done, total, stage)`` about a hundred times per batched simulation,
+        in control periods of all the simulations (:mod:`fosmc.progress`); it only observes.
 
     Returns
     -------
@@ -194,8 +198,19 @@ def tune(
 
     limit = base.actuator.torque_limit
 
-    def evaluate(candidates: Sequence[Scenario]) -> np.ndarray:
-        return objective(simulate(list(candidates), controller, record=("error", "tau")), limit, chattering_weight)
+    n_steps = base.time.n_steps
+    n_batches = 1 + rounds * len(STRUCTURAL_OPTIONS[controller])
+    batches_done = [0]
+
+    def evaluate(candidates: Sequence[Scenario], stage: str = "start") -> np.ndarray:
+        tick = None
+        if on_progress is not None:
+            def tick(done: int, total: int) -> None:
+                on_progress(batches_done[0] * n_steps + done, n_batches * n_steps, f"{controller}: {stage}")
+        scores = objective(simulate(list(candidates), controller, record=("error", "tau"), progress=tick), limit,
+                           chattering_weight)
+        batches_done[0] += 1
+        return scores
 
     initial = float(evaluate([base])[0])
     structural = {key: get_path(base, key) for option in STRUCTURAL_OPTIONS[controller] for key in option}
@@ -211,7 +226,7 @@ def tune(
             logs[0] = centre  # the centre itself is always a candidate
             values = 10.0 ** logs
             candidates = [apply_overrides(option_base, dict(zip(paths, row.tolist()))) for row in values]
-            scores = evaluate(candidates)
+            scores = evaluate(candidates, f"option {option_index + 1}, round {round_index + 1}/{rounds}")
             evaluations += budget
             k = int(np.argmin(scores))
             history.append({"option": option, "round": round_index, "centre": dict(zip(paths, (10.0 ** centre).tolist())),

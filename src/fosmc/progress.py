@@ -1,0 +1,62 @@
+"""Progress of long work: one callback shape, and a rich progress bar on stderr for the CLI.
+
+Long-running functions take ``progress(done, total, stage)``:
+
+* ``done`` and ``total`` are numbers of work units (runs, simulations, control periods —
+  whatever the function says), ``0 <= done <= total``;
+* ``stage`` is a short text naming what is going on ("simulations 3/10 runs", "figures").
+
+Callbacks never change results: they are called from the driving process between pieces of
+work and receive copies of counters only. :func:`progress_bar` turns such calls into a rich
+progress bar with the elapsed time and an ETA; it stays silent when the console is not a
+terminal (a pipe, a CI log, a test runner) or when ``quiet`` is set.
+"""
+
+from __future__ import annotations
+
+import contextlib
+from typing import Callable, Iterator
+
+__all__ = ["ProgressCallback", "progress_bar"]
+
+#: ``progress(done, total, stage)``.
+ProgressCallback = Callable[[float, float, str], None]
+
+
+@contextlib.contextmanager
+def progress_bar(console=None, *, quiet: bool = False, units: str = "") -> Iterator[ProgressCallback]:
+    """A progress bar on ``console`` (default: stderr); yields the callback that moves it.
+
+    Parameters
+    ----------
+    console : rich.console.Console, optional
+        Where to draw (default a stderr console).
+    quiet : bool
+        Draw nothing (as when the console is not a terminal).
+    units : str
+        Name of the work units, shown as ``done/total units`` beside the bar ("" hides it).
+    """
+    from rich.console import Console
+    from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn, TimeRemainingColumn
+
+    console = console if console is not None else Console(stderr=True)
+    disabled = quiet or not console.is_terminal
+    columns = [TextColumn("{task.description:<28}"), BarColumn(), TextColumn("{task.percentage:>5.1f}%")]
+    if units:
+        columns.append(TextColumn(f"{{task.completed:.0f}}/{{task.total:.0f}} {units}"))
+    columns += [TimeElapsedColumn(), TextColumn("ETA"), TimeRemainingColumn()]
+    bar = Progress(*columns, console=console, transient=False, disable=disabled)
+    task = None
+
+    def update(done: float, total: float, stage: str = "") -> None:
+        nonlocal task
+        if disabled:
+            return
+        total = max(float(total), 1e-12)
+        if task is None:
+            task = bar.add_task(stage, total=total, completed=float(done))
+        else:
+            bar.update(task, completed=float(done), total=total, description=stage)
+
+    with bar:
+        yield update
