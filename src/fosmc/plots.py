@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import io
 from pathlib import Path
-from typing import Mapping
+from typing import Mapping, Sequence
 
 import matplotlib
 
@@ -29,6 +29,7 @@ __all__ = [
     "figure_velocity_tracking",
     "figure_torques",
     "figure_derivative_check",
+    "moving_rms",
     "paper_figures",
     "quicklook",
     "save_figure",
@@ -63,12 +64,37 @@ STYLES = {
 }
 
 
+#: Markers for curves that may lie under another one (Δ = 0 under the proposed controller):
+#: open circles spaced along the curve keep it visible where the lines coincide.
+MARKERS = {
+    "proposed_delta0": dict(marker="o", markersize=4.0, markerfacecolor="none", markeredgewidth=1.0),
+}
+
+#: Math text for the paper's symbols (matplotlib mathtext; a plain "χ̄̇" drops the dot).
+TEX = {
+    "e1": r"$\bar{\chi}_1 = y_d - y$",
+    "e2": r"$\bar{\chi}_2 = \Theta_d - \Theta$",
+    "de1": r"$\dot{\bar{\chi}}_1 = \dot{y}_d - \dot{y}$",
+    "de2": r"$\dot{\bar{\chi}}_2 = \dot{\Theta}_d - \dot{\Theta}$",
+    "y": r"$y$", "theta": r"$\Theta$", "dy": r"$\dot{y}$", "dtheta": r"$\dot{\Theta}$",
+    "y_d": r"$y_d$", "theta_d": r"$\Theta_d$", "dy_d": r"$\dot{y}_d$", "dtheta_d": r"$\dot{\Theta}_d$",
+    "tau_R": r"$\tau_R$", "tau_L": r"$\tau_L$", "t": r"time $t$ (s)",
+}
+
+#: Length of the transient panel, s ("the first 3 s, where the action is").
+TRANSIENT = 3.0
+
+
 def _label(name: str) -> str:
     return LABELS.get(name, name)
 
 
-def _style(name: str) -> dict:
-    return STYLES.get(name, {})
+def _style(name: str, n_points: int | None = None) -> dict:
+    """Line style of a controller; with ``n_points``, its markers too (about 18 along the curve)."""
+    style = dict(STYLES.get(name, {}))
+    if n_points is not None and name in MARKERS:
+        style.update(MARKERS[name], markevery=max(1, n_points // 18))
+    return style
 
 
 def _title(number: int, note: str | None) -> str:
@@ -76,71 +102,230 @@ def _title(number: int, note: str | None) -> str:
     return f"{title}\n[{note}]" if note else title
 
 
-def _two_panels(title: str, ylabels: tuple[str, str]):
-    fig, axes = plt.subplots(2, 1, figsize=(7.0, 5.2), sharex=True, constrained_layout=True)
-    for ax, label in zip(axes, ylabels):
-        ax.set_ylabel(label)
-        ax.grid(True, alpha=0.3)
-    axes[-1].set_xlabel("time t (s)")
-    fig.suptitle(title, fontsize=11)
-    return fig, axes
+def _window(t: np.ndarray, start: float, stop: float) -> slice:
+    return slice(int(np.searchsorted(t, start, side="left")), int(np.searchsorted(t, stop, side="right")))
+
+
+def _bottom_legend(fig, handles, labels, ncol: int = 3) -> None:
+    """One legend for the figure, below the axes (never on the data)."""
+    fig.legend(handles, labels, loc="outside lower center", ncol=ncol, fontsize=8, frameon=False)
+
+
+def _coincide(curves: Mapping[str, np.ndarray]) -> float | None:
+    """max |Δ = 0 − proposed| when the two curves are indistinguishable at the panel's scale (< 2 % of it), else None."""
+    if "proposed_delta0" not in curves or "proposed" not in curves:
+        return None
+    a, b = curves["proposed_delta0"], curves["proposed"]
+    if a.shape != b.shape or not a.size:
+        return None
+    diff = float(np.max(np.abs(a - b)))
+    span = float(np.ptp(np.concatenate([c for c in curves.values()]))) or 1.0
+    return diff if diff < 0.02 * span else None
+
+
+def _coincide_line(found: Sequence[tuple[str, float, str]], where: str = "") -> str:
+    """The note under a title for the channels (symbol, max |difference|, unit) where Δ = 0 lies on the proposed curve."""
+    if not found:
+        return ""
+    parts = ", ".join(f"{symbol} {value:.2g} {unit}" for symbol, value, unit in found)
+    return f"\nΔ = 0 (○) lies on the proposed curve at this scale; max |difference|{where}: {parts}"
+
+
+def _errors_figure(results: Mapping[str, Result], run: int, series: str, title: str, ylabels: tuple[str, str],
+                   units: tuple[str, str]):
+    """Figures 1 and 2: each channel over the first seconds and over the rest, with the Δ = 0 − proposed difference.
+
+    Columns: [0, TRANSIENT] (the transient) and [TRANSIENT, T] (the steady state, on its own
+    y-scale: a note says so); one column when the horizon is no longer than the transient
+    panel. Rows: channel 1, its difference panel, channel 2, its difference panel.
+    """
+    first = next(iter(results.values()))
+    t_end = float(first.t[-1])
+    split = t_end > TRANSIENT + 0.5
+    windows = [(float(first.t[0]), min(TRANSIENT, t_end))] + ([(TRANSIENT, t_end)] if split else [])
+    diff = "proposed_delta0" in results and "proposed" in results
+    rows = [0, 1] if not diff else [0, "d0", 1, "d1"]
+    ratios = [3 if isinstance(r, int) else 1.2 for r in rows]
+    fig, axes = plt.subplots(len(rows), len(windows), figsize=(9.0 if split else 7.0, 7.4 if diff else 5.2),
+                             sharex="col", squeeze=False, height_ratios=ratios, constrained_layout=True,
+                             width_ratios=[1.0, 1.35][:len(windows)])
+    handles = {}
+    notes: dict[int, float] = {}
+    for col, (start, stop) in enumerate(windows):
+        for i, row in enumerate(rows):
+            ax = axes[i, col]
+            ax.grid(True, alpha=0.3)
+            if isinstance(row, int):
+                curves = {}
+                for name, res in results.items():
+                    w = _window(res.t, start, stop)
+                    y = np.asarray(res[series][w, run, row])
+                    curves[name] = y
+                    line, = ax.plot(res.t[w], y, label=_label(name), **_style(name, y.size))
+                    handles.setdefault(name, line)
+                found = _coincide(curves)
+                if found is not None:
+                    notes[row] = max(notes.get(row, 0.0), found)
+                if col == 0:
+                    ax.set_ylabel(f"{ylabels[row]} ({units[row]})")
+            else:
+                k = int(row[1])
+                a, b = results["proposed_delta0"], results["proposed"]
+                w = _window(a.t, start, stop)
+                ax.plot(a.t[w], np.asarray(a[series][w, run, k]) - np.asarray(b[series][w, run, k]),
+                        color="tab:orange", linewidth=0.9)
+                ax.axhline(0.0, color="0.5", linewidth=0.6)
+                if col == 0:
+                    ax.set_ylabel(f"Δ = 0 − proposed\n({units[k]})", fontsize=8)
+        axes[0, col].set_title(f"first {stop - start:g} s (transient)" if col == 0 else
+                               f"{start:g}–{stop:g} s (steady state; own y-scale)", fontsize=9)
+        axes[-1, col].set_xlabel(TEX["t"])
+    _bottom_legend(fig, list(handles.values()), [_label(n) for n in handles])
+    symbols = (r"$\bar{\chi}_1$", r"$\bar{\chi}_2$") if series == "error" else (r"$\dot{\bar{\chi}}_1$",
+                                                                               r"$\dot{\bar{\chi}}_2$")
+    note = _coincide_line([(symbols[k], v, units[k]) for k, v in sorted(notes.items())],
+                          " (panel below each channel)")
+    fig.suptitle(title + note, fontsize=11 if not note else 10)
+    return fig
 
 
 def figure_position_errors(results: Mapping[str, Result], run: int = 0, note: str | None = None):
-    """Figure 1: χ̄₁ = y_d − y (m) and χ̄₂ = Θ_d − Θ (rad) for each controller."""
-    fig, axes = _two_panels(_title(1, note), ("χ̄₁ = y_d − y (m)", "χ̄₂ = Θ_d − Θ (rad)"))
-    for name, res in results.items():
-        for k, ax in enumerate(axes):
-            ax.plot(res.t, res["error"][:, run, k], label=_label(name), **_style(name))
-    axes[0].legend(fontsize=8)
-    return fig
+    """Figure 1: χ̄₁ = y_d − y (m) and χ̄₂ = Θ_d − Θ (rad) for each controller.
+
+    Transient (first :data:`TRANSIENT` s) and steady state side by side, and the difference
+    Δ = 0 minus proposed below each channel (the two curves coincide at the figure's scale).
+    """
+    return _errors_figure(results, run, "error", _title(1, note), (TEX["e1"], TEX["e2"]), ("m", "rad"))
 
 
 def figure_velocity_errors(results: Mapping[str, Result], run: int = 0, note: str | None = None):
-    """Figure 2: χ̄̇₁ (m/s) and χ̄̇₂ (rad/s) for each controller."""
-    fig, axes = _two_panels(_title(2, note), ("χ̄̇₁ = ẏ_d − ẏ (m/s)", "χ̄̇₂ = Θ̇_d − Θ̇ (rad/s)"))
-    for name, res in results.items():
-        for k, ax in enumerate(axes):
-            ax.plot(res.t, res["error_rate"][:, run, k], label=_label(name), **_style(name))
-    axes[0].legend(fontsize=8)
-    return fig
+    """Figure 2: χ̄̇₁ (m/s) and χ̄̇₂ (rad/s) for each controller, laid out as Figure 1."""
+    return _errors_figure(results, run, "error_rate", _title(2, note), (TEX["de1"], TEX["de2"]), ("m/s", "rad/s"))
 
 
-def _tracking(results, run, actual, desired, title, ylabels):
-    fig, axes = _two_panels(title, ylabels)
+def _tracking(results, run, actual, desired, title, ylabels, desired_labels, units):
+    """Figures 3 and 4: each channel against its desired signal, first seconds beside the whole horizon."""
     first = next(iter(results.values()))
-    for k, ax in enumerate(axes):
-        ax.plot(first.t, first[desired][:, run, k], color="black", linewidth=2.2, alpha=0.35, label="desired")
-    for name, res in results.items():
-        for k, ax in enumerate(axes):
-            ax.plot(res.t, res[actual][:, run, k], label=_label(name), **_style(name))
-    axes[0].legend(fontsize=8)
+    t_end = float(first.t[-1])
+    split = t_end > TRANSIENT + 0.5
+    windows = [(float(first.t[0]), min(TRANSIENT, t_end))] + ([(float(first.t[0]), t_end)] if split else [])
+    fig, axes = plt.subplots(2, len(windows), figsize=(9.0 if split else 7.0, 5.6), sharex="col", sharey="row",
+                             squeeze=False, constrained_layout=True, width_ratios=[1.0, 1.35][:len(windows)])
+    handles, labels = [], []
+    refs, ref_labels = [], []
+    notes: dict[int, float] = {}
+    for col, (start, stop) in enumerate(windows):
+        for k in range(2):
+            ax = axes[k, col]
+            w = _window(first.t, start, stop)
+            ref, = ax.plot(first.t[w], first[desired][w, run, k], color="black", linewidth=2.6, alpha=0.3)
+            if col == 0:
+                refs.append(ref)
+                ref_labels.append(f"desired {desired_labels[k]}")
+            curves = {}
+            for name, res in results.items():
+                w = _window(res.t, start, stop)
+                y = np.asarray(res[actual][w, run, k])
+                curves[name] = y
+                line, = ax.plot(res.t[w], y, **_style(name, y.size))
+                if col == 0 and k == 0:
+                    handles.append(line)
+                    labels.append(_label(name))
+            found = _coincide(curves)
+            if found is not None:
+                notes[k] = max(notes.get(k, 0.0), found)
+            ax.grid(True, alpha=0.3)
+            if col == 0:
+                ax.set_ylabel(f"{ylabels[k]} ({units[k]})")
+        axes[0, col].set_title(f"first {stop - start:g} s" if col == 0 else f"whole run, 0–{stop:g} s (same y-scale)",
+                               fontsize=9)
+        axes[-1, col].set_xlabel(TEX["t"])
+    _bottom_legend(fig, refs + handles, ref_labels + labels, ncol=3)
+    note = _coincide_line([(ylabels[k], v, units[k]) for k, v in sorted(notes.items())])
+    fig.suptitle(title + note, fontsize=11 if not note else 10)
     return fig
 
 
 def figure_position_tracking(results: Mapping[str, Result], run: int = 0, note: str | None = None):
     """Figure 3: y against y_d and Θ against Θ_d."""
-    return _tracking(results, run, "chi", "chi_d", _title(3, note), ("y (m)", "Θ (rad)"))
+    return _tracking(results, run, "chi", "chi_d", _title(3, note), (TEX["y"], TEX["theta"]),
+                     (TEX["y_d"], TEX["theta_d"]), ("m", "rad"))
 
 
 def figure_velocity_tracking(results: Mapping[str, Result], run: int = 0, note: str | None = None):
     """Figure 4: ẏ against ẏ_d and Θ̇ against Θ̇_d."""
-    return _tracking(results, run, "chi_dot", "chi_d_dot", _title(4, note), ("ẏ (m/s)", "Θ̇ (rad/s)"))
+    return _tracking(results, run, "chi_dot", "chi_d_dot", _title(4, note), (TEX["dy"], TEX["dtheta"]),
+                     (TEX["dy_d"], TEX["dtheta_d"]), ("m/s", "rad/s"))
+
+
+def moving_rms(values: np.ndarray, width: int) -> np.ndarray:
+    """Centred moving RMS over ``width`` samples (shorter windows at the ends), same length as ``values``.
+
+    ``sqrt(mean(x²))`` over the window; for a signal switching ±a it reads a, the
+    amplitude of the chattering, where the raw trace is a solid block.
+    """
+    x = np.asarray(values, dtype=float)
+    width = max(1, int(width))
+    c = np.concatenate([[0.0], np.cumsum(x * x)])
+    n = x.shape[0]
+    lo = np.clip(np.arange(n) - width // 2, 0, n)
+    hi = np.clip(np.arange(n) + (width - width // 2), 0, n)
+    return np.sqrt(np.maximum(c[hi] - c[lo], 0.0) / np.maximum(hi - lo, 1))
+
+
+#: Moving-RMS window of Figure 5, s, and the zoomed window's length, s.
+RMS_WINDOW = 0.1
+ZOOM = 0.1
 
 
 def figure_torques(results: Mapping[str, Result], run: int = 0, note: str | None = None):
-    """Figure 5: wheel torques τ_R and τ_L of each controller (one row per controller)."""
+    """Figure 5: wheel torques τ_R and τ_L of each controller (one row per controller), in three views.
+
+    Left, the first :data:`TRANSIENT` s of the raw torques, one y-scale for every row (the
+    start-up, where the torques saturate). Middle, the moving RMS over :data:`RMS_WINDOW` s of
+    the whole run on a log scale shared by the rows: for a chattering torque the raw trace is a
+    solid block, its RMS reads the amplitude, and the log scale shows 0.05 N·m beside 10 N·m.
+    Right, a :data:`ZOOM` s window in the steady state with every sample marked, on a y-scale
+    shared by the rows, where the switching itself can be read.
+    """
     n = len(results)
-    fig, axes = plt.subplots(n, 1, figsize=(7.0, 1.9 * n + 0.9), sharex=True, squeeze=False, constrained_layout=True)
-    for ax, (name, res) in zip(axes[:, 0], results.items()):
-        ax.plot(res.t, res["tau"][:, run, 0], color="tab:red", linewidth=0.8, label="τ_R (right)")
-        ax.plot(res.t, res["tau"][:, run, 1], color="tab:blue", linewidth=0.8, alpha=0.8, label="τ_L (left)")
-        ax.set_ylabel("τ (N·m)")
-        ax.set_title(_label(name), fontsize=9)
-        ax.grid(True, alpha=0.3)
-    axes[0, 0].legend(fontsize=8, loc="upper right")
-    axes[-1, 0].set_xlabel("time t (s)")
-    fig.suptitle(_title(5, note), fontsize=11)
+    first = next(iter(results.values()))
+    t0, t_end = float(first.t[0]), float(first.t[-1])
+    centre = t0 + 0.5 * (t_end - t0) if t_end - t0 > 2 * TRANSIENT else t0 + 0.7 * (t_end - t0)
+    zoom = (centre, min(centre + ZOOM, t_end))
+    start = (t0, min(t0 + TRANSIENT, t_end))
+    fig, axes = plt.subplots(n, 3, figsize=(12.0, 2.0 * n + 1.5), sharex="col", sharey="col", squeeze=False,
+                             constrained_layout=True, width_ratios=[1.0, 1.3, 1.0])
+    wheel = (("tab:red", TEX["tau_R"] + " (right wheel)"), ("tab:blue", TEX["tau_L"] + " (left wheel)"))
+    handles = []
+    for i, (name, res) in enumerate(results.items()):
+        dt = float(res.t[1] - res.t[0]) if res.t.shape[0] > 1 else 1.0
+        width = max(1, int(round(RMS_WINDOW / dt)))
+        w0, w2 = _window(res.t, *start), _window(res.t, *zoom)
+        for k, (colour, _) in enumerate(wheel):
+            tau = np.asarray(res["tau"][:, run, k])
+            line, = axes[i, 0].plot(res.t[w0], tau[w0], color=colour, linewidth=0.8)
+            # the floor keeps a torque that is exactly 0 for a while on the log axis
+            # smooth over `width` samples: every (width/10)-th point draws it as well
+            every = max(1, width // 10)
+            axes[i, 1].plot(res.t[::every], np.maximum(moving_rms(tau, width), 1e-4)[::every], color=colour,
+                            linewidth=1.4)
+            axes[i, 2].plot(res.t[w2], tau[w2], color=colour, linewidth=0.8, marker=".", markersize=3)
+            if i == 0:
+                handles.append(line)
+        axes[i, 0].set_ylabel(r"$\tau$ (N·m)")
+        axes[i, 0].set_title(_label(name), fontsize=9, loc="left", fontweight="bold")
+        axes[i, 1].set_yscale("log")
+        axes[i, 1].set_ylabel("moving RMS (N·m)", fontsize=8)
+        for ax in axes[i]:
+            ax.grid(True, alpha=0.3, which="major")
+    axes[0, 0].set_title(f"raw, first {start[1] - start[0]:g} s", fontsize=9, loc="right")
+    axes[0, 1].set_title(f"moving RMS over {RMS_WINDOW * 1e3:g} ms, whole run (log scale)", fontsize=9)
+    axes[0, 2].set_title(f"raw, {zoom[0]:g}–{zoom[1]:g} s, every sample", fontsize=9)
+    for ax in axes[-1]:
+        ax.set_xlabel(TEX["t"])
+    _bottom_legend(fig, handles, [text for _, text in wheel], ncol=2)
+    fig.suptitle(_title(5, note) + "\n(each column one y-scale shared by its rows)", fontsize=10)
     return fig
 
 
@@ -162,47 +347,64 @@ def figure_derivative_check(results: Mapping[str, Result], run: int = 0, window:
     the first ``window`` seconds are shown, where the raw Grünwald–Letnikov sum carries its
     χ̄(0)·t^(−α−1) spike.
     """
-    fig, axes = plt.subplots(3, 1, figsize=(7.0, 6.4), sharex=True, constrained_layout=True)
+    fig, axes = plt.subplots(3, 1, figsize=(7.0, 6.6), sharex=True, constrained_layout=True)
     styles = ({"color": "tab:red", "linestyle": "-"}, {"color": "tab:green", "linestyle": "--"})
+    handles = []
     for (label, res), st in zip(results.items(), styles):
         n = int(np.searchsorted(res.t, res.t[0] + window, side="right"))
         t = res.t[:n]
-        axes[0].plot(t, np.max(np.abs(res["tau_command"][:n, run]), axis=-1), label=label, **st)
+        line, = axes[0].plot(t, np.max(np.abs(res["tau_command"][:n, run]), axis=-1), label=label, **st)
+        handles.append(line)
         axes[1].plot(t, res["error"][:n, run, 0], label=label, **st)
         axes[2].plot(t, res["error"][:n, run, 1], label=label, **st)
     axes[0].set_yscale("log")
-    axes[0].set_ylabel("max |τ commanded| (N·m)")
-    axes[1].set_ylabel("χ̄₁ (m)")
-    axes[2].set_ylabel("χ̄₂ (rad)")
+    axes[0].set_ylabel(r"max $|\tau_\mathrm{commanded}|$ (N·m)")
+    axes[1].set_ylabel(r"$\bar{\chi}_1$ (m)")
+    axes[2].set_ylabel(r"$\bar{\chi}_2$ (rad)")
     for ax in axes:
         ax.grid(True, alpha=0.3)
-    axes[0].legend(fontsize=8)
-    axes[-1].set_xlabel("time t (s)")
-    title = f"Proposed controller: raw GL vs initial-corrected D^(α+1), first {window:g} s"
+    axes[-1].set_xlabel(TEX["t"])
+    _bottom_legend(fig, handles, [f"$D^{{\\alpha+1}}$ {h.get_label()}" for h in handles], ncol=2)
+    title = rf"Proposed controller: raw GL vs initial-corrected $D^{{\alpha+1}}$, first {window:g} s"
     fig.suptitle(f"{title}\n[{note}]" if note else title, fontsize=11)
     return fig
 
 
-def quicklook(results: Mapping[str, Result], run: int = 0):
-    """One page: errors, tracking of y and Θ, and wheel torques, for each controller."""
-    fig, axes = plt.subplots(3, 2, figsize=(10, 7.5), sharex=True, constrained_layout=True)
+def quicklook(results: Mapping[str, Result], run: int = 0, title: str | None = None):
+    """One page: errors, tracking of y and Θ, and wheel torques, for each controller.
+
+    ``title`` defaults to "<scenario>: quick look" from the results' metadata.
+    """
+    fig, axes = plt.subplots(3, 2, figsize=(10, 7.8), sharex=True, constrained_layout=True)
     first = next(iter(results.values()))
-    for k in range(2):
-        axes[1, k].plot(first.t, first["chi_d"][:, run, k], color="black", linewidth=2.2, alpha=0.35, label="desired")
+    handles, labels = [], []
+    for k, desired in enumerate((TEX["y_d"], TEX["theta_d"])):
+        ref, = axes[1, k].plot(first.t, first["chi_d"][:, run, k], color="black", linewidth=2.6, alpha=0.3)
+        handles.append(ref)
+        labels.append(f"reference {desired}")
     for name, res in results.items():
-        st = _style(name)
         for k in range(2):
-            axes[0, k].plot(res.t, res["error"][:, run, k], label=_label(name), **st)
-            axes[1, k].plot(res.t, res["chi"][:, run, k], label=_label(name), **st)
-            axes[2, k].plot(res.t, res["tau"][:, run, k], label=_label(name), linewidth=0.8, **st)
-    titles = [["χ̄₁ (m)", "χ̄₂ (rad)"], ["y (m)", "Θ (rad)"], ["τ_R (N·m)", "τ_L (N·m)"]]
+            n = res.t.shape[0]
+            line, = axes[0, k].plot(res.t, res["error"][:, run, k], **_style(name, n))
+            axes[1, k].plot(res.t, res["chi"][:, run, k], **_style(name, n))
+            axes[2, k].plot(res.t, res["tau"][:, run, k], linewidth=0.8, **_style(name))
+        handles.append(line)
+        labels.append(_label(name))
+    titles = [[r"$\bar{\chi}_1$ (m)", r"$\bar{\chi}_2$ (rad)"], [r"$y$ (m)", r"$\Theta$ (rad)"],
+              [r"$\tau_R$ (N·m)", r"$\tau_L$ (N·m)"]]
     for i in range(3):
         for k in range(2):
             axes[i, k].set_ylabel(titles[i][k])
             axes[i, k].grid(True, alpha=0.3)
     for k in range(2):
-        axes[2, k].set_xlabel("time t (s)")
-    axes[0, 0].legend(fontsize=8)
+        axes[2, k].set_xlabel(TEX["t"])
+    _bottom_legend(fig, handles, labels, ncol=3)
+    if title is None:
+        runs = first.metadata.get("runs") or [{}]
+        scenario = runs[0].get("name") if runs else None
+        horizon = float(first.t[-1] - first.t[0])
+        title = f"{scenario or 'simulation'}: quick look, {horizon:g} s (errors, tracking, wheel torques)"
+    fig.suptitle(title, fontsize=11)
     return fig
 
 
