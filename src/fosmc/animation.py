@@ -87,7 +87,8 @@ def frame_times(t: np.ndarray, fps: float, speed: float) -> np.ndarray:
     if fps <= 0 or speed <= 0:
         raise ValueError(f"`fps` and `speed` must be > 0, got {fps!r} and {speed!r}")
     wanted = np.arange(t[0], t[-1], speed / fps)
-    idx = np.unique(np.clip(np.searchsorted(t, wanted), 0, len(t) - 1))
+    slack = 1e-9 * max(float(t[-1] - t[0]), 1.0)  # a frame time equal to a sample time up to rounding is that sample
+    idx = np.unique(np.clip(np.searchsorted(t, wanted - slack), 0, len(t) - 1))
     return np.append(idx, len(t) - 1) if idx[-1] != len(t) - 1 else idx
 
 

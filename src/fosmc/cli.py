@@ -128,6 +128,13 @@ def tune_command(
             typer.echo(f"{path} = {value:.3g}" if isinstance(value, float) else f"{path} = {value}")
 
 
+def _metric_units(values: dict) -> dict:
+    """SI unit of each metric in ``values`` (:data:`fosmc.metrics.METRICS`), for metrics.json."""
+    from fosmc.metrics import METRICS
+
+    return {k: METRICS[k].unit for k in values if k in METRICS}
+
+
 @app.command("simulate")
 def simulate_command(
     scenario: str = typer.Argument(..., help="Scenario TOML file, or the name of a shipped scenario (e.g. paper)."),
@@ -160,12 +167,14 @@ def simulate_command(
             metrics[name] = {k: float(v[0]) for k, v in summary(res).items()}
             metrics[name]["success"] = bool(res.success[0])
             metrics[name]["message"] = res.message[0]
+            metrics[name]["units"] = _metric_units(metrics[name])
             res.save(out / name)
     atomic_write_text(out / "metrics.json", json.dumps(metrics, indent=2))
     if plot:
         from fosmc.plots import quicklook, save_figure
 
-        save_figure(quicklook(results), out / "quicklook", formats=("png",))
+        save_figure(quicklook(results, title=f"{scn.name}: quick look, {scn.time.final:g} s "
+                              "(errors, tracking, wheel torques)"), out / "quicklook", formats=("png",))
     table = Table(title=f"{scn.name}: L² norm (5.1) and torque", header_style="bold")
     for col in ("controller", "L²[χ̄₁] (m)", "L²[χ̄₂] (rad)", "peak |τ| (N·m)", "status"):
         table.add_column(col)
@@ -176,6 +185,33 @@ def simulate_command(
     console.print(f"wrote {out}/", highlight=False)
     if not all(m["success"] for m in metrics.values()):
         raise typer.Exit(1)
+
+
+# ============================================================================ animate
+@app.command("animate")
+def animate_command(
+    result: Path = typer.Argument(..., help="A saved result: PATH, PATH.npz or PATH.json (e.g. results/simulate/proposed)."),
+    out: Optional[Path] = typer.Option(None, "--out", "-o", help="Output file, .gif or .mp4 (default RESULT.gif)."),
+    run: int = typer.Option(0, "--run", min=0, help="Which run of a batched result."),
+    fps: float = typer.Option(10.0, "--fps", min=0.1, help="Frames per second of the file."),
+    speed: float = typer.Option(1.0, "--speed", min=0.01, help="Simulated seconds per second of the file."),
+) -> None:
+    """Animate a saved run: the robot from above with its footprint (chassis, wheels, heading) following its reference."""
+    from fosmc.animation import animate
+    from fosmc.result import Result
+
+    stem = result.with_suffix("") if result.suffix in (".npz", ".json") else result
+    if not (stem.with_suffix(".npz").is_file() and stem.with_suffix(".json").is_file()):
+        fail(f"`RESULT` must name a saved result (both {stem}.npz and {stem}.json), got {str(result)!r}")
+    res = Result.load(stem)
+    if run >= res.batch_size:
+        fail(f"`--run` must be below the result's {res.batch_size} run(s), got {run}")
+    target = out if out is not None else stem.with_suffix(".gif")
+    try:
+        path = animate(res, target, run=run, fps=fps, speed=speed)
+    except ValueError as exc:
+        fail(str(exc))
+    console.print(f"wrote {path}", highlight=False)
 
 
 # ============================================================================ reproduce (begin)

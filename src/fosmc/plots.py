@@ -29,6 +29,8 @@ __all__ = [
     "figure_velocity_tracking",
     "figure_torques",
     "figure_derivative_check",
+    "ecdf_note",
+    "ecdf_style",
     "moving_rms",
     "paper_figures",
     "quicklook",
@@ -95,6 +97,23 @@ def _style(name: str, n_points: int | None = None) -> dict:
     if n_points is not None and name in MARKERS:
         style.update(MARKERS[name], markevery=max(1, n_points // 18))
     return style
+
+
+def ecdf_style(name: str, n_points: int) -> dict:
+    """Extra style of a controller's ECDF: markers for a curve that may lie under another one."""
+    style = dict(MARKERS.get(name, {}))
+    if style:
+        style["markevery"] = max(1, n_points // 15)
+    return style
+
+
+def ecdf_note(values: Mapping[str, np.ndarray]) -> str:
+    """A title line when the Δ = 0 and proposed samples (sorted) are indistinguishable, else ""."""
+    a, b = values.get("proposed_delta0"), values.get("proposed")
+    if a is None or b is None or a.size != b.size or not a.size:
+        return ""
+    found = _coincide({"proposed_delta0": np.sort(a), "proposed": np.sort(b)})
+    return "" if found is None else f"\nΔ = 0 (○) lies on the proposed curve; max |difference| of L²[χ̄₁] {found:.2g} m"
 
 
 def _title(number: int, note: str | None) -> str:

@@ -8,6 +8,7 @@ Layout of ``OUT/``::
     series/<id>.npz       the chunk's time series (``--save-series`` only)
     runs.csv              every row, sorted by (controller, point, run) — written when all
                           chunks are done
+    runs.parquet          the same table as Parquet (pyarrow), typed columns
     summary.md            per controller (and grid point): mean, median, p95, worst, failures
     summary.csv           the same statistics as a long table
     figures/*.png         L² distributions, ECDFs, sweep line plots or heatmaps
@@ -52,7 +53,7 @@ MANIFEST = "study.json"
 CHUNKS = "chunks"
 SERIES = "series"
 FIGURES = "figures"
-OUTPUTS = ("runs.csv", "summary.md", "summary.csv")
+OUTPUTS = ("runs.csv", "runs.parquet", "summary.md", "summary.csv")
 
 
 class StudyFolderError(RuntimeError):

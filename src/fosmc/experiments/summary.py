@@ -23,6 +23,7 @@ A grid of three or more axes gets the tables but no sweep figure.
 
 from __future__ import annotations
 
+import io
 import math
 from pathlib import Path
 from typing import TYPE_CHECKING
@@ -239,7 +240,7 @@ def _successful(table: pd.DataFrame, controller: str, metric: str) -> np.ndarray
 
 
 def _figures(table: pd.DataFrame, plan: "Plan", folder: Path) -> list[Path]:
-    from fosmc.plots import LABELS, STYLES, plt, save_figure
+    from fosmc.plots import LABELS, STYLES, ecdf_note, ecdf_style, plt, save_figure
 
     study = plan.study
     channels = [("l2_y", "L²[χ̄₁] (m)"), ("l2_theta", "L²[χ̄₂] (rad)")]
@@ -270,13 +271,14 @@ def _figures(table: pd.DataFrame, plan: "Plan", folder: Path) -> list[Path]:
                 values = np.sort(_successful(table, c, metric))
                 if values.size:
                     ax.step(values, np.arange(1, values.size + 1) / values.size, where="post", color=colour(c),
-                            label=name(c))
+                            label=name(c), **ecdf_style(c, values.size))
             ax.set_xlabel(text)
             ax.set_ylabel("fraction of runs ≤ x")
             ax.set_ylim(0, 1.02)
             ax.grid(True, alpha=0.3)
         axes[0].legend(fontsize=7)
-        fig.suptitle(f"{plan.study.scenario.name}: empirical CDF of L² (failed runs excluded)", fontsize=10)
+        note = ecdf_note({c: _successful(table, c, m) for c in study.controllers for m, _ in channels[:1]})
+        fig.suptitle(f"{plan.study.scenario.name}: empirical CDF of L² (failed runs excluded){note}", fontsize=10)
         written += save_figure(fig, folder / "l2_ecdf", formats=("png",))
 
     if len(study.grid) == 1:
@@ -335,12 +337,23 @@ def _figures(table: pd.DataFrame, plan: "Plan", folder: Path) -> list[Path]:
     return written
 
 
+def write_parquet(path: Path, table: pd.DataFrame) -> Path:
+    """``table`` as Parquet (pyarrow), written atomically: the same rows and values as ``runs.csv``, typed."""
+    from fosmc.result import atomic_write_bytes
+
+    buffer = io.BytesIO()
+    table.to_parquet(buffer, engine="pyarrow", index=False)
+    atomic_write_bytes(path, buffer.getvalue())
+    return path
+
+
 def write_outputs(plan: "Plan", store: "StudyStore", table: pd.DataFrame, plot: bool = True) -> list[Path]:
     """Write ``runs.csv``, ``summary.csv``, ``summary.md`` and (``plot``) the figures; return their paths."""
     from fosmc.experiments.store import FIGURES
 
     stats = statistics(table, plan)
-    paths = [store.write_table("runs.csv", table), store.write_table("summary.csv", stats)]
+    paths = [store.write_table("runs.csv", table), write_parquet(store.root / "runs.parquet", table),
+             store.write_table("summary.csv", stats)]
     path = store.root / "summary.md"
     atomic_write_text(path, summary_markdown(table, stats, plan))
     paths.append(path)
