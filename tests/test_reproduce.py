@@ -296,3 +296,127 @@ def test_plan_covers_the_checks():
     assert full["proposed_rk45"].scenario(base).time.integrator == "rk45"
     _, quick = quick_specs()
     assert len(quick) < len(full)
+
+
+# ---------------------------------------------------------------------------- the report in a browser
+def _chromium() -> str | None:
+    return shutil.which("chromium") or shutil.which("chromium-browser") or shutil.which("google-chrome")
+
+
+def _chromium_args(profile: Path) -> list[str]:
+    return ["--headless", "--no-sandbox", "--disable-gpu", "--disable-quic", "--no-first-run",
+            "--disable-background-networking", "--disable-component-update", "--disable-sync",
+            f"--user-data-dir={profile}"]
+
+
+def test_report_renders_in_a_headless_browser(quick, tmp_path):
+    """Chromium loads report.html: Table 1 is on the page and every image decodes to a real size."""
+    import subprocess
+
+    binary = _chromium()
+    if binary is None:
+        pytest.skip("chromium is not installed (.ci/run installs it with apt-get)")
+    page = (quick / "report.html").read_text(encoding="utf-8")
+    # A copy of the page with a probe that lists every <img> once the page has loaded.
+    probe = ('<script>window.addEventListener("load",function(){var r=[];document.querySelectorAll("img")'
+             '.forEach(function(i){r.push([i.complete,i.naturalWidth,i.naturalHeight])});var p=document.createElement'
+             '("pre");p.id="fosmc-probe";p.textContent=JSON.stringify(r);document.body.appendChild(p);});</script>')
+    probed = tmp_path / "probe.html"
+    probed.write_text(page.replace("</body>", probe + "</body>"), encoding="utf-8")
+    run = subprocess.run([binary, *_chromium_args(tmp_path / "profile"), "--virtual-time-budget=10000", "--dump-dom",
+                          probed.as_uri()], capture_output=True, text=True, timeout=120)
+    assert run.returncode == 0, run.stderr[-2000:]
+    dom = run.stdout
+    found = re.search(r'<pre id="fosmc-probe">([^<]*)</pre>', dom)
+    assert found, dom[-2000:]
+    images = json.loads(found.group(1))
+    assert len(images) == page.count("<img") == len(FIGURES)
+    for complete, width, height in images:
+        assert complete and width > 200 and height > 200
+    # Results first: Table 1's heading and rows come before the appendix, which is collapsible.
+    assert "1. Table 1, beside the paper" in dom and "Existing controller (NTSMC)" in dom
+    assert dom.index("1. Table 1, beside the paper") < dom.index("<details>") < dom.index("Choices where the paper")
+    shot = tmp_path / "shot.png"
+    run = subprocess.run([binary, *_chromium_args(tmp_path / "profile2"), "--window-size=1100,1800",
+                          "--hide-scrollbars", f"--screenshot={shot}", (quick / "report.html").as_uri()],
+                         capture_output=True, text=True, timeout=120, cwd=tmp_path)
+    assert run.returncode == 0 and shot.is_file(), run.stderr[-2000:]
+    import matplotlib.image as mpimg
+
+    image = mpimg.imread(shot)
+    assert image.shape[:2] == (1800, 1100) and np.ptp(image) > 0
+
+
+def test_report_puts_results_first_and_settings_in_an_appendix(quick):
+    report = (quick / "report.md").read_text(encoding="utf-8")
+    order = ["## In short", "## 1. Table 1", "## 2. Figures 1–5", "## 3. The paper's claims", "## 4. Further checks",
+             "## 5. Timing", "## 6. Files", "## Appendix", "### Choices where the paper is silent"]
+    positions = [report.index(h) for h in order]
+    assert positions == sorted(positions)
+    assert "[animation.gif](animation.gif)" in report and (quick / "animation.gif").is_file()
+
+
+def test_section_providers_add_to_the_report(quick, tmp_path, monkeypatch):
+    """A provider's Markdown and figure reach both reports; one that raises marks the report incomplete."""
+    import matplotlib.pyplot as plt
+
+    monkeypatch.setattr(rp, "run_all", _fake_run_all(quick))
+    seen = {}
+
+    def extra(context):
+        seen["quick"], seen["l2"] = context.quick, context.analysis["table1"][0]["l2_y"]
+        fig, ax = plt.subplots(figsize=(4, 3))
+        ax.plot(context.load("proposed").t, context.load("proposed")["error"][:, 0, 0])
+        fig.savefig(context.folder / "extra.png")
+        plt.close(fig)
+        return ("## Extra physics\n\nA paragraph with **bold**.\n\n| a | b |\n|---|---|\n| 1 | 2 |\n\n"
+                "- one\n- two\n", [context.folder / "extra.png"])
+
+    def broken(context):
+        raise RuntimeError("no MuJoCo here")
+
+    rep = rp.reproduce(tmp_path / "out", quick=True, workers=1, sections=[extra], animation=False)
+    assert rep.complete and seen["quick"] is True
+    md = (tmp_path / "out" / "report.md").read_text(encoding="utf-8")
+    assert "## Extra physics" in md and "| 1 | 2 |" in md and "(extra.png)" in md
+    assert md.index("## Extra physics") < md.index("## 5. Timing")
+    page = (tmp_path / "out" / "report.html").read_text(encoding="utf-8")
+    assert "<h2>Extra physics</h2>" in page and "<strong>bold</strong>" in page
+    assert page.count("data:image/png;base64,") == len(FIGURES) + 1
+    rep = rp.reproduce(tmp_path / "out2", quick=True, workers=1, sections=[broken], animation=False)
+    assert not rep.complete
+    md = (tmp_path / "out2" / "report.md").read_text(encoding="utf-8")
+    assert "INCOMPLETE" in md and "no MuJoCo here" in md
+
+
+def test_parse_markdown_reads_the_section_subset():
+    from fosmc.report import parse_markdown, render_markdown
+
+    text = "## Title\n\nline one\nline two\n\n- a\n- b\n  more\n\n| x | y |\n|---|---:|\n| 1 | 2 |\n\n> note\n\n![cap](f.png)\n"
+    blocks = parse_markdown(text)
+    assert [b.kind for b in blocks] == ["h", "p", "ul", "table", "note", "figure"]
+    assert blocks[1].text == "line one line two" and blocks[2].items == ["a", "b more"]
+    assert blocks[3].headers == ["x", "y"] and blocks[3].rows == [["1", "2"]] and blocks[5].src == "f.png"
+    assert parse_markdown(render_markdown(blocks))[0].text == "Title"
+
+
+def test_no_import_circles_between_the_reproduction_modules():
+    """report, the reproduction's pieces and the study's summary import in one direction only."""
+    import ast
+    import importlib.util
+
+    def imports(module: str) -> set[str]:
+        path = Path(importlib.util.find_spec(module).origin)
+        found = set()
+        for node in ast.walk(ast.parse(path.read_text(encoding="utf-8"))):
+            if isinstance(node, ast.ImportFrom) and node.module and node.module.startswith("fosmc"):
+                found.add(node.module)
+            elif isinstance(node, ast.Import):
+                found |= {a.name for a in node.names if a.name.startswith("fosmc")}
+        return found
+
+    assert not {"fosmc.experiments.reproduce", "fosmc.experiments.analysis"} & imports("fosmc.report")
+    for piece in ("paper", "runplan", "analysis", "paper_claims", "scenario_text", "sections"):
+        assert "fosmc.experiments.reproduce" not in imports(f"fosmc.experiments.{piece}"), piece
+        assert "fosmc.report" not in imports(f"fosmc.experiments.{piece}"), piece
+    assert "fosmc.experiments.study" not in imports("fosmc.experiments.summary")

@@ -147,7 +147,7 @@ def _coincide_line(found: Sequence[tuple[str, float, str]], where: str = "") -> 
     if not found:
         return ""
     parts = ", ".join(f"{symbol} {value:.2g} {unit}" for symbol, value, unit in found)
-    return f"\nΔ = 0 (○) lies on the proposed curve at this scale; max |difference|{where}: {parts}"
+    return f"\nΔ = 0 (○) lies on the proposed curve at this scale;\nmax |difference|{where}: {parts}"
 
 
 def _errors_figure(results: Mapping[str, Result], run: int, series: str, title: str, ylabels: tuple[str, str],

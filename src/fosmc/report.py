@@ -462,9 +462,11 @@ def build_report(analysis: dict) -> list[Block]:
     b.append(P("Existing controller (NTSMC) dashed blue, proposed with Δ = 0 dash-dotted orange with markers, "
                "proposed solid green; the desired signals in grey. Captions are the paper's. With the shipped gains "
                "the Δ = 0 curve lies almost on the proposed one: Figures 1 and 2 therefore carry a panel of their "
-               "difference (Δ = 0 minus proposed), and an inset of the first seconds, where the transient is. "
-               "Figure 5 shows each wheel torque raw (thin) with its moving RMS (bold) on one shared scale, and "
-               "zoomed windows below where the chattering can be read."))
+               "difference (Δ = 0 minus proposed); Figures 1–4 show the first 3 s, where the transient is, beside "
+               "the rest of the run. Figure 5 shows, for each controller, the raw wheel torques over the first 3 s, "
+               "the moving RMS of the whole run on a log scale (a chattering torque is a solid block when drawn raw; "
+               "its RMS reads the amplitude) and a 100 ms window with every sample marked; each column has one "
+               "y-scale for all controllers."))
     figures = analysis.get("figures", {})
     for n in range(1, 6):
         if str(n) in figures:

@@ -8,7 +8,8 @@ smaller-is-better). Failed runs are counted in ``failed``, never averaged: their
 NaN (see :mod:`fosmc.metrics`). A settling time that never settles is ``inf`` and
 propagates into the mean, p95 and worst as ``inf``.
 
-**Files** (:func:`write_outputs`, all written atomically): ``runs.csv`` (the table),
+**Files** (:func:`write_outputs`, all written atomically): ``runs.csv`` (the table) and
+``runs.parquet`` (the same table, typed),
 ``summary.csv`` (the statistics, long format), ``summary.md`` (overview tables and the
 failure messages), and with ``plot`` the figures in ``figures/``:
 
@@ -26,7 +27,7 @@ from __future__ import annotations
 import io
 import math
 from pathlib import Path
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any, Protocol
 
 import numpy as np
 import pandas as pd
@@ -35,7 +36,18 @@ from fosmc.result import atomic_write_text
 
 if TYPE_CHECKING:
     from fosmc.experiments.store import StudyStore
-    from fosmc.experiments.study import Plan
+
+
+class Plan(Protocol):
+    """What the summary reads of a study's plan (:class:`fosmc.experiments.study.Plan` is one).
+
+    Declared here so that this module does not import :mod:`fosmc.experiments.study`, which
+    imports this one: the dependency runs study → summary only.
+    """
+
+    study: Any  # .grid, .scenario, .controllers, .runs, .kind, .seed
+    runs: tuple
+    leading: tuple
 
 __all__ = ["statistics", "summary_markdown", "write_outputs", "STATISTICS"]
 
