@@ -117,8 +117,16 @@ def _numbers(folder: Path) -> dict:
 
 
 def test_second_run_in_one_process_gives_identical_numbers(quick, tmp_path):
-    rep = rp.reproduce(tmp_path / "again", quick=True, workers=1)
+    calls = []
+    rep = rp.reproduce(tmp_path / "again", quick=True, workers=1, progress=lambda *a: calls.append(a))
     assert rep.complete
+    # Progress (with a callback, and in one process instead of two workers) changes no number.
+    done = [d for d, _, _ in calls]
+    assert done == sorted(done) and calls[0][0] == 0 and calls[-1][0] == calls[-1][1]
+    _, specs = quick_specs()
+    assert f"simulations {len(specs)}/{len(specs)} runs" in [s for _, _, s in calls]
+    stages = [s for _, _, s in calls if not s.startswith("simulations")]
+    assert stages == ["figures", "analysis", "tables and report"]
     assert _numbers(tmp_path / "again") == _numbers(quick)
     assert (tmp_path / "again" / "table1.csv").read_text() == (quick / "table1.csv").read_text()
 
