@@ -12,6 +12,7 @@ from pathlib import Path
 from typing import Mapping, Sequence
 
 import matplotlib
+import matplotlib.ticker
 
 matplotlib.use("Agg", force=False)
 import matplotlib.pyplot as plt  # noqa: E402
@@ -295,6 +296,8 @@ def moving_rms(values: np.ndarray, width: int) -> np.ndarray:
 #: Moving-RMS window of Figure 5, s, and the zoomed window's length, s.
 RMS_WINDOW = 0.1
 ZOOM = 0.1
+#: Floor of the moving RMS on Figure 5's log axis, N·m (a torque exactly 0 for a while).
+RMS_FLOOR = 1e-3
 
 
 def figure_torques(results: Mapping[str, Result], run: int = 0, note: str | None = None):
@@ -313,8 +316,13 @@ def figure_torques(results: Mapping[str, Result], run: int = 0, note: str | None
     centre = t0 + 0.5 * (t_end - t0) if t_end - t0 > 2 * TRANSIENT else t0 + 0.7 * (t_end - t0)
     zoom = (centre, min(centre + ZOOM, t_end))
     start = (t0, min(t0 + TRANSIENT, t_end))
-    fig, axes = plt.subplots(n, 3, figsize=(12.0, 2.0 * n + 1.5), sharex="col", sharey="col", squeeze=False,
-                             constrained_layout=True, width_ratios=[1.0, 1.3, 1.0])
+    # Fixed margins instead of constrained layout: with nine shared axes the layout engine
+    # costs more than the drawing.
+    height = 2.0 * n + 1.6
+    fig, axes = plt.subplots(n, 3, figsize=(12.0, height), sharex="col", sharey="col", squeeze=False,
+                             width_ratios=[1.0, 1.3, 1.0])
+    fig.subplots_adjust(left=0.06, right=0.985, top=1 - 0.95 / height, bottom=0.85 / height, wspace=0.22,
+                        hspace=0.45)
     wheel = (("tab:red", TEX["tau_R"] + " (right wheel)"), ("tab:blue", TEX["tau_L"] + " (left wheel)"))
     handles = []
     for i, (name, res) in enumerate(results.items()):
@@ -324,10 +332,9 @@ def figure_torques(results: Mapping[str, Result], run: int = 0, note: str | None
         for k, (colour, _) in enumerate(wheel):
             tau = np.asarray(res["tau"][:, run, k])
             line, = axes[i, 0].plot(res.t[w0], tau[w0], color=colour, linewidth=0.8)
-            # the floor keeps a torque that is exactly 0 for a while on the log axis
             # smooth over `width` samples: every (width/10)-th point draws it as well
             every = max(1, width // 10)
-            axes[i, 1].plot(res.t[::every], np.maximum(moving_rms(tau, width), 1e-4)[::every], color=colour,
+            axes[i, 1].plot(res.t[::every], np.maximum(moving_rms(tau, width), RMS_FLOOR)[::every], color=colour,
                             linewidth=1.4)
             axes[i, 2].plot(res.t[w2], tau[w2], color=colour, linewidth=0.8, marker=".", markersize=3)
             if i == 0:
@@ -335,6 +342,9 @@ def figure_torques(results: Mapping[str, Result], run: int = 0, note: str | None
         axes[i, 0].set_ylabel(r"$\tau$ (N·m)")
         axes[i, 0].set_title(_label(name), fontsize=9, loc="left", fontweight="bold")
         axes[i, 1].set_yscale("log")
+        # decades only, no minor ticks: readable, and the layout engine measures far fewer labels
+        axes[i, 1].yaxis.set_major_locator(matplotlib.ticker.LogLocator(base=10.0, numticks=6))
+        axes[i, 1].yaxis.set_minor_locator(matplotlib.ticker.NullLocator())
         axes[i, 1].set_ylabel("moving RMS (N·m)", fontsize=8)
         for ax in axes[i]:
             ax.grid(True, alpha=0.3, which="major")
@@ -343,7 +353,7 @@ def figure_torques(results: Mapping[str, Result], run: int = 0, note: str | None
     axes[0, 2].set_title(f"raw, {zoom[0]:g}–{zoom[1]:g} s, every sample", fontsize=9)
     for ax in axes[-1]:
         ax.set_xlabel(TEX["t"])
-    _bottom_legend(fig, handles, [text for _, text in wheel], ncol=2)
+    fig.legend(handles, [text for _, text in wheel], loc="lower center", ncol=2, fontsize=8, frameon=False)
     fig.suptitle(_title(5, note) + "\n(each column one y-scale shared by its rows)", fontsize=10)
     return fig
 
