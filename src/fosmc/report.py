@@ -600,8 +600,8 @@ def build_report(analysis: dict) -> list[Block]:
                "cores with other processes."))
     if analysis.get("sections"):
         b.append(T(["report section", "wall time", "status"],
-                   [[f"`{x['provider']}`", _secs(x["wall_time_s"]), "FAILED" if x["error"] else "ok"]
-                    for x in analysis["sections"]]))
+                   [[f"`{x.get('provider') or x.get('key')}`", _secs(x.get("wall_time_s")),
+                     "FAILED" if x.get("error") else "ok"] for x in analysis["sections"]]))
 
     # ------------------------------------------------------------------ 7. files
     b.append(H(2, "6. Files"))
@@ -629,14 +629,14 @@ def section_blocks(analysis: dict) -> list[Block]:
     """
     out: list[Block] = []
     for section in analysis.get("sections") or []:
+        name = section.get("provider") or section.get("key") or "section"
         if section.get("error"):
-            out.append(H(2, f"Section `{section['provider']}` failed"))
-            out.append(NOTE(f"INCOMPLETE: the report section `{section['provider']}` raised "
-                            f"{section['error'].splitlines()[0]}"))
+            out.append(H(2, f"Section `{name}` failed"))
+            out.append(NOTE(f"INCOMPLETE: the report section `{name}` raised {section['error'].splitlines()[0]}"))
             continue
-        blocks = parse_markdown(section["markdown"])
+        blocks = parse_markdown(section.get("markdown") or "")
         shown = {x.src for x in blocks if x.kind == "figure"}
-        blocks += [FIG(name, f"({section['provider']}) {name}") for name in section["figures"] if name not in shown]
+        blocks += [FIG(f, f"({name}) {f}") for f in section.get("figures") or [] if f not in shown]
         out += blocks
     return out
 

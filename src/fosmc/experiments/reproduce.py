@@ -108,6 +108,10 @@ __all__ = [
 ]
 
 
+# Private names other modules used from here before the split (kept so their imports work).
+_form_name, _other_initial, _scenario_text = form_name, other_initial, scenario_text
+
+
 def _claims(table: dict, meas: dict, hinf: dict, derivative: dict) -> list[dict]:
     """The paper's claims with their verdicts (:func:`fosmc.experiments.paper_claims.evaluate_claims`)."""
     return evaluate_claims(table, meas, hinf, derivative)
@@ -375,7 +379,8 @@ def reproduce(
         if providers:
             stage("report sections")
             context = report_sections.ReportContext(folder=tmp, scenario=base, quick=quick, workers=int(workers),
-                                                    analysis=analysis, runs=runs_folder)
+                                                    analysis=analysis, runs=runs_folder,
+                                                    source=str(scenario))
             analysis["sections"] = report_sections.run_sections(providers, context)
             lap("report sections")
         else:
@@ -411,8 +416,8 @@ def draw_animation(runs: str | os.PathLike, folder: str | os.PathLike, note: str
     res = Result.load(runs / "proposed")
     if not res.success[0]:
         return {}
-    # Full horizon at 2× speed, quick at real time: about 100 frames either way at most.
-    speed = 1.0 if res.t[-1] - res.t[0] <= 5.0 else 2.0
+    # Quick at real time (3 s: 31 frames), the full horizon at 4× (20 s: 51 frames).
+    speed = 1.0 if res.t[-1] - res.t[0] <= 5.0 else 4.0
     path = animate(res, folder / "animation.gif", speed=speed,
                    title="Proposed controller, top view at true scale" + (f" [{note}]" if note else ""))
     return {"animation": [Path(path).name]}

@@ -215,7 +215,9 @@ def run_all(
         (:class:`~fosmc.experiments.executors.SerialExecutor`), more a
         :class:`~fosmc.experiments.executors.LocalExecutor` of that many processes.
     executor : Executor, optional
-        Any executor of :mod:`fosmc.experiments.executors`, entered and closed here unless
+        Any executor of :mod:`fosmc.experiments.executors` (each run saves its Result into
+        ``folder`` on the worker, so a Dask cluster on other machines needs ``folder`` on a
+        shared file system), entered and closed here unless
         ``enter`` is False (the caller holds it open, to run more on the same workers).
     needed : sequence of str
         Keys started right after the costliest run (what ``on_done`` waits for).

@@ -69,6 +69,8 @@ class ReportContext:
         The analysis of the main runs (:func:`fosmc.experiments.analysis.analyse`); read-only.
     runs : Path
         Folder of the saved runs (``<key>.npz`` + ``.json``).
+    source : str
+        The scenario as the command named it (a shipped name or a TOML path).
     """
 
     folder: Path
@@ -77,6 +79,7 @@ class ReportContext:
     workers: int
     analysis: dict = field(repr=False)
     runs: Path = Path()
+    source: str = "paper"
 
     def load(self, key: str) -> Result | None:
         """The saved Result of run ``key`` (e.g. ``"proposed"``), or None if it was not saved."""
