@@ -128,7 +128,14 @@ def _window(t: np.ndarray, start: float, stop: float) -> slice:
 
 def _bottom_legend(fig, handles, labels, ncol: int = 3) -> None:
     """One legend for the figure, below the axes (never on the data)."""
-    fig.legend(handles, labels, loc="outside lower center", ncol=ncol, fontsize=8, frameon=False)
+    loc = "outside lower center" if fig.get_layout_engine() is not None else "lower center"
+    fig.legend(handles, labels, loc=loc, ncol=ncol, fontsize=8, frameon=False)
+
+
+def _fixed_margins(fig, width: float, height: float, top_lines: int = 2, legend_rows: int = 1) -> None:
+    """Margins in inches instead of constrained layout (which costs more than drawing these figures)."""
+    fig.subplots_adjust(left=0.95 / width, right=1 - 0.2 / width, top=1 - (0.25 + 0.2 * top_lines) / height,
+                        bottom=(0.55 + 0.2 * legend_rows) / height, wspace=0.22, hspace=0.3)
 
 
 def _coincide(curves: Mapping[str, np.ndarray]) -> float | None:
@@ -166,15 +173,16 @@ def _errors_figure(results: Mapping[str, Result], run: int, series: str, title: 
     diff = "proposed_delta0" in results and "proposed" in results
     rows = [0, 1] if not diff else [0, "d0", 1, "d1"]
     ratios = [3 if isinstance(r, int) else 1.2 for r in rows]
-    fig, axes = plt.subplots(len(rows), len(windows), figsize=(9.0 if split else 7.0, 7.4 if diff else 5.2),
-                             sharex="col", squeeze=False, height_ratios=ratios, constrained_layout=True,
-                             width_ratios=[1.0, 1.35][:len(windows)])
+    width, height = (9.0 if split else 7.0), (7.6 if diff else 5.4)
+    fig, axes = plt.subplots(len(rows), len(windows), figsize=(width, height), sharex="col", squeeze=False,
+                             height_ratios=ratios, width_ratios=[1.0, 1.35][:len(windows)])
     handles = {}
     notes: dict[int, float] = {}
     for col, (start, stop) in enumerate(windows):
         for i, row in enumerate(rows):
             ax = axes[i, col]
             ax.grid(True, alpha=0.3)
+            ax.ticklabel_format(axis="y", style="sci", scilimits=(-2, 3))  # short labels: 7.5 ×1e−4
             if isinstance(row, int):
                 curves = {}
                 for name, res in results.items():
@@ -206,6 +214,7 @@ def _errors_figure(results: Mapping[str, Result], run: int, series: str, title: 
     note = _coincide_line([(symbols[k], v, units[k]) for k, v in sorted(notes.items())],
                           " (panel below each channel)")
     fig.suptitle(title + note, fontsize=11 if not note else 10)
+    _fixed_margins(fig, width, height, top_lines=(title + note).count("\n") + 2)
     return fig
 
 
@@ -229,8 +238,9 @@ def _tracking(results, run, actual, desired, title, ylabels, desired_labels, uni
     t_end = float(first.t[-1])
     split = t_end > TRANSIENT + 0.5
     windows = [(float(first.t[0]), min(TRANSIENT, t_end))] + ([(float(first.t[0]), t_end)] if split else [])
-    fig, axes = plt.subplots(2, len(windows), figsize=(9.0 if split else 7.0, 5.6), sharex="col", sharey="row",
-                             squeeze=False, constrained_layout=True, width_ratios=[1.0, 1.35][:len(windows)])
+    width, height = (9.0 if split else 7.0), 5.8
+    fig, axes = plt.subplots(2, len(windows), figsize=(width, height), sharex="col", sharey="row", squeeze=False,
+                             width_ratios=[1.0, 1.35][:len(windows)])
     handles, labels = [], []
     refs, ref_labels = [], []
     notes: dict[int, float] = {}
@@ -263,6 +273,7 @@ def _tracking(results, run, actual, desired, title, ylabels, desired_labels, uni
     _bottom_legend(fig, refs + handles, ref_labels + labels, ncol=3)
     note = _coincide_line([(ylabels[k], v, units[k]) for k, v in sorted(notes.items())])
     fig.suptitle(title + note, fontsize=11 if not note else 10)
+    _fixed_margins(fig, width, height, top_lines=(title + note).count("\n") + 2, legend_rows=2)
     return fig
 
 
