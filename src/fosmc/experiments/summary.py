@@ -8,7 +8,8 @@ smaller-is-better). Failed runs are counted in ``failed``, never averaged: their
 NaN (see :mod:`fosmc.metrics`). A settling time that never settles is ``inf`` and
 propagates into the mean, p95 and worst as ``inf``.
 
-**Files** (:func:`write_outputs`, all written atomically): ``runs.csv`` (the table),
+**Files** (:func:`write_outputs`, all written atomically): ``runs.csv`` (the table) and
+``runs.parquet`` (the same table, typed),
 ``summary.csv`` (the statistics, long format), ``summary.md`` (overview tables and the
 failure messages), and with ``plot`` the figures in ``figures/``:
 
@@ -23,9 +24,10 @@ A grid of three or more axes gets the tables but no sweep figure.
 
 from __future__ import annotations
 
+import io
 import math
 from pathlib import Path
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any, Protocol
 
 import numpy as np
 import pandas as pd
@@ -34,7 +36,18 @@ from fosmc.result import atomic_write_text
 
 if TYPE_CHECKING:
     from fosmc.experiments.store import StudyStore
-    from fosmc.experiments.study import Plan
+
+
+class Plan(Protocol):
+    """What the summary reads of a study's plan (:class:`fosmc.experiments.study.Plan` is one).
+
+    Declared here so that this module does not import :mod:`fosmc.experiments.study`, which
+    imports this one: the dependency runs study → summary only.
+    """
+
+    study: Any  # .grid, .scenario, .controllers, .runs, .kind, .seed
+    runs: tuple
+    leading: tuple
 
 __all__ = ["statistics", "summary_markdown", "write_outputs", "STATISTICS"]
 
@@ -239,7 +252,7 @@ def _successful(table: pd.DataFrame, controller: str, metric: str) -> np.ndarray
 
 
 def _figures(table: pd.DataFrame, plan: "Plan", folder: Path) -> list[Path]:
-    from fosmc.plots import LABELS, STYLES, plt, save_figure
+    from fosmc.plots import LABELS, STYLES, ecdf_note, ecdf_style, plt, save_figure
 
     study = plan.study
     channels = [("l2_y", "L²[χ̄₁] (m)"), ("l2_theta", "L²[χ̄₂] (rad)")]
@@ -270,13 +283,14 @@ def _figures(table: pd.DataFrame, plan: "Plan", folder: Path) -> list[Path]:
                 values = np.sort(_successful(table, c, metric))
                 if values.size:
                     ax.step(values, np.arange(1, values.size + 1) / values.size, where="post", color=colour(c),
-                            label=name(c))
+                            label=name(c), **ecdf_style(c, values.size))
             ax.set_xlabel(text)
             ax.set_ylabel("fraction of runs ≤ x")
             ax.set_ylim(0, 1.02)
             ax.grid(True, alpha=0.3)
         axes[0].legend(fontsize=7)
-        fig.suptitle(f"{plan.study.scenario.name}: empirical CDF of L² (failed runs excluded)", fontsize=10)
+        note = ecdf_note({c: _successful(table, c, m) for c in study.controllers for m, _ in channels[:1]})
+        fig.suptitle(f"{plan.study.scenario.name}: empirical CDF of L² (failed runs excluded){note}", fontsize=10)
         written += save_figure(fig, folder / "l2_ecdf", formats=("png",))
 
     if len(study.grid) == 1:
@@ -335,12 +349,23 @@ def _figures(table: pd.DataFrame, plan: "Plan", folder: Path) -> list[Path]:
     return written
 
 
+def write_parquet(path: Path, table: pd.DataFrame) -> Path:
+    """``table`` as Parquet (pyarrow), written atomically: the same rows and values as ``runs.csv``, typed."""
+    from fosmc.result import atomic_write_bytes
+
+    buffer = io.BytesIO()
+    table.to_parquet(buffer, engine="pyarrow", index=False)
+    atomic_write_bytes(path, buffer.getvalue())
+    return path
+
+
 def write_outputs(plan: "Plan", store: "StudyStore", table: pd.DataFrame, plot: bool = True) -> list[Path]:
     """Write ``runs.csv``, ``summary.csv``, ``summary.md`` and (``plot``) the figures; return their paths."""
     from fosmc.experiments.store import FIGURES
 
     stats = statistics(table, plan)
-    paths = [store.write_table("runs.csv", table), store.write_table("summary.csv", stats)]
+    paths = [store.write_table("runs.csv", table), write_parquet(store.root / "runs.parquet", table),
+             store.write_table("summary.csv", stats)]
     path = store.root / "summary.md"
     atomic_write_text(path, summary_markdown(table, stats, plan))
     paths.append(path)
