@@ -53,11 +53,20 @@ def short_push(ring, n, f, f0, h_rate, mode, w, out):
     ``ring`` (C, W) at position n mod W; out_c = Σ_{k=0}^{min(n, W−1)} w_k g_{n−k}."""
     W = ring.shape[1]
     kmax = min(n, W - 1)
+    pos = n % W  # slot of g_n; g_{n−k} sits at (n − k) mod W
+    start = (n - kmax) % W  # slot of the oldest sample in the window
     for c in range(ring.shape[0]):
-        ring[c, n % W] = shift(f[c], f0[c], h_rate[c], n, mode)
+        ring[c, pos] = shift(f[c], f0[c], h_rate[c], n, mode)
         y = 0.0
-        for k in range(kmax, -1, -1):
-            y += w[k] * ring[c, (n - k) % W]
+        k = kmax
+        # oldest to newest: slots start … W−1, then 0 … pos when the window wraps around
+        for j in range(start, W if start > pos else pos + 1):
+            y += w[k] * ring[c, j]
+            k -= 1
+        if start > pos:
+            for j in range(pos + 1):
+                y += w[k] * ring[c, j]
+                k -= 1
         out[c] = y
 
 
