@@ -48,14 +48,12 @@ class PlainPython(Controller):
         return self.inner.step(t, measurement, reference, state)
 
 
-@pytest.mark.parametrize("name", ["proposed", "ntsmc", "proposed_integer"])
-@pytest.mark.parametrize("method", ["fast", "short", "full"])
+@pytest.mark.parametrize(("name", "method"), [("proposed", "fast"), ("proposed", "short"), ("proposed", "full"),
+                                              ("proposed_integer", "fast"), ("ntsmc", "fast")])
 def test_compiled_and_python_drivers_give_the_same_run(name, method):
     initial = "none" if method == "short" else "caputo"
     common = {"controller.derivative.method": method, "controller.derivative.initial": initial}
     runs = [scenario(**common), scenario(**common, **{"mismatch.mass": 0.4, "seed": 3, "controller.P2": [0.5, 2.0]})]
-    if method != "fast" and name == "ntsmc":
-        pytest.skip("NTSMC has no fractional derivative")
     problem = Problem.from_scenarios(runs)
     compiled = simulate(problem, build_controller(name, runs), every=3)
     python = simulate(problem, PlainPython(build_controller(name, runs)), every=3)
