@@ -3,6 +3,7 @@
 import json
 
 import numpy as np
+import pytest
 from typer.testing import CliRunner
 
 from fosmc import __version__
@@ -59,7 +60,13 @@ def test_simulate_writes_results_metrics_and_figure(tmp_path):
         recomputed = summary(saved)
         assert metrics[name]["success"] is True
         for key, value in recomputed.items():
-            np.testing.assert_allclose(metrics[name][key], value[0], rtol=0, atol=0)
+            if np.isfinite(value[0]):
+                np.testing.assert_allclose(metrics[name][key], value[0], rtol=0, atol=0)
+            else:  # strict JSON: null plus the reason
+                assert metrics[name][key] is None and key in metrics[name]["null_reason"]
+        assert metrics[name]["units"]["l2_y"] == "m" and metrics[name]["units"]["peak_torque"] == "N·m"
+    # Strict JSON: no NaN / Infinity tokens anywhere.
+    json.loads((out / "metrics.json").read_text(), parse_constant=lambda token: pytest.fail(f"{token} in metrics.json"))
     assert (out / "quicklook.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     # One controller only, by --controller.
     res = runner.invoke(app, ["simulate", str(path), "-c", "ntsmc", "--out", str(tmp_path / "one"), "--no-plot"])

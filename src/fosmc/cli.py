@@ -9,7 +9,9 @@ from typing import Annotated, List, Optional
 
 import typer
 from rich.console import Console
+from rich.markup import escape
 from rich.table import Table
+from rich.text import Text
 
 from fosmc._version import __version__
 
@@ -21,7 +23,23 @@ app = typer.Typer(
     add_completion=False,
     pretty_exceptions_enable=False,
 )
-console = Console(stderr=True)
+# Emoji codes off and markup escaped: a scenario named "a:b:3" or "[/x]" is printed as written.
+console = Console(stderr=True, emoji=False, highlight=False, soft_wrap=True)
+
+
+def _stdout() -> Console:
+    """A console on stdout (made per call: the test runner swaps sys.stdout)."""
+    return Console(emoji=False, highlight=False)
+
+
+def esc(value) -> str:
+    """``str(value)`` with Rich markup escaped: for every user-written string printed through Rich."""
+    return escape(str(value))
+
+
+def say(text: str) -> None:
+    """Print plain text (no markup, no emoji codes) on stderr."""
+    console.print(Text(str(text)))
 
 
 def _version_callback(value: bool) -> None:
@@ -40,8 +58,13 @@ def main(
 
 
 def fail(message: str, code: int = 2) -> None:
-    """Print an error line and exit with ``code`` (2: bad input, 1: a run failed)."""
-    console.print(f"[bold red]error:[/] {message}", highlight=False)
+    """Print one error message and exit with ``code`` (2: bad input, 1: a run failed, 130: interrupted).
+
+    The message is printed as plain text: nothing in it (a path, a name, a value the user
+    wrote) is read as Rich markup or an emoji code. Every command reports bad input this way:
+    exit 2, one message naming the field or path, no traceback.
+    """
+    console.print(Text("error: ", style="bold red") + Text(str(message)))
     raise typer.Exit(code)
 
 
@@ -120,17 +143,57 @@ def tune_command(
             typer.echo(f"{path} = {value:.3g}" if isinstance(value, float) else f"{path} = {value}")
 
 
+def metrics_record(values: dict[str, float], success: bool, message: str) -> dict:
+    """One controller's entry of ``metrics.json``: strict JSON, with units.
+
+    A metric that is not a finite number is written as ``null`` with the reason in
+    ``null_reason`` (``inf``: the quantity never happened within the horizon, e.g. a settling
+    time; NaN: it cannot be computed, e.g. the run stopped early), so any JSON reader can
+    load the file (``NaN`` and ``Infinity`` are not JSON).
+    """
+    import math
+
+    from fosmc.metrics import METRICS
+
+    out: dict = {}
+    reasons: dict[str, str] = {}
+    for key, value in values.items():
+        value = float(value)
+        if math.isfinite(value):
+            out[key] = value
+            continue
+        out[key] = None
+        if math.isinf(value) and value > 0:
+            reasons[key] = "+inf: never happened within the horizon (e.g. never settled)"
+        elif math.isinf(value):
+            reasons[key] = "-inf"
+        else:
+            reasons[key] = "not computed: the run did not reach the final time" if not success else "not computed (NaN)"
+    out["success"] = bool(success)
+    out["message"] = str(message)
+    out["null_reason"] = reasons
+    out["units"] = {key: METRICS[key].unit for key in values if key in METRICS}
+    return out
+
+
 @app.command("simulate")
 def simulate_command(
     scenario: str = typer.Argument(..., help="Scenario TOML file, or the name of a shipped scenario (e.g. paper)."),
     controller: Optional[List[str]] = typer.Option(
         None, "--controller", "-c", help="Controller to run (repeatable); default: the scenario's `controllers`."
     ),
-    out: Path = typer.Option(Path("results/simulate"), "--out", "-o", help="Output folder."),
+    out: Path = typer.Option(Path("results/simulate"), "--out", "-o",
+                             help="Output folder: new, or one fosmc made (replaced as a whole at the end)."),
     plot: bool = typer.Option(True, "--plot/--no-plot", help="Write a quick-look figure."),
+    force: bool = typer.Option(False, "--force", help="Replace fosmc output of another kind at --out (never a folder "
+                               "fosmc did not make)."),
 ) -> None:
     """Simulate a scenario: writes each result (.npz + .json), metrics.json and quicklook.png."""
+    import shutil
+
+    from fosmc import outdir
     from fosmc.controllers import CONTROLLERS
+    from fosmc.memory import MemoryRefused
     from fosmc.metrics import summary
     from fosmc.result import atomic_write_text
     from fosmc.simulate import simulate
@@ -140,32 +203,42 @@ def simulate_command(
     for name in names:
         if name not in CONTROLLERS:
             fail(f"`--controller` must be one of {', '.join(CONTROLLERS)}, got {name!r}")
+    try:
+        tmp = outdir.staging(out, "simulate", force)  # refused at once if --out is not ours to write
+    except outdir.OutputFolderError as exc:
+        fail(str(exc))
     results, metrics = {}, {}
-    with progress_bar() as bar:
-        for name in names:
-            task = bar.add_task(f"{name:18s}", total=scn.time.n_steps)
-            try:
-                res = simulate(scn, name, progress=lambda done, total: bar.update(task, completed=done))
-            except ValueError as exc:
-                fail(str(exc))
-            results[name] = res
-            metrics[name] = {k: float(v[0]) for k, v in summary(res).items()}
-            metrics[name]["success"] = bool(res.success[0])
-            metrics[name]["message"] = res.message[0]
-            res.save(out / name)
-    atomic_write_text(out / "metrics.json", json.dumps(metrics, indent=2))
-    if plot:
-        from fosmc.plots import quicklook, save_figure
+    try:
+        with progress_bar() as bar:
+            for name in names:
+                task = bar.add_task(f"{name:18s}", total=scn.time.n_steps)
+                try:
+                    res = simulate(scn, name, progress=lambda done, total: bar.update(task, completed=done))
+                except (MemoryRefused, ValueError) as exc:
+                    fail(str(exc))
+                results[name] = res
+                metrics[name] = metrics_record({k: float(v[0]) for k, v in summary(res).items()},
+                                               bool(res.success[0]), res.message[0])
+                res.save(tmp / name)
+        atomic_write_text(tmp / "metrics.json", json.dumps(metrics, indent=2, allow_nan=False, ensure_ascii=False))
+        if plot:
+            from fosmc.plots import quicklook, save_figure
 
-        save_figure(quicklook(results), out / "quicklook", formats=("png",))
-    table = Table(title=f"{scn.name}: L² norm (5.1) and torque", header_style="bold")
+            save_figure(quicklook(results), tmp / "quicklook", formats=("png",))
+        outdir.publish(tmp, out, "simulate", force)
+    except outdir.OutputFolderError as exc:
+        fail(str(exc))
+    finally:
+        shutil.rmtree(tmp, ignore_errors=True)
+    table = Table(title=f"{esc(scn.name)}: L² norm (5.1) and torque", header_style="bold")
     for col in ("controller", "L²[χ̄₁] (m)", "L²[χ̄₂] (rad)", "peak |τ| (N·m)", "status"):
         table.add_column(col)
+    shown = lambda v, f: "—" if v is None else format(v, f)  # noqa: E731
     for name, m in metrics.items():
-        table.add_row(name, f"{m['l2_y']:.4g}", f"{m['l2_theta']:.4g}", f"{m['peak_torque']:.3g}",
-                      "ok" if m["success"] else m["message"])
-    Console().print(table)
-    console.print(f"wrote {out}/", highlight=False)
+        table.add_row(esc(name), shown(m["l2_y"], ".4g"), shown(m["l2_theta"], ".4g"), shown(m["peak_torque"], ".3g"),
+                      "ok" if m["success"] else esc(m["message"]))
+    _stdout().print(table)
+    say(f"wrote {out}/")
     if not all(m["success"] for m in metrics.values()):
         raise typer.Exit(1)
 

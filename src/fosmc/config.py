@@ -21,7 +21,7 @@ from importlib import resources
 from pathlib import Path
 from typing import Annotated, Any, Literal, Union
 
-from pydantic import AfterValidator, BaseModel, BeforeValidator, ConfigDict, Field, ValidationError, model_validator
+from pydantic import AfterValidator, BaseModel, BeforeValidator, ConfigDict, Field, Strict, ValidationError, model_validator
 
 __all__ = [
     "Scenario",
@@ -54,16 +54,27 @@ def _finite(v) -> bool:
     return math.isfinite(v)
 
 
-Finite = Annotated[float, _rule(_finite, "must be finite")]
-Positive = Annotated[float, _rule(lambda v: _finite(v) and v > 0, "must be > 0")]
-NonNegative = Annotated[float, _rule(lambda v: _finite(v) and v >= 0, "must be >= 0")]
-Fraction = Annotated[float, _rule(lambda v: 0 < v < 1, "must lie in (0, 1)")]
-RelativeError = Annotated[float, _rule(lambda v: _finite(v) and v > -1, "must be > -1 (true = nominal × (1 + δ))")]
-PositivePair = Annotated[tuple[float, float], _rule(lambda v: _finite(v) and v > 0, "must be > 0 in both channels")]
-NonNegativePair = Annotated[tuple[float, float], _rule(lambda v: _finite(v) and v >= 0, "must be >= 0 in both channels")]
-FinitePair = Annotated[tuple[float, float], _rule(_finite, "must be finite")]
-FiniteTriple = Annotated[tuple[float, float, float], _rule(_finite, "must be finite")]
-NonNegativeTriple = Annotated[tuple[float, float, float], _rule(lambda v: _finite(v) and v >= 0, "must be >= 0")]
+#: A number: an int or a float, never a bool or a string ("0.5" and true are errors, not 0.5 and 1.0).
+Number = Annotated[float, Strict()]
+#: An integer: never a bool, a float or a string.
+Integer = Annotated[int, Strict()]
+
+Finite = Annotated[Number, _rule(_finite, "must be finite")]
+Positive = Annotated[Number, _rule(lambda v: _finite(v) and v > 0, "must be > 0")]
+NonNegative = Annotated[Number, _rule(lambda v: _finite(v) and v >= 0, "must be >= 0")]
+Fraction = Annotated[Number, _rule(lambda v: 0 < v < 1, "must lie in (0, 1)")]
+RelativeError = Annotated[Number, _rule(lambda v: _finite(v) and v > -1, "must be > -1 (true = nominal × (1 + δ))")]
+PositivePair = Annotated[tuple[Number, Number], _rule(lambda v: _finite(v) and v > 0, "must be > 0 in both channels")]
+NonNegativePair = Annotated[tuple[Number, Number], _rule(lambda v: _finite(v) and v >= 0, "must be >= 0 in both channels")]
+FinitePair = Annotated[tuple[Number, Number], _rule(_finite, "must be finite")]
+FiniteTriple = Annotated[tuple[Number, Number, Number], _rule(_finite, "must be finite")]
+NonNegativeTriple = Annotated[tuple[Number, Number, Number], _rule(lambda v: _finite(v) and v >= 0, "must be >= 0")]
+
+
+#: Most control periods a scenario may ask for (10⁹: a day of compute per run at today's speed).
+MAX_STEPS = 10**9
+#: Deepest nesting of tables and arrays a scenario file may have (the schema needs 4).
+MAX_DEPTH = 32
 
 
 class _Settings(BaseModel):
@@ -74,18 +85,22 @@ class _Settings(BaseModel):
 class TimeSettings(_Settings):
     """The time grid and the plant integrator."""
 
-    step: Annotated[float, _rule(lambda v: 0 < v <= 0.1, "must lie in (0, 0.1] s")] = Field(
+    step: Annotated[Number, _rule(lambda v: 0 < v <= 0.1, "must lie in (0, 0.1] s")] = Field(
         1e-3, description="control period h in s; the Grünwald–Letnikov derivative needs this uniform grid"
     )
     final: Positive = Field(20.0, description="final time in s")
     integrator: Literal["rk4", "rk45"] = Field("rk4", description="fixed-step RK4, or scipy's RK45 (the paper's ODE45)")
-    substeps: Annotated[int, Field(ge=1, le=1000)] = Field(1, description="RK4 steps per control period")
-    rtol: Annotated[float, _rule(lambda v: 0 < v < 1, "must lie in (0, 1)")] = Field(1e-9, description="RK45 relative tolerance")
+    substeps: Annotated[Integer, Field(ge=1, le=1000)] = Field(1, description="RK4 steps per control period")
+    rtol: Annotated[Number, _rule(lambda v: 0 < v < 1, "must lie in (0, 1)")] = Field(1e-9, description="RK45 relative tolerance")
     atol: Positive = Field(1e-11, description="RK45 absolute tolerance")
 
     @model_validator(mode="after")
     def _whole_steps(self):
-        n = round(self.final / self.step)
+        ratio = self.final / self.step  # inf for final = 1e308 or step = 5e-324: refused, not an OverflowError
+        if not ratio <= MAX_STEPS:
+            raise ValueError(f"`time.final` / `time.step` must be at most {MAX_STEPS:.0e} control periods, got "
+                             f"{self.final!r} / {self.step!r} = {ratio:.3g}")
+        n = round(ratio)
         if n < 2 or abs(n * self.step - self.final) > 1e-9 * self.final:
             raise ValueError(f"`time.final` must be a whole number (>= 2) of control periods `time.step`, got {self.final} / {self.step}")
         return self
@@ -149,7 +164,7 @@ class ReferenceSettings(_Settings):
     kind: Literal["paper", "aggressive", "sinusoid", "constant"] = "paper"
     y: HarmonicsSettings | None = Field(None, description="for kind = 'sinusoid' / 'constant'")
     theta: HarmonicsSettings | None = Field(None, description="for kind = 'sinusoid' / 'constant'")
-    min_abs_sin: Annotated[float, _rule(lambda v: 0 < v < 1, "must lie in (0, 1)")] = Field(
+    min_abs_sin: Annotated[Number, _rule(lambda v: 0 < v < 1, "must lie in (0, 1)")] = Field(
         0.2, description="reject a reference whose |sin Θ_d| comes below this (the chart is singular at 0)"
     )
 
@@ -194,7 +209,7 @@ class NoiseTerm(_Settings):
     kind: Literal["noise"]
     std: NonNegativeTriple = Field(description="RMS per channel [N, N, N·m]")
     cutoff: Positive = Field(description="band limit, Hz")
-    components: Annotated[int, Field(ge=1, le=1024)] = 32
+    components: Annotated[Integer, Field(ge=1, le=1024)] = 32
 
 
 class DecayingTerm(_Settings):
@@ -231,7 +246,7 @@ class StopSettings(_Settings):
     """When a run is declared diverged and stopped."""
 
     max_error: PositivePair = Field((5.0, 3.0), description="|χ̄| bound [m, rad]")
-    min_abs_sin: Annotated[float, _rule(lambda v: 0 < v < 1, "must lie in (0, 1)")] = Field(
+    min_abs_sin: Annotated[Number, _rule(lambda v: 0 < v < 1, "must lie in (0, 1)")] = Field(
         0.05, description="stop when the heading's |sin Θ| falls below this (the chart's singular band)"
     )
 
@@ -243,7 +258,7 @@ class DerivativeSettings(_Settings):
     initial: Literal["none", "caputo"] = Field(
         "none", description="'none' = raw GL as the paper states; 'caputo' = initial-condition corrected"
     )
-    tol: Annotated[float, _rule(lambda v: 1e-12 <= v < 1, "must lie in [1e-12, 1)")] | None = Field(
+    tol: Annotated[Number, _rule(lambda v: 1e-12 <= v < 1, "must lie in [1e-12, 1)")] | None = Field(
         None, description="error bound for 'short'/'fast' (units of h^-γ max|f|)"
     )
 
@@ -251,7 +266,7 @@ class DerivativeSettings(_Settings):
 class NetworkSettings(_Settings):
     """The RBF network (3.6)–(3.7) and its update law (4.1)."""
 
-    nodes: Annotated[int, Field(ge=1, le=4096)] = 9
+    nodes: Annotated[Integer, Field(ge=1, le=4096)] = 9
     layout: Literal["diagonal", "random", "grid"] = "diagonal"
     width: Positive | None = Field(None, description="Gaussian width in normalised input units; default from spacing")
     learning_rate: Positive = Field(1.36, description="Λ_H = λ I")
@@ -291,8 +306,8 @@ class NTSMCSettings(_Settings):
     """
 
     beta: PositivePair = Field((1.0, 1.0), description="β of s = χ̄ + β⁻¹ sig(χ̄̇)^{p/q}")
-    p: Annotated[int, Field(ge=1)] = 7
-    q: Annotated[int, Field(ge=1)] = 5
+    p: Annotated[Integer, Field(ge=1)] = 7
+    q: Annotated[Integer, Field(ge=1)] = 5
     gain: PositivePair = Field((1.0, 1.0), description="switching gain η + ℓ per channel")
     switching: SwitchingSettings = Field(default_factory=SwitchingSettings)
 
@@ -384,7 +399,7 @@ class Scenario(_Settings):
 
     name: str = "custom"
     description: str = ""
-    seed: Annotated[int, Field(ge=0)] = 0
+    seed: Annotated[Integer, Field(ge=0)] = 0
     controllers: list[str] = Field(default_factory=lambda: ["ntsmc", "proposed_delta0", "proposed"])
     time: TimeSettings = Field(default_factory=TimeSettings)
     robot: RobotSettings = Field(default_factory=RobotSettings)
@@ -399,6 +414,19 @@ class Scenario(_Settings):
     controller: ProposedSettings = Field(default_factory=ProposedSettings)
     ntsmc: NTSMCSettings = Field(default_factory=NTSMCSettings)
     uncertainty: UncertaintySettings | None = Field(None, description="Monte Carlo distributions (fosmc montecarlo)")
+
+    @model_validator(mode="after")
+    def _resolved_reference(self):
+        # A harmonic above the Nyquist frequency 1/(2h) of the control grid cannot be tracked or
+        # even seen by the controller; far above it (1e308 Hz) the chart check overflows.
+        nyquist = 0.5 / self.time.step
+        for channel in ("y", "theta"):
+            harmonics = getattr(self.reference, channel)
+            for k, f in enumerate(harmonics.frequency if harmonics is not None else ()):
+                if f > nyquist:
+                    raise ValueError(f"`reference.{channel}.frequency.{k}` must be at most the Nyquist frequency "
+                                     f"1/(2 time.step) = {nyquist:g} Hz of the control grid, got {f!r}")
+        return self
 
     @model_validator(mode="after")
     def _known_controllers(self):
@@ -461,6 +489,28 @@ def _first_model(annotation):
     return None
 
 
+def _short(value, limit: int = 80) -> str:
+    """``repr(value)``, cut to ``limit`` characters (a bad value may be a huge or deeply nested list)."""
+    try:
+        text = repr(value)
+    except RecursionError:  # pragma: no cover - nesting is bounded by MAX_DEPTH before validation
+        text = f"<{type(value).__name__} nested too deeply to show>"
+    return text if len(text) <= limit else text[:limit - 3] + "..."
+
+
+def _depth(data, limit: int) -> int:
+    """Nesting depth of tables and arrays in ``data`` (iterative; stops counting past ``limit``)."""
+    deepest, stack = 0, [(data, 1)]
+    while stack:
+        node, depth = stack.pop()
+        if isinstance(node, (dict, list, tuple)):
+            deepest = max(deepest, depth)
+            if depth > limit:
+                return depth
+            stack.extend((child, depth + 1) for child in (node.values() if isinstance(node, dict) else node))
+    return deepest
+
+
 def _describe(error: dict, model: type[BaseModel]) -> str:
     path = _path(error["loc"]) or "scenario"
     kind = error["type"]
@@ -480,11 +530,15 @@ def _describe(error: dict, model: type[BaseModel]) -> str:
         # A model-level rule names its fields itself; say which table it is about if it does not.
         where = _path(error["loc"])
         return message if not where or message.startswith(f"`{where}") else f"`{where}`: {message}"
+    if kind in ("float_type", "int_type", "float_parsing", "int_parsing", "int_from_float") and isinstance(value, (bool, str)):
+        what = "a number" if kind.startswith("float") else "an integer"
+        why = "true/false is not a number" if isinstance(value, bool) else "text is not a number; drop the quotes"
+        return f"`{path}` must be {what} ({why}), got {_short(value)}"
     if kind == "literal_error":
         message = message.replace("Input should be", "must be")
     elif message.startswith("Input should be"):
         message = "must be" + message[len("Input should be"):]
-    return f"`{path}` {message}, got {value!r}"
+    return f"`{path}` {message}, got {_short(value)}"
 
 
 def _raise(exc: ValidationError, model: type[BaseModel], source: str) -> None:
@@ -496,6 +550,12 @@ def _raise(exc: ValidationError, model: type[BaseModel], source: str) -> None:
 # ---------------------------------------------------------------------------- loading
 def parse_scenario(data: dict, *, source: str = "") -> Scenario:
     """Validate a dict (parsed TOML) into a :class:`Scenario`; raise :class:`ScenarioError`."""
+    if not isinstance(data, dict):
+        raise ScenarioError(f"invalid scenario{f' {source}' if source else ''}: must be a table of settings, "
+                            f"got {type(data).__name__}")
+    if _depth(data, MAX_DEPTH) > MAX_DEPTH:
+        raise ScenarioError(f"invalid scenario{f' {source}' if source else ''}: tables and arrays nest more than "
+                            f"{MAX_DEPTH} levels deep (the schema needs 4)")
     try:
         return Scenario.model_validate(data)
     except ValidationError as exc:
@@ -526,15 +586,29 @@ def load_scenario(source: str | Path) -> Scenario:
             raise ScenarioError(
                 f"`scenario` {str(source)!r} is neither a file nor a shipped scenario ({', '.join(shipped_scenarios())})"
             )
-        text, label = candidate.read_text(encoding="utf-8"), f"{source!r} (shipped)"
+        raw, label = candidate.read_bytes(), f"{source!r} (shipped)"
     else:
-        if not path.is_file():
+        if not path.exists():
             raise ScenarioError(f"`scenario` file {str(path)!r} does not exist")
-        text, label = path.read_text(encoding="utf-8"), str(path)
+        if not path.is_file():
+            raise ScenarioError(f"`scenario` {str(path)!r} is not a file")
+        try:
+            raw = path.read_bytes()
+        except OSError as exc:
+            raise ScenarioError(f"`scenario` file {str(path)!r} cannot be read: {exc.strerror or exc}") from None
+        label = str(path)
+    try:
+        text = raw.decode("utf-8")
+    except UnicodeDecodeError as exc:
+        raise ScenarioError(f"`scenario` {label} is not UTF-8 text (TOML must be): byte 0x{raw[exc.start]:02x} at "
+                            f"position {exc.start}") from None
     try:
         data = tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
         raise ScenarioError(f"`scenario` {label} is not valid TOML: {exc}") from None
+    except RecursionError:  # tomllib parses nested arrays and inline tables recursively
+        raise ScenarioError(f"`scenario` {label} nests arrays or tables too deeply to read (the schema needs "
+                            f"4 levels)") from None
     return parse_scenario(data, source=label)
 
 

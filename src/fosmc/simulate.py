@@ -154,6 +154,9 @@ def simulate(
     if _NEEDS_STATE.intersection(names) and "x" not in loop_names:
         loop_names.append("x")
 
+    from fosmc.memory import check_simulation  # refuse what would not fit, before allocating (fosmc.memory)
+    check_simulation(problem, ctrl, names, every)
+
     B, N, h = problem.batch_size, problem.n_steps, problem.h
     plant, chart, reference, integrator = problem.plant, problem.chart, problem.reference, problem.integrator
     disturbance = _DisturbanceTable(problem.disturbance, integrator, h, N, B)

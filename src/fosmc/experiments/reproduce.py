@@ -26,7 +26,8 @@ Everything is written into a hidden sibling folder and renamed into place at the
 (:func:`publish`): an interrupted command leaves the previous result folder as it was and no
 ``table1.*`` that looks whole. A run that fails (stops early, or raises) is reported: the
 folder is still written, marked *incomplete* in every table and report, and the command exits
-non-zero.
+non-zero. ``out`` must be new or a folder fosmc made (:mod:`fosmc.outdir`): a user's file
+or folder is never replaced.
 
 References
 ----------
@@ -45,7 +46,6 @@ import os
 import queue as queue_module
 import shutil
 import signal
-import tempfile
 import time
 from dataclasses import dataclass, field
 from importlib import resources
@@ -55,6 +55,7 @@ from typing import Any, Callable, Mapping, Sequence
 import numpy as np
 from scipy.integrate import trapezoid
 
+from fosmc import outdir
 from fosmc._version import __version__
 from fosmc.config import Scenario, apply_overrides, get_path, load_scenario, parse_scenario
 from fosmc.experiments.executors import worker_environment
@@ -1029,26 +1030,13 @@ def draw_figures(runs: str | os.PathLike, folder: str | os.PathLike, note: str |
     return written
 
 
-def publish(tmp: Path, out: Path) -> None:
-    """Move the finished folder ``tmp`` to ``out``, replacing an older ``out``.
+def publish(tmp: Path, out: Path, force: bool = False) -> None:
+    """Move the finished folder ``tmp`` to ``out``, replacing fosmc's older output there.
 
-    Two renames on the same file system: ``out`` → hidden ``.<name>.old-*``, ``tmp`` → ``out``;
-    then the old folder is deleted. If the process dies between the renames, the previous
-    results survive in the hidden folder; a reader never sees a mixture of old and new files.
+    :func:`fosmc.outdir.publish`: ``out`` must be new or a folder fosmc made (never a user's),
+    swapped in by two renames so a reader never sees a mixture of old and new files.
     """
-    old = None
-    if out.exists():
-        old = Path(tempfile.mkdtemp(prefix=f".{out.name}.old-", dir=out.parent))
-        old.rmdir()
-        os.replace(out, old)
-    try:
-        os.replace(tmp, out)
-    except BaseException:
-        if old is not None:
-            os.replace(old, out)
-        raise
-    if old is not None:
-        shutil.rmtree(old, ignore_errors=True)
+    outdir.publish(tmp, out, "reproduce", force)
 
 
 @dataclass
@@ -1074,6 +1062,7 @@ def reproduce(
     integrator_final: float | None = None,
     progress: Callable[[str, int, int], None] | None = None,
     on_plan: Callable[[list[RunSpec], Scenario], None] | None = None,
+    force: bool = False,
 ) -> Reproduction:
     """Run the reproduction and write the result folder ``out`` atomically.
 
@@ -1096,6 +1085,9 @@ def reproduce(
         ``progress(key, done, total)`` while the runs go.
     on_plan : callable, optional
         Called with the run list and the base scenario before the runs start.
+    force : bool
+        Replace fosmc output of another kind at ``out`` (a folder fosmc did not make is
+        refused whatever ``force`` says; see :mod:`fosmc.outdir`).
 
     Returns
     -------
@@ -1111,8 +1103,8 @@ def reproduce(
     specs = plan_runs(base, quick=quick, integrator_final=integrator_final)
     if on_plan is not None:
         on_plan(specs, base)
-    out.parent.mkdir(parents=True, exist_ok=True)
-    tmp = Path(tempfile.mkdtemp(prefix=f".{out.name}.tmp-", dir=out.parent))
+    outdir.check(out, "reproduce", force)  # before the runs: a folder fosmc must not replace is refused at once
+    tmp = outdir.staging(out, "reproduce", force)  # hidden sibling with the user's umask (not mkdtemp's 0700)
     try:
         phases: dict[str, float] = {}
         mark = time.perf_counter()
@@ -1156,7 +1148,7 @@ def reproduce(
 
         analysis["timing"]["total_s"] = time.perf_counter() - t0
         write_report(tmp, analysis)
-        publish(tmp, out)
+        publish(tmp, out, force)
     except BaseException:
         shutil.rmtree(tmp, ignore_errors=True)
         raise
