@@ -12,6 +12,7 @@ from fosmc.config import ScenarioError, apply_overrides, parse_scenario
 from fosmc.experiments.executors import SerialExecutor
 from fosmc.experiments.montecarlo import draw, draw_overrides, run_scenario, run_seed_of
 from fosmc.experiments.store import StudyFolderError, StudyStore, read_table
+from fosmc.outdir import OutputFolderError
 from fosmc.experiments.study import (
     ChunkJob,
     Study,
@@ -237,8 +238,10 @@ def test_another_study_in_the_same_folder_is_refused_unless_forced(reference, tm
     assert len(forced.table) == 6 and not forced.resumed
     (tmp_path / "stranger").mkdir()
     (tmp_path / "stranger" / "notes.txt").write_text("mine")
-    with pytest.raises(StudyFolderError, match="is not empty and holds no study.json"):
-        run_study(study(runs=2), tmp_path / "stranger", SerialExecutor(), plot=False)
+    for force in (False, True):  # a folder fosmc did not make is never written, --force or not
+        with pytest.raises(OutputFolderError, match="stranger is a folder fosmc did not make"):
+            run_study(study(runs=2), tmp_path / "stranger", SerialExecutor(), plot=False, force=force)
+    assert [p.name for p in (tmp_path / "stranger").iterdir()] == ["notes.txt"]
 
 
 # ---------------------------------------------------------------------------- failures are results
@@ -281,12 +284,13 @@ def test_a_run_that_breaks_the_integrator_is_a_failed_run_not_a_crashed_study(tm
     real = simulate_module.simulate
     calls = []
 
-    def flaky(scenarios, controller, **kwargs):
+    def flaky(problem, controller, **kwargs):
+        scenarios = problem.scenarios
         calls.append(len(scenarios))
         if any(s.seed == culprit for s in scenarios):
             raise IntegrationError("RK45 failed on [0.1, 0.101] s: Required step size is less than spacing between "
                                    "numbers.")
-        return real(scenarios, controller, **kwargs)
+        return real(problem, controller, **kwargs)
 
     monkeypatch.setattr(simulate_module, "simulate", flaky)
     result = run_study(study(runs=6, controllers=("ntsmc",)), tmp_path / "out", SerialExecutor(), chunk_size=4,

@@ -16,6 +16,7 @@ import numpy as np
 import pytest
 from typer.testing import CliRunner
 
+from fosmc import outdir
 from fosmc.cli import app
 from fosmc.config import apply_overrides, load_scenario
 from fosmc.experiments import reproduce as rp
@@ -128,6 +129,7 @@ def test_interrupted_run_leaves_the_old_folder_untouched(quick, tmp_path, monkey
     out = tmp_path / "paper"
     out.mkdir()
     (out / "old.txt").write_text("previous results")
+    (out / outdir.MARKER).write_text(outdir._marker_text("reproduce"))  # an earlier fosmc reproduce made it
     monkeypatch.setattr(rp, "run_all", _fake_run_all(quick))
     import fosmc.report
 
@@ -138,7 +140,7 @@ def test_interrupted_run_leaves_the_old_folder_untouched(quick, tmp_path, monkey
     monkeypatch.setattr(fosmc.report, "write_report", interrupted)
     with pytest.raises(KeyboardInterrupt):
         rp.reproduce(out, quick=True, workers=1)
-    assert sorted(p.name for p in out.iterdir()) == ["old.txt"]
+    assert sorted(p.name for p in out.iterdir()) == [outdir.MARKER, "old.txt"]
     assert sorted(p.name for p in tmp_path.iterdir()) == ["paper"]  # no temporary folder left
 
 
@@ -146,6 +148,7 @@ def test_finished_run_replaces_the_old_folder(quick, tmp_path, monkeypatch):
     out = tmp_path / "paper"
     out.mkdir()
     (out / "old.txt").write_text("previous results")
+    (out / outdir.MARKER).write_text(outdir._marker_text("reproduce"))  # an earlier fosmc reproduce made it
     monkeypatch.setattr(rp, "run_all", _fake_run_all(quick))
     rep = rp.reproduce(out, quick=True, workers=1)
     assert rep.complete

@@ -102,8 +102,8 @@ def list_controllers() -> None:
     table.add_column("name")
     table.add_column("what it is")
     for name, spec in CONTROLLERS.items():
-        table.add_row(name, spec.summary)
-    Console().print(table)
+        table.add_row(esc(name), esc(spec.summary))
+    _stdout().print(table)
 
 
 @app.command("scenarios")
@@ -136,7 +136,7 @@ def tune_command(
             fail(f"`--controller` must be one of {', '.join(SEARCH_SPACES)}, got {name!r}")
     for name in names:
         result = tune(scn, name, budget=budget, rounds=rounds, shrink=shrink, seed=seed,
-                      progress=lambda line: console.print(line, highlight=False))
+                      progress=say)
         typer.echo(f"# {name}: J = {result.score:.6g} (start {result.initial_score:.6g}), "
                    f"{result.evaluations} simulations")
         for path, value in result.best.items():
@@ -247,10 +247,13 @@ def simulate_command(
 # The paper's Table 1 and Figures 1–5: fosmc.experiments.reproduce and fosmc.report.
 @app.command("reproduce")
 def reproduce_command(
-    out: Path = typer.Option(Path("results/paper"), "--out", "-o", help="Result folder (replaced as a whole at the end)."),
+    out: Path = typer.Option(Path("results/paper"), "--out", "-o",
+                             help="Result folder: new, or one fosmc made (replaced as a whole at the end)."),
     quick: bool = typer.Option(False, "--quick", help="A short horizon and fewer checks (≤ 10 s), labelled QUICK everywhere."),
     scenario: str = typer.Option("paper", "--scenario", "-s", help="Scenario TOML file or shipped name."),
     workers: int = typer.Option(2, "--workers", "-j", min=1, help="Worker processes (the numbers do not depend on it)."),
+    force: bool = typer.Option(False, "--force", help="Replace fosmc output of another kind at --out (never a folder "
+                               "fosmc did not make)."),
 ) -> None:
     """Reproduce the paper's Table 1 and Figures 1–5, with a report that tests its claims.
 
@@ -264,6 +267,8 @@ def reproduce_command(
 
     from fosmc.config import ScenarioError
     from fosmc.experiments.reproduce import reproduce
+    from fosmc.memory import MemoryRefused
+    from fosmc.outdir import OutputFolderError
 
     def terminated(signum, frame):  # SIGTERM cleans up like Ctrl-C: no half-written folder stays
         raise KeyboardInterrupt
@@ -283,11 +288,11 @@ def reproduce_command(
                     bar.update(tasks[key], completed=done, total=total)
 
             rep = reproduce(out, scenario=scenario, quick=quick, workers=workers, progress=on_progress,
-                            on_plan=on_plan)
-    except ScenarioError as exc:
+                            on_plan=on_plan, force=force)
+    except (ScenarioError, OutputFolderError, MemoryRefused) as exc:
         fail(str(exc))
     except KeyboardInterrupt:
-        console.print(f"interrupted: nothing written; {out}/ is as it was", highlight=False)
+        say(f"interrupted: nothing written; {out}/ is as it was")
         raise typer.Exit(130)
     except ValueError as exc:  # a scenario the reproduction cannot use (e.g. time.integrator = "rk45")
         fail(str(exc))
@@ -311,11 +316,10 @@ def _print_reproduction(rep, quick: bool) -> None:
         table.add_row(PAPER_LABELS[row["key"]], num(row["l2_y"]), num(row["paper_l2_y"]),
                       num(row["l2_theta"]), num(row["paper_l2_theta"]), num(row["peak_torque"], 3),
                       "ok" if row["success"] else "FAILED")
-    Console().print(table)
+    _stdout().print(table)
     for claim in a["claims"]:
-        Console().print(f"({claim['id']}) {claim['verdict']:>13s}  {claim['claim']}", highlight=False)
-    console.print(f"wrote {rep.folder}/ (report.html, report.md, table1.*, figure1–5) in {rep.wall_time_s:.1f} s",
-                  highlight=False)
+        _stdout().print(Text(f"({claim['id']}) {claim['verdict']:>13s}  {claim['claim']}"))
+    say(f"wrote {rep.folder}/ (report.html, report.md, table1.*, figure1–5) in {rep.wall_time_s:.1f} s")
     if not rep.complete:
         lines = "; ".join(f"{f['key']}: {f['message']}" for f in rep.failed)
         fail(f"{len(rep.failed)} run(s) failed, the report is marked incomplete — {lines}", code=1)
@@ -358,11 +362,12 @@ def _run_study_command(study_kwargs: dict, scenario: str, grid: list[str], out: 
                        chunk_size: Optional[int], executor, force: bool, plot: bool) -> None:
     from concurrent.futures.process import BrokenProcessPool
 
+    from fosmc import outdir
     from fosmc.config import ScenarioError
     from fosmc.experiments.executors import ExecutorError
-    from fosmc.experiments.store import StudyFolderError
-    from fosmc.experiments.study import Study, StudyInterrupted, command_line, plan_study, run_study
+    from fosmc.experiments.study import ChunkError, Study, StudyInterrupted, command_line, plan_study, run_study
     from fosmc.experiments.sweep import parse_grid
+    from fosmc.memory import MemoryRefused
 
     scn = _load(scenario)
     if chunk_size is not None and chunk_size < 1:
@@ -370,38 +375,45 @@ def _run_study_command(study_kwargs: dict, scenario: str, grid: list[str], out: 
     try:
         axes = tuple(parse_grid(spec, scn) for spec in grid)
         study = Study(scenario=scn, grid=axes, **study_kwargs)
-        plan = plan_study(study)  # every run validated before anything runs
     except (ScenarioError, ValueError) as exc:
         fail(str(exc))
-    folder = out if out is not None else Path("results") / f"{default_out}-{scn.name}"
+    import re
+
+    safe = re.sub(r"[^A-Za-z0-9._-]+", "_", scn.name).strip("._") or "scenario"  # a name is not a path
+    folder = out if out is not None else Path("results") / f"{default_out}-{safe}"
+    try:
+        outdir.check(folder, "study", force)  # a folder fosmc must not write is refused before planning
+        plan = plan_study(study)  # every run validated before anything runs (refused first if it cannot fit)
+    except (ScenarioError, ValueError, outdir.OutputFolderError) as exc:  # MemoryRefused is a ValueError
+        fail(str(exc))
     if study.kind == "montecarlo" and scn.uncertainty is None:
-        console.print(f"note: scenario {scn.name!r} has no \\[uncertainty] table; the runs differ only in their seeds "
-                      "(disturbance and sensor noise)", highlight=False)
+        say(f"note: scenario {scn.name!r} has no [uncertainty] table; the runs differ only in their seeds "
+            "(disturbance and sensor noise)")
     n_points = len({r.point for r in plan.runs})
     what = (f"{study.runs} runs" if study.kind == "montecarlo" else f"{n_points} grid points × {max(study.runs, 1)} run(s)")
-    console.print(f"{study.kind} of {scn.name!r}: {what} × {len(study.controllers)} controller(s) "
-                  f"= {plan.n_tasks} simulations on {executor.name} → {folder}/", highlight=False)
+    say(f"{study.kind} of {scn.name!r}: {what} × {len(study.controllers)} controller(s) "
+        f"= {plan.n_tasks} simulations on {executor.name} → {folder}/")
     try:
         with progress_bar() as bar:
             task = bar.add_task(f"{study.kind:10s}", total=plan.n_tasks)
             result = run_study(study, folder, executor, chunk_size=chunk_size, force=force, plot=plot,
-                               command=command_line(), plan=plan,
+                               command=command_line(), plan=plan, on_note=lambda text: say(f"note: {text}"),
                                progress=lambda done, total: bar.update(task, completed=done))
     except StudyInterrupted as exc:
         fail(str(exc), code=130)
-    except StudyFolderError as exc:
+    except (outdir.OutputFolderError, MemoryRefused) as exc:  # StudyFolderError, StudyLocked are OutputFolderErrors
         fail(str(exc))
+    except ChunkError as exc:
+        fail(str(exc), code=1)
     except ExecutorError as exc:
         fail(str(exc), code=1)
     except BrokenProcessPool as exc:
         fail(f"a worker process died ({exc}); out of memory? Finished chunks are saved in {folder}: rerun with a "
              "smaller --chunk-size or fewer --workers to resume", code=1)
     if result.resumed:
-        console.print(f"resumed: {result.runs_skipped} of {plan.n_tasks} simulations were already saved",
-                      highlight=False)
+        say(f"resumed: {result.runs_skipped} of {plan.n_tasks} simulations were already saved")
     _print_study_table(result)
-    console.print(f"wrote {folder}/ (runs.csv, summary.md, summary.csv{', figures/' if plot else ''})",
-                  highlight=False)
+    say(f"wrote {folder}/ (runs.csv, summary.md, summary.csv{', figures/' if plot else ''})")
 
 
 def _print_study_table(result) -> None:
@@ -412,10 +424,10 @@ def _print_study_table(result) -> None:
     study = result.plan.study
     columns = group_columns(result.plan)
     several = max(study.runs, 1) > 1
-    table = Table(title=f"{study.scenario.name}: {study.kind}, L² (5.1) over successful runs", header_style="bold")
+    table = Table(title=f"{esc(study.scenario.name)}: {study.kind}, L² (5.1) over successful runs", header_style="bold")
     stats = ["L²y mean (m)", "p95", "L²Θ mean (rad)", "p95"] if several else ["L²y (m)", "L²Θ (rad)"]
     for col in columns + ["runs", "failed"] + stats:
-        table.add_column(col.removeprefix("grid."))
+        table.add_column(esc(col.removeprefix("grid.")))
     for head, part in groups(result.table, result.plan):
         ok = part["success"].to_numpy(dtype=bool)
         cells = []
@@ -424,8 +436,8 @@ def _print_study_table(result) -> None:
             v = v[np.isfinite(v)]
             values = [v.mean(), np.quantile(v, 0.95)] if v.size else [None, None]
             cells += ["—" if x is None else f"{x:.4g}" for x in (values if several else values[:1])]
-        table.add_row(*[str(head[c]) for c in columns], str(len(part)), str(int((~ok).sum())), *cells)
-    Console().print(table)
+        table.add_row(*[esc(head[c]) for c in columns], str(len(part)), str(int((~ok).sum())), *cells)
+    _stdout().print(table)
 
 
 _SCENARIO_ARG = "Scenario TOML file, or the name of a shipped scenario (e.g. paper)."

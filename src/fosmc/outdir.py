@@ -141,9 +141,15 @@ def claim(out: str | os.PathLike, kind: str, force: bool = False) -> Path:
     state = check(out, kind, force)
     path = Path(out).resolve() if Path(out).is_symlink() else Path(out)
     try:
+        marker = read_marker(path) if state == "ours" else None
+        if marker is not None and marker["kind"] != kind:  # force: fosmc output of another kind, replaced
+            old = _fresh(path, "old")
+            old.rmdir()
+            os.replace(path, old)
+            shutil.rmtree(old, ignore_errors=True)
+            marker = None
         path.mkdir(parents=True, exist_ok=True)  # mode 0777 & ~umask
-        marker = read_marker(path)
-        if marker is None or marker.get("legacy") or marker["kind"] != kind:
+        if marker is None or marker.get("legacy"):
             _write_marker(path, kind)
     except OSError as exc:
         raise OutputFolderError(f"`--out` {out}: cannot write there: {exc.strerror or exc}") from None

@@ -480,6 +480,12 @@ class RBFNetwork:
                 rate = float(rate)
         if check:
             _check_update_args(weights, rate, h, leakage)
+        if not isinstance(leakage, numbers.Real):  # per-run leakage (B,): needs the per-run path
+            leakage = np.asarray(leakage, dtype=float)
+            if leakage.ndim == 0:
+                leakage = float(leakage)
+            elif isinstance(rate, numbers.Real):
+                rate = np.full(leakage.shape, rate)
         if isinstance(rate, numbers.Real):
             hl = h * rate
             if leakage:
@@ -487,7 +493,7 @@ class RBFNetwork:
             g = xi * hl
         else:
             hl = h * rate
-            if leakage:
+            if np.any(leakage):  # a scalar or (B,) leakage; `if leakage` is ambiguous for an array
                 weights *= (1.0 - hl * leakage)[:, None, None]
             g = xi * hl[:, None]
         # ξ rᵀ per run: one rounding per entry however it is formed, so the choice between
@@ -534,8 +540,14 @@ class RBFNetwork:
 def _check_update_args(weights: np.ndarray, rate, h, leakage) -> None:
     if isinstance(h, bool) or not (isinstance(h, numbers.Real) and math.isfinite(h) and h > 0):
         raise ValueError(f"`h` must be a finite number > 0, got {h!r}")
-    if not (isinstance(leakage, numbers.Real) and math.isfinite(leakage) and leakage >= 0):
-        raise ValueError(f"`leakage` must be a finite number >= 0, got {leakage!r}")
+    if isinstance(leakage, bool) or not isinstance(leakage, (numbers.Real, np.ndarray)):
+        raise ValueError(f"`leakage` must be a finite number >= 0 or a (B,) array of them, got {leakage!r}")
+    leak = np.asarray(leakage, dtype=float)
+    if leak.ndim not in (0, 1) or (leak.ndim == 1 and leak.shape != (weights.shape[0],)):
+        raise ValueError(f"`leakage` must be a scalar or shaped (B,) = ({weights.shape[0]},), got shape {leak.shape}")
+    if not (np.all(np.isfinite(leak)) and np.all(leak >= 0)):
+        raise ValueError(f"`leakage` must be finite and >= 0, got {leakage!r}")
+    leakage = float(leak.max()) if leak.size else 0.0
     if isinstance(rate, bool):
         raise ValueError(f"`rate` must be a number, got {rate!r}")
     if isinstance(rate, numbers.Real):

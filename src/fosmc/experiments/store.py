@@ -20,12 +20,26 @@ run keys — so a chunk computed twice (a Dask retry, a resumed run) overwrites 
 Assembly drops duplicate (controller, point, run) rows all the same, keeping the first in
 file-name order, and sorts, so the table never depends on the order chunks finished in.
 
+**Checksums.** After a chunk file is written its sha256 (and its series file's) is recorded
+in the manifest's ``chunks`` table (the manifest is rewritten atomically). On resume every
+chunk file is verified against it before anything is read: a chunk whose bytes differ (cut
+mid-row, a flipped digit) is *damaged* — renamed ``<id>.csv.damaged`` and its runs computed
+again; a ``.csv`` the manifest does not list (a stray file, or a chunk written just before a
+kill, whose checksum was never recorded) is ignored, not merged, and its runs computed again.
+Each of these is said in a note (:attr:`StudyStore.notes`). A ``study.json`` that cannot be
+read is a :class:`StudyFolderError` naming the way out (``--force``).
+
 **Resume.** Opening a folder whose manifest has the same spec hash resumes it: finished
 runs are read back and skipped. A different spec refuses with the fields that differ,
-unless ``force``, which deletes this module's files (and nothing else) and starts afresh. A
-non-empty folder without a manifest is refused too, so a typo in ``--out`` cannot mix
-studies. Leftover temporary files and series files without their chunk file (an interrupt
-between the two writes) are removed on open.
+unless ``force``, which deletes this module's files (and nothing else) and starts afresh.
+The folder itself must be new or fosmc's own (:func:`fosmc.outdir.claim`): a user's folder
+is refused whatever ``force`` says. Leftover temporary files and series files without their
+chunk file (an interrupt between the two writes) are removed on open.
+
+**One writer.** :meth:`StudyStore.lock` takes the lock file ``.fosmc-lock`` (holder's pid,
+host and process start time); a second process writing the same folder is refused with the
+holder named. A lock whose holder is gone (same host, pid dead or reused) is taken over, and
+said so; a lock from another host is never guessed stale.
 
 **Exact floats.** Tables are CSV with every float written by ``repr`` (the shortest string
 that reads back to the same double) and read back with round-trip parsing, so the table
@@ -35,15 +49,21 @@ values alone.
 
 from __future__ import annotations
 
+import hashlib
 import io
 import json
+import os
 import shutil
+import socket
+import time
+from contextlib import contextmanager
 from pathlib import Path
-from typing import Iterable, Sequence
+from typing import Iterable, Iterator, Sequence
 
 import numpy as np
 import pandas as pd
 
+from fosmc.outdir import OutputFolderError, claim
 from fosmc.result import atomic_write_bytes, atomic_write_text
 
 __all__ = ["StudyFolderError", "StudyStore", "read_table", "table_bytes"]
@@ -53,10 +73,47 @@ CHUNKS = "chunks"
 SERIES = "series"
 FIGURES = "figures"
 OUTPUTS = ("runs.csv", "summary.md", "summary.csv")
+LOCK = ".fosmc-lock"
 
 
-class StudyFolderError(RuntimeError):
+class StudyFolderError(OutputFolderError):
     """The output folder holds something this study must not overwrite or mix with."""
+
+
+class StudyLocked(StudyFolderError):
+    """Another process is writing this study folder."""
+
+
+def sha256(path: Path) -> str:
+    """Hex sha256 of a file's bytes."""
+    digest = hashlib.sha256()
+    with open(path, "rb") as fh:
+        for block in iter(lambda: fh.read(1 << 20), b""):
+            digest.update(block)
+    return digest.hexdigest()
+
+
+def _process_start(pid: int) -> str | None:
+    """Start time of process ``pid`` in clock ticks since boot (Linux), to tell a reused pid."""
+    try:
+        with open(f"/proc/{pid}/stat", encoding="ascii", errors="replace") as fh:
+            return fh.read().rsplit(")", 1)[1].split()[19]
+    except (OSError, IndexError):
+        return None
+
+
+def _alive(pid: int, start: str | None) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:  # someone else's live process
+        return True
+    if start is not None:
+        now = _process_start(pid)
+        if now is not None and now != start:
+            return False  # the pid was reused by another process
+    return True
 
 
 def _float(value) -> str:
@@ -113,9 +170,22 @@ class StudyStore:
 
     # ------------------------------------------------------------------ open
     def read_manifest(self) -> dict | None:
+        """The manifest, or None if there is none; :class:`StudyFolderError` if it is damaged."""
         if not self.manifest_path.is_file():
             return None
-        return json.loads(self.manifest_path.read_text(encoding="utf-8"))
+        try:
+            data = json.loads(self.manifest_path.read_text(encoding="utf-8"))
+        except (OSError, ValueError) as exc:  # JSONDecodeError and UnicodeDecodeError are ValueErrors
+            why = getattr(exc, "msg", None) or getattr(exc, "reason", None) or str(exc)
+            raise StudyFolderError(
+                f"{self.manifest_path} is damaged ({why}); the study there cannot be resumed safely. Rerun with "
+                "--force to discard this study's files and start afresh, or choose another --out") from None
+        if not isinstance(data, dict) or not isinstance(data.get("spec"), dict) or "spec_hash" not in data \
+                or not isinstance(data.get("chunks", {}), dict):
+            raise StudyFolderError(
+                f"{self.manifest_path} is damaged (not a fosmc study manifest); rerun with --force to discard this "
+                "study's files and start afresh, or choose another --out")
+        return data
 
     def open(self, manifest: dict, force: bool = False) -> bool:
         """Start or resume the study ``manifest`` describes; True when resuming.
@@ -123,12 +193,31 @@ class StudyStore:
         Raises
         ------
         StudyFolderError
-            If the folder holds another study (the message lists what differs) or files
-            that are not a study's, and ``force`` is False.
+            If the folder holds another study (the message lists what differs) or a damaged
+            manifest and ``force`` is False.
+        OutputFolderError
+            If the folder is not new and not fosmc's own (whatever ``force`` says).
         """
-        old = self.read_manifest()
+        claim(self.root, "study", force)
+        self.notes: list[str] = getattr(self, "notes", [])
+        try:
+            old = self.read_manifest()
+        except StudyFolderError:
+            if not force:
+                raise
+            old = None
+            self.notes.append(f"discarded the study in {self.root}: its {MANIFEST} was damaged (--force)")
         if old is not None and old.get("spec_hash") == manifest["spec_hash"]:
+            self.manifest = {**manifest, "created": old.get("created", manifest.get("created")),
+                             "chunks": dict(old.get("chunks", {}))}
+            if "chunks" not in old:  # written before checksums were recorded: adopt its chunks as they are
+                files = self.chunk_files()
+                self.manifest["chunks"] = {p.stem: {"sha256": sha256(p), "rows": None} for p in files}
+                if files:
+                    self.notes.append(f"{self.root}: recorded the checksums of {len(files)} chunk(s) written before "
+                                      "fosmc recorded them (adopted as they are, not verified)")
             self._tidy()
+            self._verify()
             return True
         if old is not None and not force:
             diff = _differences(old.get("spec", {}), manifest["spec"]) or ["spec_hash"]
@@ -137,13 +226,86 @@ class StudyStore:
                 f"--out, or pass --force to discard it. Differences:\n  " + "\n  ".join(diff[:12])
                 + (f"\n  ... and {len(diff) - 12} more" if len(diff) > 12 else "")
             )
-        if old is None and self.root.is_dir() and any(self.root.iterdir()) and not force:
-            raise StudyFolderError(f"{self.root} is not empty and holds no {MANIFEST}; choose an empty or new --out "
-                                   "(or pass --force to write into it)")
         self.discard()
         self.root.mkdir(parents=True, exist_ok=True)
-        atomic_write_text(self.manifest_path, json.dumps(manifest, indent=2, sort_keys=False) + "\n")
+        self.manifest = {**manifest, "chunks": {}}
+        self._save_manifest()
         return False
+
+    def _save_manifest(self) -> None:
+        atomic_write_text(self.manifest_path, json.dumps(self.manifest, indent=2, sort_keys=False) + "\n")
+
+    def _verify(self) -> None:
+        """Check every chunk file against its recorded checksum (see the module docstring)."""
+        recorded: dict = self.manifest["chunks"]
+        folder = self.root / CHUNKS
+        present = {p.name: p for p in folder.iterdir() if p.is_file() and not p.name.startswith(".")} \
+            if folder.is_dir() else {}
+        for name, path in sorted(present.items()):
+            if not name.endswith(".csv"):
+                if not name.endswith(".damaged"):
+                    self.notes.append(f"ignored {CHUNKS}/{name}: not a chunk file of this study")
+                continue
+            entry = recorded.get(path.stem)
+            if entry is None:
+                self.notes.append(f"ignored {CHUNKS}/{name}: {MANIFEST} does not record it (a stray file, or a chunk "
+                                  "written just before an interrupt); not merged, its runs are computed again")
+                continue
+            series = self.series_path(path.stem)
+            damaged = sha256(path) != entry.get("sha256")
+            if not damaged and entry.get("series_sha256") is not None:
+                damaged = not series.is_file() or sha256(series) != entry["series_sha256"]
+            if damaged:
+                os.replace(path, path.with_name(name + ".damaged"))
+                series.unlink(missing_ok=True)
+                del recorded[path.stem]
+                self.notes.append(f"{CHUNKS}/{name} is damaged (its checksum differs from the one in {MANIFEST}): "
+                                  f"kept as {name}.damaged, its {entry.get('rows', '?')} rows are computed again")
+        for chunk_id in [c for c in recorded if f"{c}.csv" not in present]:
+            del recorded[chunk_id]
+            self.notes.append(f"{CHUNKS}/{chunk_id}.csv is missing: its runs are computed again")
+        self._save_manifest()
+
+    @contextmanager
+    def lock(self) -> Iterator[None]:
+        """Hold the folder's lock file while writing (see the module docstring)."""
+        path = self.root / LOCK
+        self.notes = getattr(self, "notes", [])
+        mine = {"pid": os.getpid(), "host": socket.gethostname(), "start": _process_start(os.getpid()),
+                "since": time.strftime("%Y-%m-%dT%H:%M:%S%z")}
+        for _ in range(3):
+            try:
+                fd = os.open(path, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o666)
+            except FileExistsError:
+                try:
+                    holder = json.loads(path.read_text(encoding="utf-8"))
+                    pid, host = int(holder["pid"]), str(holder["host"])
+                except (OSError, ValueError, KeyError, TypeError):
+                    holder, pid, host = None, None, None
+                if holder is not None and host != mine["host"]:
+                    raise StudyLocked(f"{self.root} is being written by process {pid} on host {host} (since "
+                                      f"{holder.get('since', '?')}); wait for it, or if it is gone delete {path}")
+                if holder is not None and _alive(pid, holder.get("start")):
+                    raise StudyLocked(f"{self.root} is being written by another fosmc process (pid {pid} on this "
+                                      f"host, since {holder.get('since', '?')}); wait for it to finish or stop it, "
+                                      "or choose another --out")
+                self.notes.append(f"took over the lock of {self.root}: its holder "
+                                  + (f"(pid {pid}) is no longer running" if holder else "left an unreadable lock file"))
+                path.unlink(missing_ok=True)
+                continue
+            with os.fdopen(fd, "w", encoding="utf-8") as fh:
+                json.dump(mine, fh)
+            break
+        else:  # pragma: no cover - three processes racing for one stale lock
+            raise StudyLocked(f"{self.root}: could not take the lock {path}")
+        try:
+            yield
+        finally:
+            try:
+                if json.loads(path.read_text(encoding="utf-8")).get("pid") == mine["pid"]:
+                    path.unlink()
+            except (OSError, ValueError):
+                pass
 
     def discard(self) -> None:
         """Delete this module's files from the folder (nothing else)."""
@@ -172,12 +334,31 @@ class StudyStore:
             np.savez(buffer, **series)
             atomic_write_bytes(self.series_path(chunk_id), buffer.getvalue())
         path = self.chunk_path(chunk_id)
-        atomic_write_bytes(path, table_bytes(rows))
+        data = table_bytes(rows)
+        atomic_write_bytes(path, data)
+        if hasattr(self, "manifest"):  # opened by open(): record the checksum (the chunk counts from then on)
+            entry = {"sha256": hashlib.sha256(data).hexdigest(), "rows": len(rows)}
+            if series is not None:
+                entry["series_sha256"] = hashlib.sha256(buffer.getvalue()).hexdigest()
+            self.manifest["chunks"][chunk_id] = entry
+            self._save_manifest()
         return path
 
+    def recorded_chunk_files(self) -> list[Path]:
+        """The chunk files the manifest records (all of them when the store was not opened)."""
+        files = self.chunk_files()
+        if not hasattr(self, "manifest"):
+            manifest = self.read_manifest() or {}
+            if "chunks" not in manifest:  # a study written before checksums were recorded
+                return files
+            recorded = manifest["chunks"]
+        else:
+            recorded = self.manifest["chunks"]
+        return [p for p in files if p.stem in recorded]
+
     def read_chunks(self) -> pd.DataFrame | None:
-        """Every finished chunk's rows, concatenated in file-name order (None if there are none)."""
-        tables = [read_table(p) for p in self.chunk_files()]
+        """Every recorded chunk's rows, concatenated in file-name order (None if there are none)."""
+        tables = [read_table(p) for p in self.recorded_chunk_files()]
         tables = [t for t in tables if len(t)]
         return pd.concat(tables, ignore_index=True, sort=False) if tables else None
 

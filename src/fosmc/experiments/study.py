@@ -19,11 +19,19 @@ into chunks of ``chunk_size`` runs. A chunk is one call
 ``simulate(scenarios, controller, record=("error", "tau"))`` — ``error_rate`` too with
 ``save_series`` — followed by :func:`fosmc.metrics.summary` of each run, computed on a
 contiguous copy of that run's series so the reductions see the same memory layout whatever
-the batch (numpy may round a strided reduction differently). If the batch's simulate call
-raises — one run cannot be built (its initial state lies in the chart's singular band, say),
-or RK45 fails on one run (:class:`fosmc.integrators.IntegrationError`) — its runs are
-simulated one by one and each run that raises is recorded with ``success = False`` and the
-reason: a run is never dropped, and one bad run does not abort the study.
+the batch (numpy may round a strided reduction differently). If the batch cannot be built
+because of one run (``ValueError`` from the problem or the controller: its initial state lies
+in the chart's singular band, say), or RK45 fails on one run
+(:class:`fosmc.integrators.IntegrationError`), its runs are simulated one by one and each run
+that raises is recorded with ``success = False`` and the reason: a run is never dropped, and
+one bad run does not abort the study. Any other exception is a bug, not a property of a run:
+the chunk fails with :class:`ChunkError` naming it, the study stops (the finished chunks
+stay saved), and nothing is retried behind the user's back. Messages name the study's run
+(``run 8``, ``run 2 of grid point 3``), never the index inside the chunk's batch.
+
+**Memory.** :func:`plan_study` refuses a study whose plan would not fit in memory before it
+plans anything (``--runs 1000000000`` is refused at once, not planned for hours), and
+:func:`run_study` refuses chunks that would not fit (:mod:`fosmc.memory`).
 
 **Invariance.** A run's scenario depends only on (base, grid point, master seed, run index);
 its simulation only on its scenario (``simulate`` is bitwise batch-invariant); its metrics
@@ -42,6 +50,7 @@ from __future__ import annotations
 import hashlib
 import json
 import math
+import re
 import sys
 import time
 from dataclasses import dataclass, field
@@ -61,6 +70,7 @@ from fosmc.experiments.sweep import GridAxis, grid_points, grid_scenarios
 __all__ = [
     "RECORD",
     "SERIES_RECORD",
+    "ChunkError",
     "ChunkJob",
     "ChunkOutput",
     "Plan",
@@ -90,6 +100,10 @@ class StudyInterrupted(RuntimeError):
         self.folder, self.finished, self.total = Path(folder), finished, total
         super().__init__(f"interrupted: {finished} of {total} runs are saved in {folder}; "
                          "run the same command again to resume")
+
+
+class ChunkError(RuntimeError):
+    """A chunk failed for a reason that is not one of its runs' (a bug): reported, not retried."""
 
 
 # ---------------------------------------------------------------------------- the study
@@ -223,9 +237,12 @@ def plan_study(study: Study) -> Plan:
         For a reference that crosses the chart's singular set (a structural error every
         run of a batch would share).
     """
+    from fosmc.memory import check_study
     from fosmc.problem import batch_key
 
     base = study.scenario
+    n_points = math.prod(len(a.values) for a in study.grid) if study.grid else 1
+    check_study(n_points * max(study.runs, 1), base.time.n_steps, study.record)  # before planning anything
     points = grid_scenarios(base, study.grid) if study.grid else [base]
     overrides = grid_points(study.grid) if study.grid else [{}]
     grid_paths = [a.path for a in study.grid]
@@ -278,6 +295,8 @@ class ChunkJob:
     scenarios: tuple[Scenario, ...]
     record: tuple[str, ...]
     save_series: bool
+    #: The study's name of each run ("run 8", "run 2 of grid point 3"), for messages.
+    labels: tuple[str, ...] = ()
 
 
 @dataclass(frozen=True)
@@ -320,9 +339,10 @@ def make_chunks(plan: Plan, chunk_size: int, done: set[tuple] = frozenset()) -> 
                 keys = tuple((r.point, r.run) for r in part)
                 digest = _digest([plan.spec_hash, controller, [list(k) for k in keys]])[:10]
                 chunk_id = f"{controller}-p{keys[0][0]:04d}-r{keys[0][1]:06d}-n{len(keys):05d}-{digest}"
+                labels = tuple(f"run {r.run} of grid point {r.point}" if study.grid else f"run {r.run}" for r in part)
                 jobs.append(ChunkJob(chunk_id=chunk_id, controller=controller, keys=keys,
                                      scenarios=tuple(r.scenario for r in part), record=study.record,
-                                     save_series=study.save_series))
+                                     save_series=study.save_series, labels=labels))
     return jobs
 
 
@@ -348,44 +368,84 @@ def _failure(exc: Exception) -> str:
     return f"raised {type(exc).__name__}: {exc}"
 
 
-def run_chunk(job: ChunkJob) -> ChunkOutput:
-    """Simulate one chunk and compute its metrics (the function executors run on workers)."""
+def _relabel(message: str, b: int, label: str | None) -> str:
+    """``message`` with the batch index ``run b`` replaced by the study's name of the run."""
+    return message if label is None else re.sub(rf"\brun {b}\b", label, message)
+
+
+class _RunFailed(Exception):
+    """A batch could not be built or integrated because of (one of) its runs."""
+
+
+def _simulate_batch(scenarios, controller: str, record):
+    """Simulate a batch; :class:`_RunFailed` for the two failures a run can cause, see :func:`run_chunk`."""
+    from fosmc.controllers import build_controller
+    from fosmc.integrators import IntegrationError
+    from fosmc.problem import Problem
     from fosmc.simulate import simulate
+
+    try:  # a run that cannot be built: initial heading in the singular band, gains out of range, ...
+        problem = Problem.from_scenarios(list(scenarios))
+        ctrl = build_controller(controller, problem.scenarios)
+    except ValueError as exc:
+        raise _RunFailed(_failure(exc)) from exc
+    try:
+        return simulate(problem, ctrl, record=record)
+    except IntegrationError as exc:  # RK45 cannot meet its tolerance on a run
+        raise _RunFailed(_failure(exc)) from exc
+
+
+def run_chunk(job: ChunkJob) -> ChunkOutput:
+    """Simulate one chunk and compute its metrics (the function executors run on workers).
+
+    Raises
+    ------
+    ChunkError
+        For anything but a run that cannot be built or integrated (see the module docstring).
+    """
+    from fosmc.memory import MemoryRefused
 
     start, cpu = time.perf_counter(), time.process_time()
     B = len(job.scenarios)
+    labels = job.labels if len(job.labels) == B else (None,) * B
     try:
-        batch = simulate(list(job.scenarios), job.controller, record=job.record)
-        results = [(batch, b) for b in range(B)]
-        failures = [None] * B
+        try:
+            batch = _simulate_batch(job.scenarios, job.controller, job.record)
+            results = [(batch, b) for b in range(B)]
+            failures = [None] * B
+        except _RunFailed as exc:
+            # The batch failed as a whole because of one run: simulate the runs one by one so the
+            # others are kept (bit for bit: simulate is batch-invariant) and each culprit is
+            # recorded with success = False and the reason.
+            if B == 1:
+                results, failures = [None], [str(exc)]
+            else:
+                results, failures = [], []
+                for scenario in job.scenarios:
+                    try:
+                        results.append((_simulate_batch([scenario], job.controller, job.record), 0))
+                        failures.append(None)
+                    except _RunFailed as exc_run:
+                        results.append(None)
+                        failures.append(str(exc_run))
+    except MemoryRefused:
+        raise
     except Exception as exc:
-        # The batch failed as a whole because of one run: it cannot be built (its initial state
-        # is in the chart's singular band: ValueError), or it breaks the integration (RK45 cannot
-        # meet its tolerance: fosmc.integrators.IntegrationError), or anything else raised.
-        # Simulate the runs one by one so the others are kept (bit for bit: simulate is batch-
-        # invariant) and each culprit is recorded with success = False and the reason.
-        if B == 1:
-            results, failures = [None], [_failure(exc)]
-        else:
-            results, failures = [], []
-            for scenario in job.scenarios:
-                try:
-                    results.append((simulate([scenario], job.controller, record=job.record), 0))
-                    failures.append(None)
-                except Exception as exc_run:
-                    results.append(None)
-                    failures.append(_failure(exc_run))
+        runs = ", ".join(labels[:3]) + (", ..." if B > 3 else "") if labels[0] is not None else f"{B} runs"
+        raise ChunkError(f"chunk {job.chunk_id} ({job.controller}, {runs}) failed: {type(exc).__name__}: {exc}. "
+                         "This is not a property of a run but a fault in fosmc; the finished chunks are saved. "
+                         "Please report it with the command and scenario") from None
     metrics, success, message = [], [], []
-    for item, failure in zip(results, failures):
+    for item, failure, label in zip(results, failures, labels):
         if item is None:
             metrics.append({})
             success.append(False)
-            message.append(failure)
+            message.append(_relabel(failure, 0, label))  # a failure is raised by a batch of one
         else:
             result, b = item
             metrics.append(_metrics_of(result, b))
             success.append(bool(result.success[b]))
-            message.append(result.message[b])
+            message.append(_relabel(result.message[b], b, label))
     series = None
     if job.save_series:
         n_t = job.scenarios[0].time.n_steps + 1
@@ -423,6 +483,7 @@ class StudyResult:
     runs_skipped: int
     wall: float
     outputs: list[Path] = field(default_factory=list)
+    notes: list[str] = field(default_factory=list)
 
 
 def _manifest(plan: Plan, command: str | None) -> dict:
@@ -456,6 +517,7 @@ def run_study(
     progress: Callable[[int, int], None] | None = None,
     on_chunk: Callable[[int, ChunkJob, ChunkOutput], None] | None = None,
     plan: Plan | None = None,
+    on_note: Callable[[str], None] | None = None,
 ) -> StudyResult:
     """Run (or resume) ``study`` into the folder ``out``; return the assembled table.
 
@@ -482,54 +544,75 @@ def run_study(
         tests and logging; raising ``KeyboardInterrupt`` there acts as Ctrl-C).
     plan : Plan, optional
         ``plan_study(study)``, if already computed.
+    on_note : callable, optional
+        ``on_note(text)`` for each note on opening the folder (a damaged, unrecorded or
+        missing chunk recomputed, a stale lock taken over); also in ``StudyResult.notes``.
 
     Raises
     ------
     ScenarioError, ValueError
         Before anything runs, for an invalid study.
     StudyFolderError
-        If ``out`` holds another study and ``force`` is False.
+        If ``out`` holds another study or a damaged manifest and ``force`` is False, or another
+        process is writing it (:class:`~fosmc.experiments.store.StudyLocked`).
+    OutputFolderError
+        If ``out`` is not new and not a folder fosmc made (whatever ``force`` says).
+    MemoryRefused
+        If the chunks in flight would not fit in memory.
+    ChunkError
+        If a chunk fails for a reason that is not one of its runs'.
     StudyInterrupted
         On Ctrl-C; the folder keeps every finished chunk.
     """
     from fosmc.experiments.summary import write_outputs
 
+    from fosmc.memory import check_study
+    from fosmc.outdir import claim
+
     start = time.perf_counter()
     plan = plan or plan_study(study)
     store = StudyStore(out)
-    resumed = store.open(_manifest(plan, command), force=force)
-    done = store.finished_keys(study.key) & plan.keys()
-    total, finished = plan.n_tasks, len(done)
-    if progress is not None:
-        progress(finished, total)
-    executor = executor or LocalExecutor()
-    written = 0
-    by_key = {(r.point, r.run): r for r in plan.runs}
-    if finished < total:
-        try:
-            with executor:
-                # Sized once the executor is up: a remote cluster's worker count is known only then.
-                size = chunk_size if chunk_size is not None else auto_chunk_size(total - finished, executor.workers)
-                jobs = make_chunks(plan, size, done)
-                outputs = executor.map_unordered(run_chunk, jobs, keys=[j.chunk_id for j in jobs])
-                try:
-                    for index, output in outputs:
-                        job = jobs[index]
-                        store.write_chunk(job.chunk_id, _rows(by_key, job, output), output.series)
-                        written += 1
-                        finished += len(job.keys)
-                        if progress is not None:
-                            progress(finished, total)
-                        if on_chunk is not None:
-                            on_chunk(written, job, output)
-                finally:
-                    outputs.close()
-        except KeyboardInterrupt:
-            raise StudyInterrupted(store.root, finished, total) from None
-    table = assemble(plan, store)
-    paths = write_outputs(plan, store, table, plot=plot)
+    claim(store.root, "study", force)  # a user's folder is refused before anything is written
+    with store.lock():  # a second process writing this folder is refused
+        resumed = store.open(_manifest(plan, command), force=force)
+        notes = list(store.notes)
+        if on_note is not None:
+            for note in notes:
+                on_note(note)
+        done = store.finished_keys(study.key) & plan.keys()
+        total, finished = plan.n_tasks, len(done)
+        if progress is not None:
+            progress(finished, total)
+        executor = executor or LocalExecutor()
+        written = 0
+        by_key = {(r.point, r.run): r for r in plan.runs}
+        if finished < total:
+            try:
+                with executor:
+                    # Sized once the executor is up: a remote cluster's worker count is known only then.
+                    size = chunk_size if chunk_size is not None else auto_chunk_size(total - finished, executor.workers)
+                    check_study(len(plan.runs), max(r.scenario.time.n_steps for r in plan.runs), study.record,
+                                chunk_size=size, workers=executor.workers)
+                    jobs = make_chunks(plan, size, done)
+                    outputs = executor.map_unordered(run_chunk, jobs, keys=[j.chunk_id for j in jobs])
+                    try:
+                        for index, output in outputs:
+                            job = jobs[index]
+                            store.write_chunk(job.chunk_id, _rows(by_key, job, output), output.series)
+                            written += 1
+                            finished += len(job.keys)
+                            if progress is not None:
+                                progress(finished, total)
+                            if on_chunk is not None:
+                                on_chunk(written, job, output)
+                    finally:
+                        outputs.close()
+            except KeyboardInterrupt:
+                raise StudyInterrupted(store.root, finished, total) from None
+        table = assemble(plan, store)
+        paths = write_outputs(plan, store, table, plot=plot)
     return StudyResult(table=table, folder=store.root, plan=plan, resumed=resumed, chunks_run=written,
-                       runs_skipped=len(done), wall=time.perf_counter() - start, outputs=paths)
+                       runs_skipped=len(done), wall=time.perf_counter() - start, outputs=paths, notes=notes)
 
 
 def command_line() -> str:

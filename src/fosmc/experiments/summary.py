@@ -5,8 +5,11 @@ controller at one grid point — over the runs that reached the final time: ``me
 ``median``, ``p95`` (linear interpolation between order statistics, numpy's default) and
 ``worst`` (the largest value: every metric of :data:`fosmc.metrics.METRICS` is
 smaller-is-better). Failed runs are counted in ``failed``, never averaged: their metrics are
-NaN (see :mod:`fosmc.metrics`). A settling time that never settles is ``inf`` and
-propagates into the mean, p95 and worst as ``inf``.
+NaN (see :mod:`fosmc.metrics`). A quantity that never happened within the horizon (a
+settling or reaching time of ``inf``) is counted in ``never`` and left out of the
+statistics, which are over the runs where it happened: one run that never settles does not
+turn the mean settling time into ``inf``. When no run settled the statistics are empty
+(NaN, shown as "—") and ``never`` equals the successful runs.
 
 **Files** (:func:`write_outputs`, all written atomically): ``runs.csv`` (the table),
 ``summary.csv`` (the statistics, long format), ``summary.md`` (overview tables and the
@@ -72,19 +75,18 @@ def groups(table: pd.DataFrame, plan: "Plan"):
 
 
 def _stats(values: np.ndarray) -> dict[str, float]:
+    """Statistics over the finite values; ``never`` counts the +inf ones (never happened)."""
     values = values[~np.isnan(values)]
+    never = int(np.count_nonzero(np.isposinf(values)))
+    values = values[np.isfinite(values)]
     if values.size == 0:
-        return {s: math.nan for s in STATISTICS}
-    with np.errstate(invalid="ignore"):  # inf − inf between two never-settling runs
-        p95 = float(np.quantile(values, 0.95))
-    if math.isnan(p95):
-        p95 = math.inf
-    return {"mean": float(np.mean(values)), "median": float(np.median(values)), "p95": p95,
-            "worst": float(np.max(values))}
+        return {"never": never, **{s: math.nan for s in STATISTICS}}
+    return {"never": never, "mean": float(np.mean(values)), "median": float(np.median(values)),
+            "p95": float(np.quantile(values, 0.95)), "worst": float(np.max(values))}
 
 
 def statistics(table: pd.DataFrame, plan: "Plan") -> pd.DataFrame:
-    """Long table: group columns, ``metric``, ``runs``, ``failed``, mean, median, p95, worst."""
+    """Long table: group columns, ``metric``, ``runs``, ``failed``, ``never``, mean, median, p95, worst."""
     metrics = metric_columns(table, plan)
     rows = []
     for head, part in groups(table, plan):
@@ -92,7 +94,7 @@ def statistics(table: pd.DataFrame, plan: "Plan") -> pd.DataFrame:
         for metric in metrics:
             values = part[metric].to_numpy(dtype=float)[ok]
             rows.append({**head, "metric": metric, "runs": len(part), "failed": int((~ok).sum()), **_stats(values)})
-    return pd.DataFrame(rows, columns=group_columns(plan) + ["metric", "runs", "failed", *STATISTICS])
+    return pd.DataFrame(rows, columns=group_columns(plan) + ["metric", "runs", "failed", "never", *STATISTICS])
 
 
 # ---------------------------------------------------------------------------- markdown
@@ -167,6 +169,8 @@ def summary_markdown(table: pd.DataFrame, stats: pd.DataFrame, plan: "Plan") -> 
         lines.append("One run per grid point: the scenario as written (no Monte Carlo draws).")
     lines.append("")
     lines.append(f"Statistics are over the runs that reached the final time; failed runs are counted, not averaged. "
+                 f"A time that never came within the horizon (never settled, never reached) is counted in `never` "
+                 f"and left out of that metric's statistics. "
                  f"p95 is the 95th percentile, worst the largest value (every metric is smaller-is-better). "
                  f"Every run is a row of `runs.csv` ({len(table)} rows); every statistic of every metric is in "
                  f"`summary.csv`. fosmc {__version__}.")
@@ -195,8 +199,9 @@ def summary_markdown(table: pd.DataFrame, stats: pd.DataFrame, plan: "Plan") -> 
         for head, n, failed in counts:
             lines.append(f"## `{head['controller']}` — {n} runs, {failed} failed")
             lines.append("")
-            lines += _table(["metric", "unit", *STATISTICS],
-                            [[label(m), unit(m), *[stat(head, m, s) for s in STATISTICS]] for m in metrics])
+            lines += _table(["metric", "unit", *STATISTICS, "never"],
+                            [[label(m), unit(m), *[stat(head, m, s) for s in STATISTICS], stat(head, m, "never")]
+                             for m in metrics])
             lines.append("")
     else:
         stat_names = ("mean", "p95", "worst") if runs_per_point > 1 else ("mean",)
