@@ -124,3 +124,138 @@ def test_model_level_rules_name_their_table():
         parse_scenario({"disturbance": {"terms": [{"kind": "step", "amplitude": [1, 0, 0], "start": 10.0, "stop": 5.0}]}})
     with pytest.raises(ScenarioError, match=r"`controller.derivative.tol` must lie in \[1e-12, 1\), got 2.0"):
         parse_scenario({"controller": {"derivative": {"tol": 2.0}}})
+
+
+# ---------------------------------------------------------------------------- strict types, every numeric field
+#: A scenario with every optional table filled, so that every numeric field of the schema has a value.
+FULL = {
+    "reference": {"kind": "sinusoid", "y": {"offset": 0.1, "amplitude": [1.0], "frequency": [0.1], "phase": [0.0]},
+                  "theta": {"offset": 1.5, "amplitude": [0.2], "frequency": [0.2], "phase": [0.1]}},
+    "disturbance": {"terms": [
+        {"kind": "sinusoid", "amplitude": [1, 2, 3], "frequency": [0.5, 0.5, 1], "phase": [0, 0, 0]},
+        {"kind": "step", "amplitude": [1, 0, 0], "start": 1.0, "stop": 2.0},
+        {"kind": "noise", "std": [0.1, 0.1, 0.05], "cutoff": 5.0, "components": 8},
+        {"kind": "decaying", "amplitude": [1, 1, 1], "rate": 2.0, "frequency": [0, 0, 0], "phase": [1, 1, 1]},
+    ]},
+    "actuator": {"torque_limit": 8.0},
+    "controller": {"derivative": {"tol": 1e-6}, "network": {"width": 0.5}},
+    "uncertainty": {"mass": {"kind": "normal", "mean": 0.0, "std": 0.1, "range": [-0.2, 0.2]}},
+}
+
+
+def _numeric_leaves(node, path=""):
+    """(path, model class, field) of every number in a validated scenario (list entries one by one)."""
+    from pydantic import BaseModel
+
+    if isinstance(node, BaseModel):
+        for name in type(node).model_fields:
+            value = getattr(node, name)
+            where = f"{path}.{name}" if path else name
+            if isinstance(value, (int, float)) and not isinstance(value, bool):
+                yield where, type(node).__name__, name
+            elif isinstance(value, (list, tuple)) and value and all(isinstance(v, (int, float)) for v in value):
+                for k in range(len(value)):
+                    yield f"{where}.{k}", type(node).__name__, name
+            elif isinstance(value, (list, tuple)):
+                for k, item in enumerate(value):
+                    yield from _numeric_leaves(item, f"{where}.{k}")
+            else:
+                yield from _numeric_leaves(value, where)
+
+
+def _schema_numeric_fields():
+    """(model class, field) of every field whose type is a number or holds numbers, from the schema itself."""
+    import typing
+
+    from pydantic import BaseModel
+
+    found, seen, todo = set(), set(), [Scenario]
+    while todo:
+        model = todo.pop()
+        if model in seen:
+            continue
+        seen.add(model)
+        for name, info in model.model_fields.items():
+            stack = [info.annotation]
+            while stack:
+                ann = stack.pop()
+                if isinstance(ann, type) and issubclass(ann, BaseModel):
+                    todo.append(ann)
+                elif ann in (int, float):
+                    found.add((model.__name__, name))
+                stack.extend(typing.get_args(ann))
+    return found
+
+
+def test_every_numeric_field_is_strict():
+    """A bool or a string where a number belongs is an error naming the field; ints for floats stay accepted."""
+    full = parse_scenario(FULL)
+    leaves = list(_numeric_leaves(full))
+    covered = {(cls, name) for _, cls, name in leaves}
+    assert _schema_numeric_fields() <= covered, _schema_numeric_fields() - covered  # no numeric field left out
+    for path, _, _ in leaves:
+        for bad in (True, "0.5"):
+            with pytest.raises(ScenarioError) as info:
+                apply_overrides(full, {path: bad})
+            assert f"`{path}` must be a" in str(info.value) and repr(bad) in str(info.value), (path, str(info.value))
+
+
+def test_strict_numbers_from_toml_and_ints_for_floats(tmp_path):
+    path = tmp_path / "s.toml"
+    path.write_text("[robot]\nwheel_radius = true\n")
+    with pytest.raises(ScenarioError, match=r"`robot.wheel_radius` must be a number \(true/false is not a number\)"):
+        load_scenario(path)
+    path.write_text('[robot]\nwheel_radius = "0.5"\n')
+    with pytest.raises(ScenarioError, match=r"`robot.wheel_radius` must be a number \(text is not a number"):
+        load_scenario(path)
+    path.write_text("[robot]\nmass = 12\n[controller]\nP1 = [100, 200]\n")
+    s = load_scenario(path)
+    assert s.robot.mass == 12.0 and isinstance(s.robot.mass, float) and s.controller.P1 == (100.0, 200.0)
+    with pytest.raises(ScenarioError, match=r"`controller.network.nodes` must be an integer"):
+        parse_scenario({"controller": {"network": {"nodes": True}}})
+    with pytest.raises(ScenarioError, match=r"`seed` must be an integer"):
+        parse_scenario({"seed": "3"})
+
+
+# ---------------------------------------------------------------------------- inputs that used to raise
+@pytest.mark.parametrize("time, needle", [
+    ({"final": 1e308}, "`time.final` / `time.step` must be at most 1e+09 control periods, got 1e+308 / 0.001 = inf"),
+    ({"step": 5e-324}, "`time.final` / `time.step` must be at most 1e+09 control periods, got 20.0 / 5e-324 = inf"),
+    ({"final": 2e6}, "got 2000000.0 / 0.001 = 2e+09"),
+])
+def test_huge_step_counts_are_refused_not_overflowing(time, needle):
+    with pytest.raises(ScenarioError) as info:
+        parse_scenario({"time": time})
+    assert needle in str(info.value)
+
+
+def test_reference_frequency_above_nyquist_is_refused():
+    data = {"reference": {"kind": "sinusoid", "y": {"amplitude": [1.0], "frequency": [1e308]}, "theta": {"offset": 1.5}}}
+    with pytest.raises(ScenarioError, match=r"`reference.y.frequency.0` must be at most the Nyquist frequency "
+                                            r"1/\(2 time.step\) = 500 Hz of the control grid, got 1e\+308"):
+        parse_scenario(data)
+    data["reference"]["y"]["frequency"] = [500.0]  # at Nyquist: accepted
+    assert parse_scenario(data).reference.y.frequency == [500.0]
+
+
+def test_unreadable_files_are_clean_errors(tmp_path):
+    path = tmp_path / "latin1.toml"
+    path.write_bytes('name = "café"\n'.encode("latin-1"))
+    with pytest.raises(ScenarioError, match=r"is not UTF-8 text \(TOML must be\): byte 0xe9 at position 11"):
+        load_scenario(path)
+    deep = tmp_path / "deep.toml"
+    deep.write_text("a = " + "[" * 2000 + "]" * 2000 + "\n")
+    with pytest.raises(ScenarioError, match="nests arrays or tables too deeply"):
+        load_scenario(deep)
+    medium = tmp_path / "medium.toml"  # deep enough for the schema's limit, shallow enough for tomllib
+    medium.write_text("[controller]\nA = " + "[" * 100 + "]" * 100 + "\n")
+    with pytest.raises(ScenarioError, match="nest more than 32 levels deep"):
+        load_scenario(medium)
+    with pytest.raises(ScenarioError, match="is not a file"):
+        load_scenario(tmp_path)
+
+
+def test_huge_bad_values_are_shown_short():
+    with pytest.raises(ScenarioError) as info:
+        parse_scenario({"controller": {"alpha": [1.0] * 10000}})
+    assert len(str(info.value)) < 300 and str(info.value).endswith("...")

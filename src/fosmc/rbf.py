@@ -546,7 +546,7 @@ def _check_update_args(weights: np.ndarray, rate, h, leakage) -> None:
     if leak.ndim not in (0, 1) or (leak.ndim == 1 and leak.shape != (weights.shape[0],)):
         raise ValueError(f"`leakage` must be a scalar or shaped (B,) = ({weights.shape[0]},), got shape {leak.shape}")
     if not (np.all(np.isfinite(leak)) and np.all(leak >= 0)):
-        raise ValueError(f"`leakage` must be finite and >= 0, got {leakage!r}")
+        raise ValueError(f"`leakage` must be a finite number >= 0, got {leakage!r}")
     leakage = float(leak.max()) if leak.size else 0.0
     if isinstance(rate, bool):
         raise ValueError(f"`rate` must be a number, got {rate!r}")
