@@ -102,3 +102,87 @@ def test_tune_prints_toml_lines(tmp_path):
     res = runner.invoke(app, ["tune", str(path), "-c", "ntsmc", "--budget", "4", "--rounds", "1"])
     assert res.exit_code == 0, res.output
     assert "ntsmc.beta.0 = " in res.stdout and "ntsmc.p = " in res.stdout
+
+
+# ---------------------------------------------------------------------------- clean errors: exit 2, one message, no traceback
+def _clean_error(res, *needles):
+    assert res.exit_code == 2, res.output
+    assert "Traceback" not in res.output and res.exception is None or isinstance(res.exception, SystemExit)
+    assert res.output.count("error:") == 1, res.output
+    for needle in needles:
+        assert needle in res.output, (needle, res.output)
+
+
+def test_bad_files_and_values_give_one_clean_message(tmp_path):
+    cases = {
+        "latin1.toml": ('name = "café"\n'.encode("latin-1"), "is not UTF-8 text"),
+        "final.toml": (b"[time]\nfinal = 1e308\n", "`time.final` / `time.step` must be at most"),
+        "step.toml": (b"[time]\nstep = 5e-324\n", "`time.final` / `time.step` must be at most"),
+        "deep.toml": (("a = " + "[" * 2000 + "]" * 2000 + "\n").encode(), "nests arrays or tables too deeply"),
+        "freq.toml": (b'[reference]\nkind = "sinusoid"\ny = {amplitude = [1.0], frequency = [1e308]}\n'
+                      b"theta = {offset = 1.5}\n", "`reference.y.frequency.0` must be at most the Nyquist frequency"),
+        "bool.toml": (b"[robot]\nwheel_radius = true\n", "`robot.wheel_radius` must be a number"),
+        "text.toml": (b'[robot]\nwheel_radius = "0.5"\n', "`robot.wheel_radius` must be a number"),
+    }
+    for name, (data, needle) in cases.items():
+        path = tmp_path / name
+        path.write_bytes(data)
+        for command in (["simulate", str(path), "--out", str(tmp_path / "o")],
+                        ["montecarlo", str(path), "--runs", "2", "--out", str(tmp_path / "m")]):
+            _clean_error(runner.invoke(app, command), needle)
+    assert not (tmp_path / "o").exists() and not (tmp_path / "m").exists()
+
+
+def test_user_written_names_are_printed_as_written(tmp_path):
+    """Rich markup and emoji codes in a scenario name or a bad controller name are not interpreted."""
+    for name in ("[/x]", "a:b:3 :smile: [bold]x[/bold]"):
+        path = tmp_path / "s.toml"
+        path.write_text(SCENARIO.replace('name = "cli-test"', f"name = {json.dumps(name)}").replace("0.5", "0.02"))
+        res = runner.invoke(app, ["simulate", str(path), "-c", "ntsmc", "--out", str(tmp_path / "o"), "--no-plot"])
+        assert res.exit_code == 0, res.output
+        assert name in res.output and "😄" not in res.output and "🅱" not in res.output
+        res = runner.invoke(app, ["montecarlo", str(path), "-c", "ntsmc", "--runs", "1", "--executor", "serial",
+                                  "--out", str(tmp_path / "m"), "--no-plot", "--force"])
+        assert res.exit_code == 0, res.output
+        assert name in res.output
+    _clean_error(runner.invoke(app, ["simulate", str(path), "-c", "[/x]:smile:"]), "got '[/x]:smile:'")
+
+
+def test_a_run_too_large_for_memory_is_refused_before_allocating(tmp_path, monkeypatch):
+    import fosmc.memory
+
+    path = tmp_path / "s.toml"
+    path.write_text(SCENARIO)
+    # 501 samples × 1 run × (x 5 + 12 other series' widths ...) × 8 bytes: tens of kB; say only 1 kB is free.
+    monkeypatch.setattr(fosmc.memory, "available_bytes", lambda: 1000)
+    res = runner.invoke(app, ["simulate", str(path), "-c", "ntsmc", "--out", str(tmp_path / "o")])
+    _clean_error(res, "simulating 1 run(s) × 501 samples", "of memory, more than the 1 kB available",
+                 "refused before allocating", "keep every k-th sample")
+    assert not (tmp_path / "o").exists() and not [p for p in tmp_path.iterdir() if p.name.startswith(".")]
+    from fosmc.memory import simulation_bytes
+
+    # The figure is the recorded arrays: (N/every + 1) × B × Σ widths × 8 bytes.
+    assert simulation_bytes(500, 3, ("error", "tau")) == 501 * 3 * (2 + 2 + 5) * 8
+    assert simulation_bytes(500, 3, ("tau",), every=10) == 51 * 3 * 2 * 8
+
+
+def test_a_billion_runs_are_refused_at_once(tmp_path):
+    path = tmp_path / "s.toml"
+    path.write_text(SCENARIO)
+    res = runner.invoke(app, ["montecarlo", str(path), "--runs", "1000000000", "--out", str(tmp_path / "m")])
+    _clean_error(res, "planning 1000000000 runs", "20 TB", "fewer runs (--runs)")
+    res = runner.invoke(app, ["sweep", str(path), "--grid", "controller.alpha=0.1:0.9:100000",
+                              "--grid", "controller.A.0=1:10:10000", "--out", str(tmp_path / "m")])
+    _clean_error(res, "planning 1000000000 runs")
+    assert not (tmp_path / "m").exists()
+
+
+def test_study_chunks_too_large_for_memory_are_refused(tmp_path, monkeypatch):
+    import fosmc.memory
+
+    path = tmp_path / "s.toml"
+    path.write_text(SCENARIO)
+    monkeypatch.setattr(fosmc.memory, "available_bytes", lambda: 200_000)  # the plan fits, 4 × 8-run chunks do not
+    res = runner.invoke(app, ["montecarlo", str(path), "--runs", "8", "--chunk-size", "8", "--executor", "serial",
+                              "--out", str(tmp_path / "m"), "--no-plot"])
+    _clean_error(res, "1 chunk(s) of 8 runs × 501 samples", "fewer runs per chunk (--chunk-size)")

@@ -1,0 +1,215 @@
+"""Studies that cannot be damaged silently: chunk checksums, a damaged manifest, one writer, honest failures."""
+
+import json
+import math
+import os
+import socket
+import subprocess
+import sys
+
+import numpy as np
+import pandas as pd
+import pytest
+
+from fosmc.config import apply_overrides, parse_scenario
+from fosmc.experiments.executors import SerialExecutor
+from fosmc.experiments.store import LOCK, StudyFolderError, StudyLocked, StudyStore
+from fosmc.experiments.study import ChunkError, ChunkJob, Study, plan_study, run_chunk, run_study
+from fosmc.experiments.summary import statistics
+from fosmc.experiments.sweep import parse_grid
+from fosmc.simulate import simulate
+
+BASE = parse_scenario({"name": "safety", "time": {"final": 0.05}, "controllers": ["ntsmc"],
+                       "uncertainty": {"mass": [-0.2, 0.2], "initial_error_theta": [0.1, 0.3]}})
+
+
+def study(runs=6):
+    return Study(kind="montecarlo", scenario=BASE, runs=runs)
+
+
+@pytest.fixture(scope="module")
+def reference(tmp_path_factory):
+    folder = tmp_path_factory.mktemp("ref") / "out"
+    result = run_study(study(), folder, SerialExecutor(), chunk_size=2, plot=False)
+    return result, (folder / "runs.csv").read_bytes()
+
+
+def _fresh(tmp_path):
+    folder = tmp_path / "out"
+    run_study(study(), folder, SerialExecutor(), chunk_size=2, plot=False)
+    return folder, sorted((folder / "chunks").glob("*.csv"))
+
+
+# ---------------------------------------------------------------------------- checksums
+def test_manifest_records_a_checksum_per_chunk(reference, tmp_path):
+    import hashlib
+
+    folder, files = _fresh(tmp_path)
+    recorded = json.loads((folder / "study.json").read_text())["chunks"]
+    assert set(recorded) == {p.stem for p in files} and len(files) == 3
+    for path in files:
+        assert recorded[path.stem]["sha256"] == hashlib.sha256(path.read_bytes()).hexdigest()
+        assert recorded[path.stem]["rows"] == 2
+
+
+@pytest.mark.parametrize("damage", ["cut mid-row", "flipped digit"])
+def test_a_damaged_chunk_is_recomputed_and_said(reference, tmp_path, damage):
+    _, data = reference
+    folder, files = _fresh(tmp_path)
+    text = files[1].read_bytes()
+    if damage == "cut mid-row":
+        files[1].write_bytes(text[: len(text) - 40])
+    else:
+        i = text.index(b"0.0", text.index(b"\n") + 1) + 3  # a digit of a metric in the first data row
+        files[1].write_bytes(text[:i] + (b"1" if text[i:i + 1] != b"1" else b"2") + text[i + 1:])
+    notes = []
+    again = run_study(study(), folder, SerialExecutor(), chunk_size=2, plot=False, on_note=notes.append)
+    assert again.chunks_run == 1 and again.runs_skipped == 4
+    assert any(f"{files[1].name} is damaged" in n and "computed again" in n for n in notes), notes
+    assert (folder / "runs.csv").read_bytes() == data
+    assert (folder / "chunks" / (files[1].name + ".damaged")).read_bytes() != text  # kept for inspection
+    assert again.notes == notes
+
+
+def test_a_stray_csv_is_ignored_not_merged(reference, tmp_path):
+    _, data = reference
+    folder, files = _fresh(tmp_path)
+    rows = files[0].read_text().replace(",True,", ",False,")
+    (folder / "chunks" / "zz-from-elsewhere.csv").write_text(rows)  # would win the dedup if merged? it sorts last
+    (folder / "chunks" / "aa-from-elsewhere.csv").write_text(rows)  # ... this one sorts first and would
+    notes = []
+    again = run_study(study(), folder, SerialExecutor(), plot=False, on_note=notes.append)
+    assert again.chunks_run == 0
+    assert sum("does not record it" in n and "not merged" in n for n in notes) == 2, notes
+    assert (folder / "runs.csv").read_bytes() == data
+    assert (folder / "chunks" / "aa-from-elsewhere.csv").exists()  # ignored, not deleted
+
+
+def test_an_unrecorded_chunk_is_recomputed(reference, tmp_path):
+    """A chunk written just before a kill, whose checksum never reached the manifest, is not trusted."""
+    _, data = reference
+    folder, files = _fresh(tmp_path)
+    manifest = json.loads((folder / "study.json").read_text())
+    del manifest["chunks"][files[2].stem]
+    (folder / "study.json").write_text(json.dumps(manifest))
+    notes = []
+    again = run_study(study(), folder, SerialExecutor(), chunk_size=2, plot=False, on_note=notes.append)
+    assert again.chunks_run == 1 and any("does not record it" in n for n in notes)
+    assert (folder / "runs.csv").read_bytes() == data
+
+
+@pytest.mark.parametrize("damage", [b"{\"format\": \"fosmc-st", b"\xff\xfe", b"[1, 2]", b"{}"])
+def test_a_damaged_manifest_is_a_clear_error_with_the_way_out(reference, tmp_path, damage):
+    _, data = reference
+    folder, _ = _fresh(tmp_path)
+    (folder / "study.json").write_bytes(damage)
+    with pytest.raises(StudyFolderError, match=r"study.json is damaged .*--force to discard"):
+        run_study(study(), folder, SerialExecutor(), plot=False)
+    notes = []
+    forced = run_study(study(), folder, SerialExecutor(), chunk_size=2, plot=False, force=True, on_note=notes.append)
+    assert not forced.resumed and forced.chunks_run == 3 and any("was damaged (--force)" in n for n in notes)
+    assert (folder / "runs.csv").read_bytes() == data
+
+
+# ---------------------------------------------------------------------------- one writer
+def test_a_second_writer_is_refused_and_a_dead_ones_lock_taken_over(reference, tmp_path):
+    _, data = reference
+    folder, _ = _fresh(tmp_path)
+    lock = folder / LOCK
+    sleeper = subprocess.Popen([sys.executable, "-c", "import time; time.sleep(60)"])
+    try:
+        lock.write_text(json.dumps({"pid": sleeper.pid, "host": socket.gethostname(), "since": "now"}))
+        with pytest.raises(StudyLocked, match=rf"being written by another fosmc process \(pid {sleeper.pid} on this host"):
+            run_study(study(), folder, SerialExecutor(), plot=False)
+    finally:
+        sleeper.kill()
+        sleeper.wait()
+    notes = []
+    again = run_study(study(), folder, SerialExecutor(), plot=False, on_note=notes.append)  # the holder is dead now
+    assert any(f"took over the lock" in n and f"(pid {sleeper.pid}) is no longer running" in n for n in notes)
+    assert not lock.exists() and (folder / "runs.csv").read_bytes() == data and again.chunks_run == 0
+    lock.write_text(json.dumps({"pid": 1, "host": "elsewhere.example", "since": "now"}))
+    with pytest.raises(StudyLocked, match=r"process 1 on host elsewhere.example .* delete .*\.fosmc-lock"):
+        run_study(study(), folder, SerialExecutor(), plot=False)
+    # The lock is held while the study runs, and released after it.
+    lock.unlink()
+    seen = []
+    run_study(study(runs=7), tmp_path / "other", SerialExecutor(), plot=False,
+              on_chunk=lambda n, job, out: seen.append(json.loads((tmp_path / "other" / LOCK).read_text())["pid"]))
+    assert seen and set(seen) == {os.getpid()} and not (tmp_path / "other" / LOCK).exists()
+
+
+# ---------------------------------------------------------------------------- batch bugs, honest failures
+def test_a_leakage_sweep_runs_in_one_batch_and_equals_runs_alone(tmp_path, monkeypatch):
+    import fosmc.simulate as simulate_module
+
+    base = apply_overrides(BASE, {"controllers": ["proposed"], "uncertainty": None})
+    axis = parse_grid("controller.network.leakage=0,20,50", base)
+    sizes = []
+    real = simulate_module.simulate
+    monkeypatch.setattr(simulate_module, "simulate",
+                        lambda problem, ctrl, **kw: sizes.append(problem.batch_size) or real(problem, ctrl, **kw))
+    result = run_study(Study(kind="sweep", scenario=base, grid=(axis,)), tmp_path / "out", SerialExecutor(),
+                       chunk_size=3, plot=False)
+    assert sizes == [3]  # one batched call, no run-by-run fallback
+    monkeypatch.setattr(simulate_module, "simulate", real)
+    for p, leakage in enumerate(axis.values):
+        alone = simulate(apply_overrides(base, {"controller.network.leakage": leakage}), "proposed",
+                         record=("error", "tau"))
+        row = result.table.set_index("point").loc[p]
+        from fosmc.metrics import summary
+
+        assert row["l2_y"] == summary(alone)["l2_y"][0]
+    assert len(set(result.table["l2_y"])) == 3  # the leakage matters: three different results
+
+
+def test_a_failing_chunk_is_reported_not_retried_run_by_run(tmp_path, monkeypatch):
+    from typer.testing import CliRunner
+
+    import fosmc.simulate as simulate_module
+    from fosmc.cli import app
+
+    calls = []
+
+    def broken(problem, ctrl, **kwargs):
+        calls.append(problem.batch_size)
+        raise ValueError("The truth value of an array with more than one element is ambiguous")
+
+    monkeypatch.setattr(simulate_module, "simulate", broken)
+    plan = plan_study(study(runs=3))
+    job = ChunkJob("c1", "ntsmc", tuple((r.point, r.run) for r in plan.runs), tuple(r.scenario for r in plan.runs),
+                   ("error", "tau"), False, ("run 0", "run 1", "run 2"))
+    with pytest.raises(ChunkError, match=r"chunk c1 \(ntsmc, run 0, run 1, run 2\) failed: ValueError: The truth"):
+        run_chunk(job)
+    assert calls == [3]  # not retried one by one
+    path = tmp_path / "s.toml"
+    path.write_text(BASE.to_toml())
+    res = CliRunner().invoke(app, ["montecarlo", str(path), "--runs", "3", "--executor", "serial", "--out",
+                                   str(tmp_path / "m"), "--no-plot"])
+    assert res.exit_code == 1 and "failed: ValueError: The truth value" in res.output and "Traceback" not in res.output
+
+
+def test_messages_name_the_study_run_not_the_batch_index(tmp_path):
+    """Runs 2 and 4 start in the singular band; each message names its own study run."""
+    scn = apply_overrides(BASE, {"uncertainty": None})
+    bad = apply_overrides(scn, {"initial.error": [0.0, 1.56]})
+    job = ChunkJob("x", "ntsmc", ((0, 1), (0, 2), (0, 4)), (scn, bad, bad), ("error", "tau"), False,
+                   ("run 1", "run 2", "run 4"))
+    out = run_chunk(job)
+    assert out.success == [True, False, False]
+    assert "of run 2 is in the singular band" in out.message[1] and "of run 4 is in the" in out.message[2]
+    grid = parse_grid("initial.error.1=0.2,1.56", scn)
+    result = run_study(Study(kind="sweep", scenario=scn, grid=(grid,)), tmp_path / "out", SerialExecutor(),
+                       chunk_size=2, plot=False)
+    assert "of run 0 of grid point 1 is in the singular band" in result.table["message"][1]
+
+
+def test_never_settled_is_counted_apart_not_averaged():
+    plan = plan_study(study(runs=4))
+    table = pd.DataFrame({"controller": ["ntsmc"] * 4, "run": range(4), "seed": range(4),
+                          "settling_time_y": [1.0, 3.0, math.inf, math.inf], "success": [True] * 4, "message": [""] * 4})
+    row = statistics(table, plan).iloc[0]
+    assert row["never"] == 2 and row["mean"] == 2.0 and row["worst"] == 3.0 and row["median"] == 2.0
+    table["settling_time_y"] = math.inf
+    row = statistics(table, plan).iloc[0]
+    assert row["never"] == 4 and np.isnan(row["mean"])
