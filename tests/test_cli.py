@@ -174,6 +174,9 @@ def test_a_billion_runs_are_refused_at_once(tmp_path):
     res = runner.invoke(app, ["sweep", str(path), "--grid", "controller.alpha=0.1:0.9:100000",
                               "--grid", "controller.A.0=1:10:10000", "--out", str(tmp_path / "m")])
     _clean_error(res, "planning 1000000000 runs")
+    # One axis of a billion values is refused before numpy allocates it (it used to exhaust memory).
+    res = runner.invoke(app, ["sweep", str(path), "--grid", "controller.alpha=0:1:1000000000", "--out", str(tmp_path / "m")])
+    _clean_error(res, "n = 1000000000 is more than 1000000 values for one axis")
     assert not (tmp_path / "m").exists()
 
 

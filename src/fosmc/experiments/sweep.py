@@ -42,6 +42,8 @@ __all__ = ["GridAxis", "grid_points", "grid_scenarios", "parse_grid"]
 
 _FORMS = "path=lo:hi:n, path=lo:hi:n:log, path=a,b,... or path=value"
 _PATH = re.compile(r"^[A-Za-z_][A-Za-z0-9_]*(\.[A-Za-z0-9_]+)*$")
+#: Most values one ``lo:hi:n`` axis may have.
+MAX_AXIS = 10**6
 #: Fields a grid may not set (the command line has its own option for them).
 _FORBIDDEN = {"controllers": "choose controllers with --controller"}
 
@@ -135,6 +137,9 @@ def parse_grid(spec: str, base: Scenario) -> GridAxis:
         if not re.fullmatch(r"\d+", parts[2]) or int(parts[2]) < 2:
             raise _malformed(spec, f"n = {parts[2]!r} must be an integer >= 2")
         n = int(parts[2])
+        if n > MAX_AXIS:  # checked before linspace allocates n floats (10⁹ of them would exhaust memory)
+            raise _malformed(spec, f"n = {n} is more than {MAX_AXIS} values for one axis; a study that large could "
+                                   "not be planned in memory: split it into several")
         if log:
             if lo <= 0 or hi <= 0:
                 raise _malformed(spec, "a log range needs lo > 0 and hi > 0")
