@@ -140,6 +140,7 @@ FULL = {
     "actuator": {"torque_limit": 8.0},
     "controller": {"derivative": {"tol": 1e-6}, "network": {"width": 0.5}},
     "uncertainty": {"mass": {"kind": "normal", "mean": 0.0, "std": 0.1, "range": [-0.2, 0.2]}},
+    "plant": {"contact_timeconst": 0.01, "wheel_spin_inertia": 1e-4},
 }
 
 

@@ -176,6 +176,15 @@ def metrics_record(values: dict[str, float], success: bool, message: str) -> dic
     return out
 
 
+def _with_plant(scn, plant: Optional[str]):
+    """The scenario with ``plant.kind`` set from ``--plant`` (checked like any scenario field)."""
+    if plant is None:
+        return scn
+    if plant not in ("model", "mujoco"):
+        fail(f"`--plant` must be 'model' or 'mujoco', got {plant!r}")
+    return scn.replace({"plant.kind": plant})
+
+
 @app.command("simulate")
 def simulate_command(
     scenario: str = typer.Argument(..., help="Scenario TOML file, or the name of a shipped scenario (e.g. paper)."),
@@ -187,6 +196,9 @@ def simulate_command(
     plot: bool = typer.Option(True, "--plot/--no-plot", help="Write a quick-look figure."),
     force: bool = typer.Option(False, "--force", help="Replace fosmc output of another kind at --out (never a folder "
                                "fosmc did not make)."),
+    plant: Optional[str] = typer.Option(
+        None, "--plant", help="model (fosmc's plant) or mujoco (the robot on MuJoCo); default: the scenario's `plant.kind`."
+    ),
 ) -> None:
     """Simulate a scenario: writes each result (.npz + .json), metrics.json and quicklook.png."""
     import shutil
@@ -198,7 +210,7 @@ def simulate_command(
     from fosmc.result import atomic_write_text
     from fosmc.simulate import simulate
 
-    scn = _load(scenario)
+    scn = _with_plant(_load(scenario), plant)
     names = list(controller) if controller else list(scn.controllers)
     for name in names:
         if name not in CONTROLLERS:
