@@ -260,3 +260,11 @@ def test_huge_bad_values_are_shown_short():
     with pytest.raises(ScenarioError) as info:
         parse_scenario({"controller": {"alpha": [1.0] * 10000}})
     assert len(str(info.value)) < 300 and str(info.value).endswith("...")
+
+
+def test_engine_substeps_are_bounded():
+    """A MuJoCo step of 2.5e-12 s (found by fuzzing) would take 4·10⁸ engine steps per control period."""
+    with pytest.raises(ScenarioError, match=r"`plant.timestep` must give at most 10000 MuJoCo steps per control period "
+                                            r"`time.step`, got 0.001 / 2.5e-12 = 4e\+08"):
+        parse_scenario({"plant": {"kind": "mujoco", "timestep": 2.5e-12}})
+    assert parse_scenario({"plant": {"timestep": 2.5e-12}}).plant.kind == "model"  # only the engine's steps matter

@@ -73,6 +73,8 @@ NonNegativeTriple = Annotated[tuple[Number, Number, Number], _rule(lambda v: _fi
 
 #: Most control periods a scenario may ask for (10⁹: a day of compute per run at today's speed).
 MAX_STEPS = 10**9
+#: Most physics-engine steps per control period (``time.step / plant.timestep``).
+MAX_ENGINE_SUBSTEPS = 10_000
 #: Deepest nesting of tables and arrays a scenario file may have (the schema needs 4).
 MAX_DEPTH = 32
 
@@ -488,6 +490,15 @@ class Scenario(_Settings):
                 if f > nyquist:
                     raise ValueError(f"`reference.{channel}.frequency.{k}` must be at most the Nyquist frequency "
                                      f"1/(2 time.step) = {nyquist:g} Hz of the control grid, got {f!r}")
+        return self
+
+    @model_validator(mode="after")
+    def _bounded_engine_steps(self):
+        # plant.timestep = 2.5e-12 would make 4·10⁸ MuJoCo steps per control period: a run that never ends.
+        if self.plant.kind == "mujoco" and not self.time.step / self.plant.timestep <= MAX_ENGINE_SUBSTEPS:
+            raise ValueError(f"`plant.timestep` must give at most {MAX_ENGINE_SUBSTEPS} MuJoCo steps per control period "
+                             f"`time.step`, got {self.time.step!r} / {self.plant.timestep!r} = "
+                             f"{self.time.step / self.plant.timestep:.3g}")
         return self
 
     @model_validator(mode="after")
