@@ -85,8 +85,38 @@ def test_a_stray_csv_is_ignored_not_merged(reference, tmp_path):
     assert (folder / "chunks" / "aa-from-elsewhere.csv").exists()  # ignored, not deleted
 
 
+def test_a_chunk_is_recorded_before_its_file_and_a_missing_one_recomputed(reference, tmp_path, monkeypatch):
+    """Stopped between the manifest and the chunk file: the entry without a file is dropped, the runs redone."""
+    import fosmc.experiments.store as store_module
+
+    _, data = reference
+    folder = tmp_path / "out"
+    real = store_module.atomic_write_bytes
+    written = []
+
+    def stop_at_the_second_chunk(path, payload):
+        if path.suffix == ".csv" and path.parent.name == "chunks":
+            recorded = json.loads((folder / "study.json").read_text())["chunks"]
+            assert path.stem in recorded  # the checksum is already in the manifest
+            if written:
+                raise KeyboardInterrupt
+            written.append(path)
+        real(path, payload)
+
+    monkeypatch.setattr(store_module, "atomic_write_bytes", stop_at_the_second_chunk)
+    with pytest.raises(Exception, match="interrupted: 2 of 6 runs are saved"):
+        run_study(study(), folder, SerialExecutor(), chunk_size=2, plot=False)
+    monkeypatch.setattr(store_module, "atomic_write_bytes", real)
+    assert len(json.loads((folder / "study.json").read_text())["chunks"]) == 2
+    assert len(list((folder / "chunks").glob("*.csv"))) == 1
+    notes = []
+    again = run_study(study(), folder, SerialExecutor(), chunk_size=2, plot=False, on_note=notes.append)
+    assert again.runs_skipped == 2 and any(".csv is missing" in n for n in notes), notes
+    assert (folder / "runs.csv").read_bytes() == data
+
+
 def test_an_unrecorded_chunk_is_recomputed(reference, tmp_path):
-    """A chunk written just before a kill, whose checksum never reached the manifest, is not trusted."""
+    """A chunk file the manifest does not list is not trusted, even if it has a chunk's name."""
     _, data = reference
     folder, files = _fresh(tmp_path)
     manifest = json.loads((folder / "study.json").read_text())

@@ -295,10 +295,8 @@ def test_grid_layout_equals_oracle():
     assert_close(data["full"], data, "grid")
 
 
-@pytest.mark.xfail(raises=ValueError, strict=True,
-                   reason="issue 8.7: per-run leakage in a batch crashes RBFNetwork.update ('truth value ... "
-                          "ambiguous'); remove this marker when the fix lands")
 def test_per_run_leakage_equals_oracle():
+    """Per-run leakage in one batch (issue 8.7, fixed in rbf.py) against the oracle."""
     first = paper(0.3, **{**NETWORK_GAINS, "controller.network.leakage": 0.5})
     runs = [first, first.replace({"controller.network.leakage": 1.0})]
     data = lockstep("proposed", runs)

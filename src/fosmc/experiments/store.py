@@ -20,12 +20,13 @@ run keys — so a chunk computed twice (a Dask retry, a resumed run) overwrites 
 Assembly drops duplicate (controller, point, run) rows all the same, keeping the first in
 file-name order, and sorts, so the table never depends on the order chunks finished in.
 
-**Checksums.** After a chunk file is written its sha256 (and its series file's) is recorded
-in the manifest's ``chunks`` table (the manifest is rewritten atomically). On resume every
+**Checksums.** Just before a chunk file is written its sha256 (and its series file's) is
+recorded in the manifest's ``chunks`` table (the manifest is rewritten atomically), so every
+chunk file that exists is recorded. On resume every
 chunk file is verified against it before anything is read: a chunk whose bytes differ (cut
 mid-row, a flipped digit) is *damaged* — renamed ``<id>.csv.damaged`` and its runs computed
-again; a ``.csv`` the manifest does not list (a stray file, or a chunk written just before a
-kill, whose checksum was never recorded) is ignored, not merged, and its runs computed again.
+again; a ``.csv`` the manifest does not list (a stray file, a copy) is ignored, not merged, and
+its runs computed again; a recorded chunk whose file is missing is computed again.
 Each of these is said in a note (:attr:`StudyStore.notes`). A ``study.json`` that cannot be
 read is a :class:`StudyFolderError` naming the way out (``--force``).
 
@@ -248,8 +249,8 @@ class StudyStore:
                 continue
             entry = recorded.get(path.stem)
             if entry is None:
-                self.notes.append(f"ignored {CHUNKS}/{name}: {MANIFEST} does not record it (a stray file, or a chunk "
-                                  "written just before an interrupt); not merged, its runs are computed again")
+                self.notes.append(f"ignored {CHUNKS}/{name}: {MANIFEST} does not record it (a stray file, not written "
+                                  "by this study); not merged, its runs are computed again if they are missing")
                 continue
             series = self.series_path(path.stem)
             damaged = sha256(path) != entry.get("sha256")
@@ -263,7 +264,8 @@ class StudyStore:
                                   f"kept as {name}.damaged, its {entry.get('rows', '?')} rows are computed again")
         for chunk_id in [c for c in recorded if f"{c}.csv" not in present]:
             del recorded[chunk_id]
-            self.notes.append(f"{CHUNKS}/{chunk_id}.csv is missing: its runs are computed again")
+            self.notes.append(f"{CHUNKS}/{chunk_id}.csv is missing (deleted, or the study was stopped while "
+                              "writing it): its runs are computed again")
         self._save_manifest()
 
     @contextmanager
@@ -335,13 +337,17 @@ class StudyStore:
             atomic_write_bytes(self.series_path(chunk_id), buffer.getvalue())
         path = self.chunk_path(chunk_id)
         data = table_bytes(rows)
-        atomic_write_bytes(path, data)
-        if hasattr(self, "manifest"):  # opened by open(): record the checksum (the chunk counts from then on)
+        if hasattr(self, "manifest"):
+            # Opened by open(): the checksum goes into the manifest *before* the chunk file is written,
+            # so a chunk file that exists is always recorded (a Ctrl-C or kill right after it appears
+            # loses nothing); a kill between the two writes leaves an entry without a file, which the
+            # next open drops (the runs are computed again).
             entry = {"sha256": hashlib.sha256(data).hexdigest(), "rows": len(rows)}
             if series is not None:
                 entry["series_sha256"] = hashlib.sha256(buffer.getvalue()).hexdigest()
             self.manifest["chunks"][chunk_id] = entry
             self._save_manifest()
+        atomic_write_bytes(path, data)
         return path
 
     def recorded_chunk_files(self) -> list[Path]:
