@@ -189,3 +189,15 @@ def test_study_chunks_too_large_for_memory_are_refused(tmp_path, monkeypatch):
     res = runner.invoke(app, ["montecarlo", str(path), "--runs", "8", "--chunk-size", "8", "--executor", "serial",
                               "--out", str(tmp_path / "m"), "--no-plot"])
     _clean_error(res, "1 chunk(s) of 8 runs × 501 samples", "fewer runs per chunk (--chunk-size)")
+
+
+def test_tune_options_are_checked_not_tracebacks(tmp_path):
+    path = tmp_path / "s.toml"
+    path.write_text(SCENARIO)
+    for args, needle in ((["--shrink", "-1"], "`--shrink` must lie in (0, 1], got -1.0"),
+                         (["--shrink", "nan"], "`--shrink` must lie in (0, 1], got nan"),
+                         (["--budget", "100000000000"], "a tuning round of 100000000000 candidates × 501 samples")):
+        _clean_error(runner.invoke(app, ["tune", str(path), "-c", "ntsmc", *args]), needle)
+    for args in (["--budget", "1"], ["--rounds", "0"], ["--seed", "-5"]):  # typer's own range checks: exit 2
+        res = runner.invoke(app, ["tune", str(path), "-c", "ntsmc", *args])
+        assert res.exit_code == 2 and not isinstance(res.exception, ValueError), res.output

@@ -121,12 +121,16 @@ def tune_command(
     controller: Optional[List[str]] = typer.Option(
         None, "--controller", "-c", help="Controller to tune (proposed, ntsmc; repeatable). Default: both."
     ),
-    budget: int = typer.Option(64, help="Candidates per round (one batched simulation)."),
-    rounds: int = typer.Option(3, help="Rounds per structural option."),
-    shrink: float = typer.Option(0.5, help="Box shrink factor per round."),
-    seed: int = typer.Option(0, help="Seed of the Sobol scrambling."),
+    budget: int = typer.Option(64, min=2, help="Candidates per round (one batched simulation)."),
+    rounds: int = typer.Option(3, min=1, help="Rounds per structural option."),
+    shrink: float = typer.Option(0.5, help="Box shrink factor per round, in (0, 1]."),
+    seed: int = typer.Option(0, min=0, help="Seed of the Sobol scrambling."),
 ) -> None:
     """Tune gains by the documented procedure (fosmc.experiments.tuning) and print them as TOML."""
+    import math
+
+    from fosmc.config import ScenarioError
+    from fosmc import memory
     from fosmc.experiments.tuning import SEARCH_SPACES, tune
 
     scn = _load(scenario)
@@ -134,9 +138,20 @@ def tune_command(
     for name in names:
         if name not in SEARCH_SPACES:
             fail(f"`--controller` must be one of {', '.join(SEARCH_SPACES)}, got {name!r}")
+    if not (math.isfinite(shrink) and 0 < shrink <= 1):
+        fail(f"`--shrink` must lie in (0, 1], got {shrink!r}")
+    try:  # a round is one batch of `budget` runs: refuse it before the Sobol points are even drawn
+        memory.check(memory.simulation_bytes(scn.time.n_steps, budget, ("error", "tau"))
+                     + budget * memory.PLAN_BYTES_PER_RUN,
+                     f"a tuning round of {budget} candidates × {scn.time.n_steps + 1} samples",
+                     "a smaller --budget, or a shorter `time.final`")
+    except memory.MemoryRefused as exc:
+        fail(str(exc))
     for name in names:
-        result = tune(scn, name, budget=budget, rounds=rounds, shrink=shrink, seed=seed,
-                      progress=say)
+        try:
+            result = tune(scn, name, budget=budget, rounds=rounds, shrink=shrink, seed=seed, progress=say)
+        except (ScenarioError, ValueError) as exc:  # e.g. the tuning scenario cannot be built
+            fail(str(exc))
         typer.echo(f"# {name}: J = {result.score:.6g} (start {result.initial_score:.6g}), "
                    f"{result.evaluations} simulations")
         for path, value in result.best.items():
