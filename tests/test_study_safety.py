@@ -243,3 +243,14 @@ def test_never_settled_is_counted_apart_not_averaged():
     table["settling_time_y"] = math.inf
     row = statistics(table, plan).iloc[0]
     assert row["never"] == 4 and np.isnan(row["mean"])
+
+
+def test_too_many_worker_processes_are_refused_before_any_starts(tmp_path, monkeypatch):
+    import fosmc.memory
+    from fosmc.experiments.executors import LocalExecutor
+    from fosmc.memory import WORKER_BYTES, MemoryRefused
+
+    monkeypatch.setattr(fosmc.memory, "available_bytes", lambda: 10 * WORKER_BYTES)
+    with pytest.raises(MemoryRefused, match=r"50 chunk\(s\) of 1 runs .* with 50 worker processes\).*fewer --workers"):
+        run_study(study(runs=50), tmp_path / "out", LocalExecutor(workers=1000), chunk_size=1, plot=False)
+    assert not list((tmp_path / "out" / "chunks").glob("*.csv")) if (tmp_path / "out" / "chunks").exists() else True

@@ -10,7 +10,8 @@ with N control periods, B runs in the batch and the widths of the recorded serie
 recorded whenever a series derived from the state (``chi``, ``error``, ...) is asked for.
 The full-memory Grünwald–Letnikov derivative adds its history, (N + 1) × B × 2 × 8 bytes.
 A study additionally holds its plan, about :data:`PLAN_BYTES_PER_RUN` per run (each run's
-validated scenario), and ``workers`` chunks at a time.
+validated scenario), and ``workers`` chunks at a time, each in a worker process of about
+:data:`WORKER_BYTES`.
 
 :func:`check` refuses (:class:`MemoryRefused`) what would not fit in the memory available
 now (``MemAvailable`` of ``/proc/meminfo``, or the cgroup's limit if lower), with the
@@ -23,12 +24,15 @@ import math
 import os
 from typing import Sequence
 
-__all__ = ["MemoryRefused", "PLAN_BYTES_PER_RUN", "available_bytes", "check", "check_simulation", "check_study",
+__all__ = ["MemoryRefused", "PLAN_BYTES_PER_RUN", "WORKER_BYTES", "available_bytes", "check", "check_simulation", "check_study",
            "recorded_width", "simulation_bytes", "study_bytes"]
 
 #: Memory of one planned run (its validated Scenario and table columns), measured with
 #: tracemalloc on the paper scenario: about 17 kB, peak 27 kB while planning.
 PLAN_BYTES_PER_RUN = 20_000
+#: Memory of one worker process before it simulates anything (Python, numpy, scipy, pandas,
+#: fosmc imported): about 117 MB peak RSS, measured with ``resource.getrusage``.
+WORKER_BYTES = 120_000_000
 #: Widths of the series the recorder knows; any other (a controller diagnostic) counts as 2.
 WIDTHS = {"x": 5, "tau_d": 3, "x_d": 1, "weight_norm": 1}
 _NEEDS_STATE = {"x", "chi", "chi_dot", "error", "error_rate"}
@@ -118,11 +122,13 @@ def check_simulation(problem, controller, names: Sequence[str], every: int = 1) 
 
 def study_bytes(n_runs: int, n_steps: int, record: Sequence[str], chunk_size: int | None = None,
                 workers: int = 1) -> tuple[int, int]:
-    """(plan bytes, bytes of ``workers`` chunks of ``chunk_size`` runs in flight) of a study."""
+    """(plan bytes, bytes of ``workers`` chunks of ``chunk_size`` runs in flight and their processes) of a study."""
     plan = n_runs * PLAN_BYTES_PER_RUN
-    chunks = 0 if chunk_size is None else min(workers, max(1, math.ceil(n_runs / chunk_size))) * \
-        simulation_bytes(n_steps, min(chunk_size, n_runs), record)
-    return plan, chunks
+    if chunk_size is None:
+        return plan, 0
+    in_flight = min(workers, max(1, math.ceil(n_runs / chunk_size)))
+    extra = in_flight * WORKER_BYTES if workers > 1 else 0  # worker processes (the serial executor has none)
+    return plan, in_flight * simulation_bytes(n_steps, min(chunk_size, n_runs), record) + extra
 
 
 def check_study(n_runs: int, n_steps: int, record: Sequence[str], chunk_size: int | None = None,
@@ -133,6 +139,8 @@ def check_study(n_runs: int, n_steps: int, record: Sequence[str], chunk_size: in
         check(plan, f"planning {n_runs} runs (about {PLAN_BYTES_PER_RUN // 1000} kB each)",
               "fewer runs (--runs) or fewer grid points per study; split a large study into several")
     else:
-        check(plan + chunks, f"{n_runs} planned runs ({_size(plan)}) and {workers} chunk(s) of {chunk_size} runs × "
-                             f"{n_steps + 1} samples in flight ({_size(chunks)})",
+        in_flight = min(workers, max(1, math.ceil(n_runs / chunk_size)))
+        check(plan + chunks, f"{n_runs} planned runs ({_size(plan)}) and {in_flight} chunk(s) of {chunk_size} runs × "
+                             f"{n_steps + 1} samples in flight ({_size(chunks)}"
+                             + (f", with {in_flight} worker processes" if workers > 1 else "") + ")",
               "fewer runs per chunk (--chunk-size), fewer --workers, fewer runs, or a shorter `time.final`")
