@@ -368,3 +368,21 @@ def test_arrays_are_read_only():
     net = random_net()
     with pytest.raises(ValueError):
         net.centers[0, 0] = 5.0
+
+
+def test_per_run_leakage_in_the_update_equals_runs_one_by_one():
+    """Issue 8.7: a (B,) leakage used to raise 'truth value ... ambiguous'; each run must see its own σ."""
+    from fosmc.rbf import RBFNetwork
+
+    rng = np.random.default_rng(4)
+    net = RBFNetwork(rng.normal(size=(5, 3)), np.full(5, 1.2), -np.ones(3), np.ones(3))
+    weights = rng.normal(size=(3, 5, 2))
+    xi, r = rng.random((3, 5)), rng.normal(size=(3, 2))
+    leakage, rate = np.array([0.0, 0.5, 2.0]), 1.5
+    together = net.update(weights.copy(), xi, r, rate, 1e-3, leakage)
+    for b in range(3):
+        alone = net.update(weights[b:b + 1].copy(), xi[b:b + 1], r[b:b + 1], rate, 1e-3, float(leakage[b]))
+        np.testing.assert_array_equal(together[b], alone[0])
+    with pytest.raises(ValueError, match=r"h·rate·leakage must be <= 1, got 1.5"):  # the per-run product, not max × max
+        net.update(weights.copy(), xi, r, np.array([1000.0, 1.0, 1.0]), 1e-3, np.array([1.5, 900.0, 0.0]))
+    net.update(weights.copy(), xi, r, np.array([1000.0, 1.0, 1.0]), 1e-3, np.array([0.5, 900.0, 0.0]))  # all <= 1

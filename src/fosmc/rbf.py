@@ -547,7 +547,6 @@ def _check_update_args(weights: np.ndarray, rate, h, leakage) -> None:
         raise ValueError(f"`leakage` must be a scalar or shaped (B,) = ({weights.shape[0]},), got shape {leak.shape}")
     if not (np.all(np.isfinite(leak)) and np.all(leak >= 0)):
         raise ValueError(f"`leakage` must be a finite number >= 0, got {leakage!r}")
-    leakage = float(leak.max()) if leak.size else 0.0
     if isinstance(rate, bool):
         raise ValueError(f"`rate` must be a number, got {rate!r}")
     if isinstance(rate, numbers.Real):
@@ -562,8 +561,9 @@ def _check_update_args(weights: np.ndarray, rate, h, leakage) -> None:
         if not np.all(np.isfinite(arr)) or arr.min() < 0:
             raise ValueError(f"`rate` must be finite and >= 0, got {float(arr[~(np.isfinite(arr) & (arr >= 0))][0])!r}")
         lam_max = float(arr.max())
-    if leakage and h * lam_max * leakage > 1.0:
+    worst = float(np.max(h * np.asarray(rate, dtype=float) * leak)) if np.any(leak) else 0.0  # per run
+    if worst > 1.0:
         raise ValueError(
-            f"`leakage` too large for the step: h·rate·leakage must be <= 1, got {h * lam_max * leakage!r} "
+            f"`leakage` too large for the step: h·rate·leakage must be <= 1, got {worst!r} "
             f"(h = {h!r}, max rate = {lam_max!r}, leakage = {leakage!r})"
         )
