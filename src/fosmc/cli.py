@@ -77,6 +77,11 @@ def _load(scenario: str):
         fail(str(exc))
 
 
+#: ``--quiet`` of the long commands: no progress bar (it is off anyway when stderr is not a terminal).
+_Quiet = Annotated[bool, typer.Option("--quiet", "-q", help="No progress bar on stderr (none is drawn when stderr "
+                                      "is not a terminal either).")]
+
+
 def progress_bar():
     """A rich progress bar with ETA, quiet when the output is not a terminal."""
     from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn, TimeRemainingColumn
@@ -125,13 +130,15 @@ def tune_command(
     rounds: int = typer.Option(3, min=1, help="Rounds per structural option."),
     shrink: float = typer.Option(0.5, help="Box shrink factor per round, in (0, 1]."),
     seed: int = typer.Option(0, min=0, help="Seed of the Sobol scrambling."),
+    quiet: _Quiet = False,
 ) -> None:
     """Tune gains by the documented procedure (fosmc.experiments.tuning) and print them as TOML."""
     import math
 
-    from fosmc.config import ScenarioError
     from fosmc import memory
+    from fosmc.config import ScenarioError
     from fosmc.experiments.tuning import SEARCH_SPACES, tune
+    from fosmc.progress import progress_bar as bar_for
 
     scn = _load(scenario)
     names = list(controller) if controller else list(SEARCH_SPACES)
@@ -149,13 +156,22 @@ def tune_command(
         fail(str(exc))
     for name in names:
         try:
-            result = tune(scn, name, budget=budget, rounds=rounds, shrink=shrink, seed=seed, progress=say)
+            with bar_for(console, quiet=quiet) as advance:
+                result = tune(scn, name, budget=budget, rounds=rounds, shrink=shrink, seed=seed,
+                              progress=say, on_progress=advance)
         except (ScenarioError, ValueError) as exc:  # e.g. the tuning scenario cannot be built
             fail(str(exc))
         typer.echo(f"# {name}: J = {result.score:.6g} (start {result.initial_score:.6g}), "
                    f"{result.evaluations} simulations")
         for path, value in result.best.items():
             typer.echo(f"{path} = {value:.3g}" if isinstance(value, float) else f"{path} = {value}")
+
+
+def _metric_units(values: dict) -> dict:
+    """SI unit of each metric in ``values`` (:data:`fosmc.metrics.METRICS`), for metrics.json."""
+    from fosmc.metrics import METRICS
+
+    return {k: METRICS[k].unit for k in values if k in METRICS}
 
 
 def metrics_record(values: dict[str, float], success: bool, message: str) -> dict:
@@ -167,8 +183,6 @@ def metrics_record(values: dict[str, float], success: bool, message: str) -> dic
     load the file (``NaN`` and ``Infinity`` are not JSON).
     """
     import math
-
-    from fosmc.metrics import METRICS
 
     out: dict = {}
     reasons: dict[str, str] = {}
@@ -187,7 +201,7 @@ def metrics_record(values: dict[str, float], success: bool, message: str) -> dic
     out["success"] = bool(success)
     out["message"] = str(message)
     out["null_reason"] = reasons
-    out["units"] = {key: METRICS[key].unit for key in values if key in METRICS}
+    out["units"] = _metric_units(values)
     return out
 
 
@@ -251,7 +265,8 @@ def simulate_command(
         if plot:
             from fosmc.plots import quicklook, save_figure
 
-            save_figure(quicklook(results), tmp / "quicklook", formats=("png",))
+            save_figure(quicklook(results, title=f"{scn.name}: quick look, {scn.time.final:g} s "
+                                  "(errors, tracking, wheel torques)"), tmp / "quicklook", formats=("png",))
         outdir.publish(tmp, out, "simulate", force)
     except outdir.OutputFolderError as exc:
         fail(str(exc))
@@ -270,6 +285,33 @@ def simulate_command(
         raise typer.Exit(1)
 
 
+# ============================================================================ animate
+@app.command("animate")
+def animate_command(
+    result: Path = typer.Argument(..., help="A saved result: PATH, PATH.npz or PATH.json (e.g. results/simulate/proposed)."),
+    out: Optional[Path] = typer.Option(None, "--out", "-o", help="Output file, .gif or .mp4 (default RESULT.gif)."),
+    run: int = typer.Option(0, "--run", min=0, help="Which run of a batched result."),
+    fps: float = typer.Option(10.0, "--fps", min=0.1, help="Frames per second of the file."),
+    speed: float = typer.Option(1.0, "--speed", min=0.01, help="Simulated seconds per second of the file."),
+) -> None:
+    """Animate a saved run: the robot from above with its footprint (chassis, wheels, heading) following its reference."""
+    from fosmc.animation import animate
+    from fosmc.result import Result
+
+    stem = result.with_suffix("") if result.suffix in (".npz", ".json") else result
+    if not (stem.with_suffix(".npz").is_file() and stem.with_suffix(".json").is_file()):
+        fail(f"`RESULT` must name a saved result (both {stem}.npz and {stem}.json), got {str(result)!r}")
+    res = Result.load(stem)
+    if run >= res.batch_size:
+        fail(f"`--run` must be below the result's {res.batch_size} run(s), got {run}")
+    target = out if out is not None else stem.with_suffix(".gif")
+    try:
+        path = animate(res, target, run=run, fps=fps, speed=speed)
+    except ValueError as exc:
+        fail(str(exc))
+    say(f"wrote {path}")
+
+
 # ============================================================================ reproduce (begin)
 # The paper's Table 1 and Figures 1–5: fosmc.experiments.reproduce and fosmc.report.
 @app.command("reproduce")
@@ -279,6 +321,8 @@ def reproduce_command(
     quick: bool = typer.Option(False, "--quick", help="A short horizon and fewer checks (≤ 10 s), labelled QUICK everywhere."),
     scenario: str = typer.Option("paper", "--scenario", "-s", help="Scenario TOML file or shipped name."),
     workers: int = typer.Option(2, "--workers", "-j", min=1, help="Worker processes (the numbers do not depend on it)."),
+    animation: bool = typer.Option(True, "--animation/--no-animation", help="Write animation.gif (the robot from above)."),
+    quiet: _Quiet = False,
     force: bool = typer.Option(False, "--force", help="Replace fosmc output of another kind at --out (never a folder "
                                "fosmc did not make)."),
 ) -> None:
@@ -296,26 +340,17 @@ def reproduce_command(
     from fosmc.experiments.reproduce import reproduce
     from fosmc.memory import MemoryRefused
     from fosmc.outdir import OutputFolderError
+    from fosmc.progress import progress_bar as bar_for
 
     def terminated(signum, frame):  # SIGTERM cleans up like Ctrl-C: no half-written folder stays
         raise KeyboardInterrupt
 
     in_main_thread = threading.current_thread() is threading.main_thread()
     previous = signal.signal(signal.SIGTERM, terminated) if in_main_thread else None
-    tasks: dict = {}
     try:
-        with progress_bar() as bar:
-
-            def on_plan(specs, base) -> None:
-                for spec in specs:
-                    tasks[spec.key] = bar.add_task(f"{spec.key:26s}", total=spec.scenario(base).time.n_steps)
-
-            def on_progress(key: str, done: int, total: int) -> None:
-                if key in tasks:
-                    bar.update(tasks[key], completed=done, total=total)
-
-            rep = reproduce(out, scenario=scenario, quick=quick, workers=workers, progress=on_progress,
-                            on_plan=on_plan, force=force)
+        with bar_for(console, quiet=quiet) as advance:
+            rep = reproduce(out, scenario=scenario, quick=quick, workers=workers, progress=advance,
+                            animation=animation, force=force)
     except (ScenarioError, OutputFolderError, MemoryRefused) as exc:
         fail(str(exc))
     except KeyboardInterrupt:
@@ -386,8 +421,10 @@ def _study_executor(executor: Optional[str], workers: Optional[int], scheduler: 
 
 
 def _run_study_command(study_kwargs: dict, scenario: str, grid: list[str], out: Optional[Path], default_out: str,
-                       chunk_size: Optional[int], executor, force: bool, plot: bool) -> None:
+                       chunk_size: Optional[int], executor, force: bool, plot: bool, quiet: bool = False) -> None:
     from concurrent.futures.process import BrokenProcessPool
+
+    import re
 
     from fosmc import outdir
     from fosmc.config import ScenarioError
@@ -404,8 +441,6 @@ def _run_study_command(study_kwargs: dict, scenario: str, grid: list[str], out: 
         study = Study(scenario=scn, grid=axes, **study_kwargs)
     except (ScenarioError, ValueError) as exc:
         fail(str(exc))
-    import re
-
     safe = re.sub(r"[^A-Za-z0-9._-]+", "_", scn.name).strip("._") or "scenario"  # a name is not a path
     folder = out if out is not None else Path("results") / f"{default_out}-{safe}"
     try:
@@ -421,11 +456,12 @@ def _run_study_command(study_kwargs: dict, scenario: str, grid: list[str], out: 
     say(f"{study.kind} of {scn.name!r}: {what} × {len(study.controllers)} controller(s) "
         f"= {plan.n_tasks} simulations on {executor.name} → {folder}/")
     try:
-        with progress_bar() as bar:
-            task = bar.add_task(f"{study.kind:10s}", total=plan.n_tasks)
+        from fosmc.progress import progress_bar as bar_for
+
+        with bar_for(console, quiet=quiet, units="simulations") as advance:
             result = run_study(study, folder, executor, chunk_size=chunk_size, force=force, plot=plot,
                                command=command_line(), plan=plan, on_note=lambda text: say(f"note: {text}"),
-                               progress=lambda done, total: bar.update(task, completed=done))
+                               progress=lambda done, total: advance(done, total, f"{study.kind}: simulations"))
     except StudyInterrupted as exc:
         fail(str(exc), code=130)
     except (outdir.OutputFolderError, MemoryRefused) as exc:  # StudyFolderError, StudyLocked are OutputFolderErrors
@@ -499,6 +535,7 @@ def montecarlo_command(
     save_series: _SaveSeries = False,
     plot: _Plot = True,
     force: _Force = False,
+    quiet: _Quiet = False,
 ) -> None:
     """Monte Carlo: RUNS draws from the scenario's uncertainty table, every controller on each.
 
@@ -510,7 +547,8 @@ def montecarlo_command(
     """
     ex = _study_executor(executor, workers, scheduler, dask_workers)
     _run_study_command(dict(kind="montecarlo", controllers=tuple(controller or ()), runs=runs, seed=seed,
-                            save_series=save_series), scenario, [], out, "montecarlo", chunk_size, ex, force, plot)
+                            save_series=save_series), scenario, [], out, "montecarlo", chunk_size, ex, force, plot,
+                       quiet)
 
 
 @app.command("sweep")
@@ -530,6 +568,7 @@ def sweep_command(
     save_series: _SaveSeries = False,
     plot: _Plot = True,
     force: _Force = False,
+    quiet: _Quiet = False,
 ) -> None:
     """Parameter sweep: every combination of the --grid values, each validated before anything runs.
 
@@ -539,7 +578,8 @@ def sweep_command(
     """
     ex = _study_executor(executor, workers, scheduler, dask_workers)
     _run_study_command(dict(kind="sweep", controllers=tuple(controller or ()), runs=runs, seed=seed,
-                            save_series=save_series), scenario, list(grid), out, "sweep", chunk_size, ex, force, plot)
+                            save_series=save_series), scenario, list(grid), out, "sweep", chunk_size, ex, force, plot,
+                       quiet)
 # ============================================================================ end of scale section
 
 
