@@ -165,3 +165,17 @@ def test_study_api_refuses_a_user_folder(tmp_path):
     with pytest.raises(outdir.OutputFolderError):
         run_study(study, thesis, SerialExecutor(), plot=False, force=True)
     assert _tree(thesis) == {"chapter1.tex": b"years of work"}
+
+
+def test_animate_never_overwrites_a_user_file(tmp_path, scenario):
+    out = tmp_path / "sim"
+    assert runner.invoke(app, _commands(scenario, out)["simulate"]).exit_code == 0
+    thesis = tmp_path / "thesis.gif"
+    thesis.write_bytes(b"precious")
+    res = runner.invoke(app, ["animate", str(out / "ntsmc"), "--out", str(thesis)])
+    assert res.exit_code == 2 and "already exists outside a folder fosmc made" in res.output
+    assert thesis.read_bytes() == b"precious"
+    for _ in range(2):  # inside fosmc's own folder an earlier animation is replaced
+        res = runner.invoke(app, ["animate", str(out / "ntsmc"), "--fps", "2"])
+        assert res.exit_code == 0, res.output
+    assert (out / "ntsmc.gif").read_bytes()[:6] == b"GIF89a"

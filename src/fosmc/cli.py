@@ -305,6 +305,12 @@ def animate_command(
     if run >= res.batch_size:
         fail(f"`--run` must be below the result's {res.batch_size} run(s), got {run}")
     target = out if out is not None else stem.with_suffix(".gif")
+    from fosmc.outdir import read_marker
+
+    if target.is_dir() or (target.exists() and read_marker(target.parent) is None):
+        # A file outside the folders fosmc made may be anyone's: never overwritten (fosmc.outdir).
+        fail(f"`--out` {target} already exists outside a folder fosmc made; fosmc never overwrites your files. "
+             "Choose another --out")
     try:
         path = animate(res, target, run=run, fps=fps, speed=speed)
     except ValueError as exc:
