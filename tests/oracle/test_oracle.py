@@ -296,6 +296,7 @@ def test_grid_layout_equals_oracle():
 
 
 def test_per_run_leakage_equals_oracle():
+    """Per-run leakage in one batch (issue 8.7, fixed in rbf.py) against the oracle."""
     first = paper(0.3, **{**NETWORK_GAINS, "controller.network.leakage": 0.5})
     runs = [first, first.replace({"controller.network.leakage": 1.0})]
     data = lockstep("proposed", runs)

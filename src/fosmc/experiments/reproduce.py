@@ -34,7 +34,8 @@ Everything is written into a hidden sibling folder and renamed into place at the
 (:func:`publish`): an interrupted command leaves the previous result folder as it was and no
 ``table1.*`` that looks whole. A run that fails (stops early, or raises) is reported: the
 folder is still written, marked *incomplete* in every table and report, and the command exits
-non-zero.
+non-zero. ``out`` must be new or a folder fosmc made (:mod:`fosmc.outdir`): a user's file
+or folder is never replaced.
 
 References
 ----------
@@ -48,12 +49,12 @@ from __future__ import annotations
 import json
 import os
 import shutil
-import tempfile
 import time
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Callable, Sequence, Union
 
+from fosmc import outdir
 from fosmc._json import jsonable as _jsonable
 from fosmc.config import Scenario, apply_overrides, load_scenario
 from fosmc.experiments import sections as report_sections
@@ -179,27 +180,13 @@ def draw_figures(runs: str | os.PathLike, folder: str | os.PathLike, note: str |
 
 
 
-def publish(tmp: Path, out: Path) -> None:
-    """Move the finished folder ``tmp`` to ``out``, replacing an older ``out``.
+def publish(tmp: Path, out: Path, force: bool = False) -> None:
+    """Move the finished folder ``tmp`` to ``out``, replacing fosmc's older output there.
 
-    Two renames on the same file system: ``out`` → hidden ``.<name>.old-*``, ``tmp`` → ``out``;
-    then the old folder is deleted. If the process dies between the renames, the previous
-    results survive in the hidden folder; a reader never sees a mixture of old and new files.
+    :func:`fosmc.outdir.publish`: ``out`` must be new or a folder fosmc made (never a user's),
+    swapped in by two renames so a reader never sees a mixture of old and new files.
     """
-    old = None
-    if out.exists():
-        old = Path(tempfile.mkdtemp(prefix=f".{out.name}.old-", dir=out.parent))
-        old.rmdir()
-        os.replace(out, old)
-    try:
-        os.replace(tmp, out)
-    except BaseException:
-        if old is not None:
-            os.replace(old, out)
-        raise
-    if old is not None:
-        shutil.rmtree(old, ignore_errors=True)
-
+    outdir.publish(tmp, out, "reproduce", force)
 
 
 @dataclass
@@ -250,6 +237,7 @@ def reproduce(
     on_plan: Callable[[list[RunSpec], Scenario], None] | None = None,
     sections: Sequence[Union[str, Callable]] | None = None,
     animation: bool = True,
+    force: bool = False,
 ) -> Reproduction:
     """Run the reproduction and write the result folder ``out`` atomically.
 
@@ -284,6 +272,9 @@ def reproduce(
     animation : bool
         Also write ``animation.gif`` (the robot following its reference under the proposed
         controller, :func:`fosmc.animation.animate`), linked from the report.
+    force : bool
+        Replace fosmc output of another kind at ``out`` (a folder fosmc did not make is
+        refused whatever ``force`` says; see :mod:`fosmc.outdir`).
 
     Returns
     -------
@@ -301,8 +292,8 @@ def reproduce(
     if on_plan is not None:
         on_plan(specs, base)
     providers = list(report_sections.SECTIONS if sections is None else sections)
-    out.parent.mkdir(parents=True, exist_ok=True)
-    tmp = Path(tempfile.mkdtemp(prefix=f".{out.name}.tmp-", dir=out.parent))
+    outdir.check(out, "reproduce", force)  # before the runs: a folder fosmc must not replace is refused at once
+    tmp = outdir.staging(out, "reproduce", force)  # hidden sibling with the user's umask (not mkdtemp's 0700)
     total_cost = [1.0]
 
     def stage(name: str) -> None:
@@ -399,7 +390,7 @@ def reproduce(
 
         analysis["timing"]["total_s"] = time.perf_counter() - t0
         write_report(tmp, analysis)
-        publish(tmp, out)
+        publish(tmp, out, force)
     except BaseException:
         shutil.rmtree(tmp, ignore_errors=True)
         raise
