@@ -339,3 +339,51 @@ def test_amplitudes_of_either_sign_and_zero_harmonics():
     np.testing.assert_allclose(s.chi, [[-0.5, 1.0]], rtol=1e-15)
     np.testing.assert_array_equal(s.chi_dot, 0.0)
     assert ref.min_abs_sin(0.0) == (pytest.approx(np.sin(1.0)), 0.0)
+
+
+# ---------------------------------------------------------------- x_position: fast path and memo
+@pytest.mark.parametrize("factory", [paper_reference, aggressive_reference])
+def test_x_position_fixed_order_pass_matches_the_adaptive_routine(factory, monkeypatch):
+    """On a 1 ms grid the 4-point pass (checked by a 2-point rule) equals the adaptive result to rounding."""
+    import fosmc.trajectories as traj
+
+    t = np.arange(0.0, 20.0 + 5e-4, 1e-3)
+    calls = []
+    adaptive = traj._adaptive_gauss_legendre
+    monkeypatch.setattr(traj, "_adaptive_gauss_legendre", lambda *a: calls.append(a[1].size) or adaptive(*a))
+    fast = factory().x_position(t, 0.3)
+    assert calls == []  # every 1 ms interval was accepted by the fixed-order pass
+    monkeypatch.setattr(traj, "_FIXED_ORDER_MAX_PIECE", 0.0)  # adaptive routine only
+    slow = factory().x_position(t, 0.3)
+    assert calls == [t.size - 1]
+    np.testing.assert_allclose(fast, slow, rtol=0, atol=1e-13)
+    assert abs(fast[-1] - quad_x(factory(), t[-1], 0.3)) < 1e-10
+
+
+def test_x_position_falls_back_where_the_check_fails(monkeypatch):
+    """Intervals the 2-point check rejects go through the adaptive routine (50 ms steps: G₂ is off by ~1e-9)."""
+    import fosmc.trajectories as traj
+
+    ref = aggressive_reference()
+    t = np.linspace(0.0, 3.0, 61)  # 50 ms <= time scale / 64 = 52 ms: tried by the fixed-order pass
+    sizes = []
+    adaptive = traj._adaptive_gauss_legendre
+    monkeypatch.setattr(traj, "_adaptive_gauss_legendre", lambda *a: sizes.append(a[1].size) or adaptive(*a))
+    x = ref.x_position(t)
+    assert sizes and 0 < sizes[0] <= t.size - 1
+    assert abs(x[-1] - quad_x(ref, t[-1])) < 1e-10
+
+
+def test_x_position_memo_returns_equal_independent_copies():
+    ref = paper_reference()
+    t = np.linspace(0.0, 5.0, 5001)
+    first = ref.x_position(t, 1.0)
+    first[:] = np.nan  # the caller's copy, not the memo
+    again = ref.x_position(t, 1.0)
+    assert np.all(np.isfinite(again))
+    np.testing.assert_array_equal(again, paper_reference().x_position(t, 1.0))
+    assert again.flags.writeable
+    np.testing.assert_allclose(ref.x_position(t, 2.0), again + 1.0, rtol=0, atol=1e-15)  # x0 is in the key
+    import pickle
+
+    assert "_x_memo" not in pickle.loads(pickle.dumps(ref)).__dict__

@@ -57,6 +57,14 @@ _TWO_PI = 2.0 * np.pi
 
 # Gauss–Legendre rule used by :meth:`Reference.x_position` (exact for degree 15 polynomials).
 _GL_NODES, _GL_WEIGHTS = np.polynomial.legendre.leggauss(8)
+# The fixed-order first pass of :meth:`Reference.x_position` on short intervals: a 4-point rule
+# (exact for degree 7) kept where a 2-point rule (degree 3) on the same interval agrees with it.
+_GL4_NODES, _GL4_WEIGHTS = np.polynomial.legendre.leggauss(4)
+_GL2_NODES, _GL2_WEIGHTS = np.polynomial.legendre.leggauss(2)
+# Intervals no longer than this fraction of the reference's time scale get the fixed-order pass.
+_FIXED_ORDER_MAX_PIECE = 1.0 / 64.0
+# How many x_position results a reference keeps (keyed by grid, x0 and tol).
+_X_MEMO_SIZE = 4
 # Most integrand evaluations done in one vectorised call (bounds temporary memory).
 _MAX_EVALS_PER_CALL = 1 << 20
 # Largest grid :meth:`Reference.min_abs_sin` builds.
@@ -157,6 +165,12 @@ class Reference(ABC):
     def __call__(self, t: float) -> ReferenceSample:
         return self.sample(t)
 
+    def __getstate__(self) -> dict:
+        # The x_position memo is a cache, not state: not pickled to workers.
+        state = self.__dict__.copy()
+        state.pop("_x_memo", None)
+        return state
+
     @abstractmethod
     def _grid(self, t: np.ndarray) -> np.ndarray:
         """Rows [y, Θ, ẏ, Θ̇, ÿ, Θ̈] on a validated 1-D grid, shape (n_t, 6)."""
@@ -208,6 +222,20 @@ class Reference(ABC):
         integrals are then summed cumulatively from t = 0. The error is far below
         ``tol · |t|`` (about 1e-13 m per second of horizon by default).
 
+        Fast path (fine grids, e.g. a simulation's control grid): an interval no longer than
+        1/64 of the reference's time scale is first integrated by a fixed 4-point
+        Gauss–Legendre rule (error O(h⁹ f⁽⁸⁾)) and a 2-point rule (error O(h⁵ f⁽⁴⁾)) on the
+        same interval; their difference estimates the 2-point rule's error, hence bounds the
+        4-point rule's error with a wide margin, and the 4-point value is kept when the
+        difference passes the same acceptance test as the adaptive routine. Intervals that
+        fail it (and every interval if sin Θ_d changes sign) go through the adaptive routine
+        above. Six integrand evaluations per interval instead of at least 24.
+
+        The last few results are memoised on the reference (keyed by the exact bytes of
+        ``t``, ``x0`` and ``tol``; references are immutable): every run of a batch, every
+        controller and every chunk of a study on one reference object and one grid shares
+        them. A copy is returned, so callers may write to it.
+
         Parameters
         ----------
         t : (n_t,) array
@@ -239,6 +267,18 @@ class Reference(ABC):
             raise ValueError(f"`tol` must be > 0, got {tol!r}")
         if t.size == 0:
             return np.empty(0)
+        key = (t.tobytes(), x0, float(tol))
+        memo = self.__dict__.setdefault("_x_memo", {})
+        if key in memo:
+            return memo[key].copy()
+        x = self._x_position(t, x0, tol)
+        if len(memo) >= _X_MEMO_SIZE:
+            memo.pop(next(iter(memo)))
+        x.flags.writeable = False
+        memo[key] = x
+        return x.copy()
+
+    def _x_position(self, t: np.ndarray, x0: float, tol: float) -> np.ndarray:
         nodes = np.unique(np.concatenate([[0.0], t]))
         if nodes.size == 1:
             return np.full(t.shape, x0)
@@ -255,7 +295,7 @@ class Reference(ABC):
 
         try:
             with np.errstate(divide="ignore", invalid="ignore"):
-                integrals = _adaptive_gauss_legendre(rate, lo, hi, tol, 0.25 * self._time_scale())
+                integrals = _fixed_then_adaptive(rate, lo, hi, tol, self._time_scale())
             failed = not np.all(np.isfinite(integrals))
         except _NoConvergence:
             failed = True
@@ -408,18 +448,45 @@ def _adaptive_gauss_legendre(
     raise _NoConvergence(f"no convergence near t = {lo[0]:.6g} s")
 
 
-def _gauss_legendre(f, lo: np.ndarray, hi: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """8-point Gauss–Legendre ∫f and ∫|f| on each [lo_i, hi_i], evaluating f in bounded blocks."""
+def _fixed_then_adaptive(
+    f: Callable[[np.ndarray], np.ndarray], lo: np.ndarray, hi: np.ndarray, tol: float, time_scale: float
+) -> np.ndarray:
+    """∫ f over each [lo_i, hi_i]: fixed 4-point Gauss–Legendre where a 2-point rule confirms it, else adaptive.
+
+    The acceptance test is the adaptive routine's, |G₄ − G₂| <= tol·(hi − lo) + 1e3·eps·∫|f|;
+    |G₄ − G₂| ≈ |error of G₂| ≫ |error of G₄| on intervals short against the time scale.
+    Only intervals no longer than ``time_scale / 64`` are tried (asymptotic regime).
+    """
+    total = np.empty(lo.shape[0])
+    todo = np.ones(lo.shape[0], dtype=bool)
+    short = (hi - lo) <= _FIXED_ORDER_MAX_PIECE * time_scale
+    if short.any():
+        lo_s, hi_s = lo[short], hi[short]
+        g4, g4_abs = _gauss_legendre(f, lo_s, hi_s, _GL4_NODES, _GL4_WEIGHTS)
+        g2, _ = _gauss_legendre(f, lo_s, hi_s, _GL2_NODES, _GL2_WEIGHTS)
+        eps = np.finfo(float).eps
+        ok = np.abs(g4 - g2) <= tol * (hi_s - lo_s) + 1e3 * eps * g4_abs  # False for nan/inf
+        idx = np.flatnonzero(short)[ok]
+        total[idx] = g4[ok]
+        todo[idx] = False
+    if todo.any():
+        total[todo] = _adaptive_gauss_legendre(f, lo[todo], hi[todo], tol, 0.25 * time_scale)
+    return total
+
+
+def _gauss_legendre(f, lo: np.ndarray, hi: np.ndarray, nodes: np.ndarray = _GL_NODES,
+                    weights: np.ndarray = _GL_WEIGHTS) -> tuple[np.ndarray, np.ndarray]:
+    """Gauss–Legendre ∫f and ∫|f| on each [lo_i, hi_i] (8 points unless told), evaluating f in bounded blocks."""
     half = 0.5 * (hi - lo)
     centre = 0.5 * (hi + lo)
     n = lo.shape[0]
-    values = np.empty((n, _GL_NODES.size))
-    block = max(1, _MAX_EVALS_PER_CALL // _GL_NODES.size)
+    values = np.empty((n, nodes.size))
+    block = max(1, _MAX_EVALS_PER_CALL // nodes.size)
     for start in range(0, n, block):
         sl = slice(start, start + block)
-        pts = centre[sl, None] + half[sl, None] * _GL_NODES
+        pts = centre[sl, None] + half[sl, None] * nodes
         values[sl] = f(pts.ravel()).reshape(pts.shape)
-    return (values @ _GL_WEIGHTS) * half, (np.abs(values) @ _GL_WEIGHTS) * np.abs(half)
+    return (values @ weights) * half, (np.abs(values) @ weights) * np.abs(half)
 
 
 # ---------------------------------------------------------------------- sinusoids
