@@ -292,3 +292,27 @@ def test_kernel_disturbance_equals_sample_grid():
     for i, ti in enumerate(t):
         kd.tau_d_batch(ti, *packed, out)
         np.testing.assert_allclose(out, grid[i], rtol=1e-13, atol=1e-14)
+    # The RK4 stage-time table (fosmc.simulate._Tables) is the same kernel, run-major.
+    table = np.empty((2, t.size, 3))
+    kd.tau_d_table(t, *packed, table)
+    for i, ti in enumerate(t):
+        kd.tau_d_batch(ti, *packed, out)
+        np.testing.assert_array_equal(table[:, i], out)
+
+
+def test_rk4_tables_fall_back_to_sample_grid_for_a_term_without_a_kernel():
+    from fosmc.disturbances import Sinusoid
+    from fosmc.simulate import _Tables
+
+    class Custom(Sinusoid):  # not a kernel term: pack refuses it, the table uses sample_grid
+        pass
+
+    s = scenario(**{"disturbance.terms": [{"kind": "sinusoid", "amplitude": [1.0, 1.0, 0.5], "frequency": [0.5, 0.5, 0.5]}]})
+    problem = Problem.from_scenarios([s])
+    term = problem.disturbance.terms[0] if hasattr(problem.disturbance, "terms") else problem.disturbance
+    custom = Custom(amplitude=term.amplitude, frequency=term.frequency, phase=term.phase)
+    kernel = _Tables(problem, 2).block(3, 50)[1]
+    fallback_problem = Problem(**{**problem.__dict__, "disturbance": custom})
+    tables = _Tables(fallback_problem, 2)
+    assert tables._pack is None
+    np.testing.assert_allclose(tables.block(3, 50)[1], kernel, rtol=1e-13, atol=1e-14)

@@ -79,6 +79,16 @@ class _Tables:
         self.problem, self.substeps = problem, substeps
         self._zero_dist = np.zeros((1, _BLOCK, 3 * (substeps or 1), 3))
         self._zero_noise = np.zeros((1, _BLOCK, 4))
+        # τ_d by the kernel formula when every term is exactly a shipped kind; anything else (a
+        # user's term, a subclass that may override the formula) by its own sample_grid.
+        self._pack = None
+        d = problem.disturbance
+        if substeps is not None and d is not None:
+            from fosmc.disturbances import BandLimitedNoise, Decaying, Sinusoid, Step, Sum
+
+            terms = list(d.terms) if type(d) is Sum else [d]
+            if all(type(term) in (Sinusoid, Step, Decaying, BandLimitedNoise) for term in terms):
+                self._pack = _kd.pack(d, problem.batch_size)
 
     def block(self, n0: int, nb: int):
         p, h = self.problem, self.problem.h
@@ -95,8 +105,13 @@ class _Tables:
                 half = 0.5 * dt
                 ti = t[:, None] + np.arange(S)[None, :] * dt  # substep starts t + i dt
                 times = np.stack([ti, ti + half, ti + dt], axis=2).reshape(nb, 3 * S)
-                values = np.asarray(p.disturbance.sample_grid(times.reshape(-1)))
-                dist = np.ascontiguousarray(values.reshape(nb, 3 * S, values.shape[-2], 3).transpose(2, 0, 1, 3))
+                if self._pack is not None:
+                    # τ_d by the compiled formula of fosmc.kernels.disturbance (the one RK45 uses), run-major.
+                    dist = np.empty((self._pack[1].shape[1], nb, 3 * S, 3))
+                    _kd.tau_d_table(times.reshape(-1), *self._pack, dist.reshape(dist.shape[0], nb * 3 * S, 3))
+                else:
+                    values = np.asarray(p.disturbance.sample_grid(times.reshape(-1)))
+                    dist = np.ascontiguousarray(values.reshape(nb, 3 * S, values.shape[-2], 3).transpose(2, 0, 1, 3))
         if p.sensor is None:
             noise = self._zero_noise[:, :nb]
         else:

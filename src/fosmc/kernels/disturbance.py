@@ -1,6 +1,8 @@
 """τ_d(t) at any time, for one run: what an adaptive integrator needs between the tabulated
-times (the fixed-step RK4 loop uses :meth:`fosmc.disturbances.Disturbance.sample_grid`
-tables instead; ``tests/test_kernels.py`` holds both equal to rounding).
+times, and (:func:`tau_d_table`) the table of τ_d at the RK4 stage times that the fixed-step
+loop reads; a disturbance term that is not one of the shipped kinds is tabulated by its own
+:meth:`fosmc.disturbances.Disturbance.sample_grid` instead (``tests/test_kernels.py`` holds
+both equal to rounding).
 
 The terms of a :class:`~fosmc.disturbances.Sum` are packed by :func:`pack` into ``KIND``
 (n_terms,), ``PAR`` (n_terms, B or 1, 3, W) and ``SHARED`` (n_terms, 2, W)::
@@ -30,6 +32,18 @@ def tau_d_run(t, b, KIND, PAR, SHARED, out):
     for j in range(KIND.shape[0]):
         p = PAR[j, b if PAR.shape[1] > 1 else 0]
         kind = KIND[j]
+        if kind == MULTISINE:
+            # The 2K sines are shared by the three channels: each computed once (same bits as per channel).
+            v0, v1, v2 = 0.0, 0.0, 0.0
+            for k in range(SHARED.shape[2]):
+                s = math.sin(SHARED[j, 0, k] * t + SHARED[j, 1, k])
+                v0 += s * p[0, k]
+                v1 += s * p[1, k]
+                v2 += s * p[2, k]
+            out[0] += v0
+            out[1] += v1
+            out[2] += v2
+            continue
         for i in range(3):
             if kind == SINUSOID:
                 v = math.sin(t * p[i, 1] + p[i, 2]) * p[i, 0]
@@ -90,3 +104,15 @@ def tau_d_batch(t, KIND, PAR, SHARED, out):
     """``tau_d_run`` for every run at one time: out (B, 3)."""
     for b in range(out.shape[0]):
         tau_d_run(t, b, KIND, PAR, SHARED, out[b])
+
+
+@njit
+def tau_d_table(times, KIND, PAR, SHARED, out):
+    """``tau_d_run`` at every time for every run of the pack: out (runs, n_t, 3), runs = PAR.shape[1].
+
+    The RK4 loop's stage-time table (:class:`fosmc.simulate._Tables`): the same kernel the
+    RK45 path evaluates between samples, so both integrators see one τ_d formula.
+    """
+    for b in range(out.shape[0]):
+        for k in range(times.shape[0]):
+            tau_d_run(times[k], b, KIND, PAR, SHARED, out[b, k])
