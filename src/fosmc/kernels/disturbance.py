@@ -25,6 +25,32 @@ SINUSOID, STEP, DECAYING, MULTISINE = 0, 1, 2, 3
 
 
 @njit
+def _term(kind, p, i, t):
+    """Channel i of one sinusoid, step or decaying term with parameters p (3, W) at time t."""
+    if kind == SINUSOID:
+        return math.sin(t * p[i, 1] + p[i, 2]) * p[i, 0]
+    if kind == STEP:
+        return p[i, 0] if (p[i, 1] <= t and t < p[i, 2]) else 0.0
+    if kind == DECAYING:
+        return math.exp(t * p[i, 1]) * math.sin(t * p[i, 2] + p[i, 3]) * p[i, 0]
+    return 0.0
+
+
+@njit
+def _multisine(p, trig, out):
+    """out_i += Σ_k trig_k p[i, k] for the three channels, k in order (trig_k = sin(ω_k t + φ_k))."""
+    v0, v1, v2 = 0.0, 0.0, 0.0
+    for k in range(trig.shape[0]):
+        s = trig[k]
+        v0 += s * p[0, k]
+        v1 += s * p[1, k]
+        v2 += s * p[2, k]
+    out[0] += v0
+    out[1] += v1
+    out[2] += v2
+
+
+@njit
 def tau_d_run(t, b, KIND, PAR, SHARED, out):
     """τ_d(t) = Σ terms of run b, into out (3,), the terms added in order."""
     for i in range(3):
@@ -33,7 +59,7 @@ def tau_d_run(t, b, KIND, PAR, SHARED, out):
         p = PAR[j, b if PAR.shape[1] > 1 else 0]
         kind = KIND[j]
         if kind == MULTISINE:
-            # The 2K sines are shared by the three channels: each computed once (same bits as per channel).
+            # The 2K sines are shared by the three channels: computed once (tau_d_table: once for all runs).
             v0, v1, v2 = 0.0, 0.0, 0.0
             for k in range(SHARED.shape[2]):
                 s = math.sin(SHARED[j, 0, k] * t + SHARED[j, 1, k])
@@ -43,19 +69,9 @@ def tau_d_run(t, b, KIND, PAR, SHARED, out):
             out[0] += v0
             out[1] += v1
             out[2] += v2
-            continue
-        for i in range(3):
-            if kind == SINUSOID:
-                v = math.sin(t * p[i, 1] + p[i, 2]) * p[i, 0]
-            elif kind == STEP:
-                v = p[i, 0] if (p[i, 1] <= t and t < p[i, 2]) else 0.0
-            elif kind == DECAYING:
-                v = math.exp(t * p[i, 1]) * math.sin(t * p[i, 2] + p[i, 3]) * p[i, 0]
-            else:
-                v = 0.0
-                for k in range(SHARED.shape[2]):
-                    v += math.sin(SHARED[j, 0, k] * t + SHARED[j, 1, k]) * p[i, k]
-            out[i] += v
+        else:
+            for i in range(3):
+                out[i] += _term(kind, p, i, t)
 
 
 def pack(disturbance, batch: int):
@@ -110,9 +126,27 @@ def tau_d_batch(t, KIND, PAR, SHARED, out):
 def tau_d_table(times, KIND, PAR, SHARED, out):
     """``tau_d_run`` at every time for every run of the pack: out (runs, n_t, 3), runs = PAR.shape[1].
 
-    The RK4 loop's stage-time table (:class:`fosmc.simulate._Tables`): the same kernel the
-    RK45 path evaluates between samples, so both integrators see one τ_d formula.
+    The RK4 loop's stage-time table (:class:`fosmc.simulate._Tables`): the same formulas the
+    RK45 path evaluates between samples. The multisine's sines depend on the time only (its
+    frequencies and phase shifts are shared, the runs differ by their coefficients), so they
+    are computed once per time for all runs; each run's sums are those of ``tau_d_run``, bit
+    for bit (``tests/test_kernels.py``).
     """
-    for b in range(out.shape[0]):
-        for k in range(times.shape[0]):
-            tau_d_run(times[k], b, KIND, PAR, SHARED, out[b, k])
+    trig = np.empty((KIND.shape[0], SHARED.shape[2]))
+    for n in range(times.shape[0]):
+        t = times[n]
+        for j in range(KIND.shape[0]):
+            if KIND[j] == MULTISINE:
+                for k in range(SHARED.shape[2]):
+                    trig[j, k] = math.sin(SHARED[j, 0, k] * t + SHARED[j, 1, k])
+        for b in range(out.shape[0]):
+            o = out[b, n]
+            for i in range(3):
+                o[i] = 0.0
+            for j in range(KIND.shape[0]):
+                p = PAR[j, b if PAR.shape[1] > 1 else 0]
+                if KIND[j] == MULTISINE:
+                    _multisine(p, trig[j], o)
+                else:
+                    for i in range(3):
+                        o[i] += _term(KIND[j], p, i, t)
