@@ -274,17 +274,27 @@ def _common(problem: Problem):
 
 
 def _buffers(loop_names, n_rec, B, columns):
-    """The recording buffers the kernels fill (NaN until written; (0, 1, k) when not recorded)."""
+    """The recording buffers the kernels fill (NaN until written; (0, 1, k) when not recorded).
+
+    Indexed time-first, [k, b, :], as the series are, but stored run-first in memory (a
+    transposed view of a (B, n_rec, k) array): the compiled loop runs one run after another,
+    so a run's samples land next to each other instead of B·k floats apart (one cache line
+    and often one page per write at large B). :func:`_split` makes them time-first contiguous.
+    """
     want = set(loop_names)
-    alloc = lambda name, k: np.full((n_rec, B, k), np.nan) if name in want else np.empty((0, 1, k))  # noqa: E731
-    rec = {name: alloc(name, k) for name, k in _LOOP_SERIES.items()}
+
+    def alloc(k, recorded):
+        run_first = np.full((B, n_rec, k), np.nan) if recorded else np.empty((1, 0, k))
+        return run_first.transpose(1, 0, 2)
+
+    rec = {name: alloc(k, name in want) for name, k in _LOOP_SERIES.items()}
     n_diag = max([0] + [(c[1] if isinstance(c, tuple) else c + 1) for c in columns.values()])
-    rec_diag = np.full((n_rec, B, n_diag), np.nan) if want & set(columns) else np.empty((0, 1, max(n_diag, 1)))
+    rec_diag = alloc(n_diag, True) if want & set(columns) else alloc(max(n_diag, 1), False)
     return rec, rec_diag
 
 
 def _split(rec, rec_diag, loop_names, columns):
-    out = {name: rec[name] for name in loop_names if name in _LOOP_SERIES}
+    out = {name: np.ascontiguousarray(rec[name]) for name in loop_names if name in _LOOP_SERIES}
     for name in loop_names:
         if name in columns:
             c = columns[name]
