@@ -186,6 +186,9 @@ register(ControllerSpec("proposed", "H∞-based adaptive FOSMC (3.1), (3.10), (4
                         lambda runs: _build_fosmc(runs, name="proposed")))
 register(ControllerSpec("proposed_delta0", "the proposed controller with Δ = 0 (no H∞ term): the paper's ablation",
                         lambda runs: _build_fosmc(runs, name="proposed_delta0", delta=False)))
+# [science stand-in for issue 11.1 until speed's controllers land; speed's registration wins]
+register(ControllerSpec("proposed_delta0_matched", "the proposed controller without Qχ̄ but with (P₁ + 1/(2π²)) r: Δ = 0 at equal proportional gain",
+                        lambda runs: _build_fosmc(runs, name="proposed_delta0_matched", delta="matched")))
 register(ControllerSpec("proposed_integer", "the proposed controller with an integer-order surface r = χ̄̇ + Aχ̄",
                         lambda runs: _build_fosmc(runs, name="proposed_integer", fractional=False)))
 register(ControllerSpec("proposed_no_nn", "the proposed controller without the RBF network (Ĥ ≡ 0)",

@@ -178,7 +178,11 @@ class FOSMC(Controller):
         self.boundary = np.asarray(boundary, dtype=float).reshape(-1, 1)
         switching_function(switching, self.boundary)  # validates kind and boundary
         self.fractional = bool(fractional)
-        self.delta = bool(delta)
+        # [science stand-in for issue 11.1 until speed's controllers land; speed's version wins]
+        # delta="matched": keep the r/(2π²) part of Δ inside P₁, drop only Qχ̄ (gain-matched ablation).
+        if delta not in (True, False, "matched"):
+            raise ValueError(f"`delta` must be True, False or 'matched', got {delta!r}")
+        self.delta = delta if delta == "matched" else bool(delta)
 
     # ------------------------------------------------------------------ contract
     def init(self, batch: int, measurement: Measurement, reference: ReferenceSample) -> FOSMCState:
@@ -203,7 +207,7 @@ class FOSMC(Controller):
         # With Δ, the r/(2π²) part of Δ joins P₁: (P₁ + 1/(2π²)) r + P₂ sign(r) + Q χ̄ is (3.10).
         gains = SimpleNamespace(
             A=full(self.A),
-            P1=full(self.P1 + self._inv_2pi2) if self.delta else full(self.P1),
+            P1=full(self.P1 + self._inv_2pi2) if self.delta in (True, "matched") else full(self.P1),
             P2=full(self.P2),
             Q=full(self.Q),
         )
@@ -224,7 +228,7 @@ class FOSMC(Controller):
             r += state.frac  # (3.1)
         u = k.P1 * r  # P₁ r (+ r/(2π²) of Δ)
         u += k.P2 * state.switch(r)
-        if self.delta:
+        if self.delta is True:  # not in the "matched" ablation
             u += k.Q * e  # Qχ̄ of Δ
         if state.weights is not None:
             z = np.concatenate([e, e_dot, reference.chi, reference.chi_dot, reference.chi_ddot], axis=1)

@@ -1,0 +1,64 @@
+"""Issue 11: gain-matched ablations, regime maps, claims over distributions, sensitivity."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from fosmc.config import apply_overrides, load_scenario
+from fosmc.controllers import Measurement, build_controller
+from fosmc.metrics import l2_norm
+from fosmc.simulate import simulate
+
+
+@pytest.fixture(scope="module")
+def short():
+    """The paper scenario on a 0.3 s horizon: every piece of the controller is active."""
+    return apply_overrides(load_scenario("paper"), {"time.final": 0.3})
+
+
+# ------------------------------------------------------------------ 11.1 matched ablation
+def test_matched_ablation_differs_from_proposed_by_exactly_q_chi_bar(short):
+    """u_proposed − u_matched = Qχ̄ at every sample of a recorded closed loop.
+
+    Both controllers see the same measurements; their states (GL memory, Ĥ) do not depend
+    on u, so the only difference is the Qχ̄ of Δ — i.e. the two coincide when Q = 0.
+    """
+    run = simulate(short, "proposed", record=("chi", "chi_dot", "chi_d", "chi_d_dot", "chi_d_ddot"))
+    from fosmc.problem import Problem
+
+    reference = Problem.from_scenarios(short).reference
+    ctrls = {name: build_controller(name, short) for name in ("proposed", "proposed_delta0_matched", "proposed_delta0")}
+    states = {}
+    Q = np.array(short.controller.Q)
+    worst, gap_delta0 = 0.0, 0.0
+    for n, t in enumerate(run.t):
+        m = Measurement(run["chi"][n].copy(), run["chi_dot"][n].copy())
+        ref = reference.sample(float(t))
+        u = {}
+        for name, c in ctrls.items():
+            if name not in states:
+                states[name] = c.init(1, m, ref)
+            u[name], states[name] = c.step(float(t), m, ref, states[name])
+        e = run["chi_d"][n] - run["chi"][n]
+        worst = max(worst, float(np.max(np.abs(u["proposed"] - u["proposed_delta0_matched"] - Q * e))))
+        gap_delta0 = max(gap_delta0, float(np.max(np.abs(u["proposed_delta0_matched"] - u["proposed_delta0"]))))
+    scale = float(np.max(np.abs(run["chi_d"] - run["chi"]))) * float(Q.max())
+    assert worst <= 1e-9 * max(scale, 1.0)
+    assert gap_delta0 > 1e-3  # the matched ablation is not the paper's Δ = 0: it keeps r/(2π²)
+
+
+def test_matched_ablation_equals_proposed_when_q_is_zero(short):
+    """Closed loop: proposed with Q = 0 and the matched ablation are the same run, bit for bit.
+
+    Q > 0 is required by the schema (Theorem 4.1 needs QA = 2P > 0), so Q is zeroed on the
+    built controller; the matched ablation ignores Q altogether.
+    """
+    proposed = build_controller("proposed", short)
+    proposed.Q = np.zeros_like(proposed.Q)
+    a = simulate(short, proposed, record=("error", "u"))
+    b = simulate(short, "proposed_delta0_matched", record=("error", "u"))
+    np.testing.assert_array_equal(a["u"], b["u"])
+    np.testing.assert_array_equal(l2_norm(a, "error"), l2_norm(b, "error"))
+    c = simulate(short, "proposed", record=("u",))
+    assert np.max(np.abs(c["u"] - a["u"])) > 0  # with the shipped Q the two differ
