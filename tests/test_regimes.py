@@ -62,3 +62,25 @@ def test_matched_ablation_equals_proposed_when_q_is_zero(short):
     np.testing.assert_array_equal(l2_norm(a, "error"), l2_norm(b, "error"))
     c = simulate(short, "proposed", record=("u",))
     assert np.max(np.abs(c["u"] - a["u"])) > 0  # with the shipped Q the two differ
+
+
+# ------------------------------------------------------------------ 11.2 regime maps
+def test_regime_map_cell_equals_the_point_simulated_alone(short):
+    """A map cell (batched with its neighbours, per-run gains) equals that point run alone, bit for bit."""
+    from fosmc.experiments.regimes import AXES, axis_values, point_overrides, regime_maps
+
+    maps = regime_maps(short, ("delta",), n=3, final=0.2)
+    m = maps["delta"]
+    assert m.x.tolist() == axis_values(AXES["attenuation"], short, 3).tolist()
+    assert float(short.controller.attenuation) in m.x and 1.0 in m.y  # the shipped gains are a cell
+    i, j = 0, 2  # P₁ × 0.01, π = 5: not the shipped point, so the per-run gains matter
+    base = apply_overrides(short, {"time.final": 0.2})
+    point = apply_overrides(base, point_overrides(base, {"attenuation": m.x[j], "p1_scale": m.y[i]}))
+    assert point.controller.P1[0] == pytest.approx(0.01 * short.controller.P1[0])
+    alone = {name: l2_norm(simulate(point, name, record=("error",)), "error")[0]
+             for name in ("proposed", "proposed_delta0", "proposed_delta0_matched")}
+    for name, value in alone.items():
+        np.testing.assert_array_equal(m.l2[name][i, j], value)
+    np.testing.assert_array_equal(m.ratio("proposed_delta0")[i, j], alone["proposed_delta0"] / alone["proposed"])
+    # NTSMC ignores the proposed family's gains: one run, the same in every cell.
+    assert np.all(m.l2["ntsmc"] == m.l2["ntsmc"][0, 0])

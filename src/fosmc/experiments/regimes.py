@@ -1,0 +1,453 @@
+"""Regime maps: where each of the paper's pieces (Δ, the network, the fractional order) matters.
+
+At the tuned gains of the ``paper`` scenario the H∞ term Δ and the RBF network change the L²
+norm by well under 1 % (docs/report). That answers "does it matter *here*", not "where does
+it matter". A regime map answers the second question: over a grid of two parameters, the
+ratio of an ablation's L² to the proposed controller's, per channel,
+
+    ρ_c(x, y) = L²[χ̄_c](ablation; x, y) / L²[χ̄_c](proposed; x, y),       c ∈ {y, Θ}     (5.1)
+
+so ρ > 1 means the piece removed by the ablation improves tracking there (by ρ − 1). The
+maps (:data:`MAPS`) are
+
+=================  ==========================  ===========================================
+map                axes (x, y)                 ablations
+=================  ==========================  ===========================================
+``delta``          π (attenuation), P₁ scale   ``proposed_delta0`` (the paper's Δ = 0) and
+                                               ``proposed_delta0_matched`` (drops only Qχ̄,
+                                               keeps (P₁ + 1/(2π²)) r: "more gain" removed
+                                               from the comparison)
+``network_rate``   Λ_H = λ (learning rate),    ``proposed_no_nn`` (Ĥ ≡ 0)
+                   P₁ scale
+``network_model``  payload δ (mass and         ``proposed_no_nn``
+                   inertia mismatch), P₁ scale
+``fractional``     α, P₁ scale                 ``proposed_integer`` (r = χ̄̇ + Aχ̄)
+=================  ==========================  ===========================================
+
+"P₁ scale" s multiplies both channels of the scenario's P₁; every other gain stays at the
+scenario's value. The scenario's own values are always grid points (the nearest grid value
+is replaced by them), so each map holds the shipped configuration as one of its cells.
+
+**Batching.** Every (controller, grid point) is one run; runs that share a batch key
+(:func:`fosmc.problem.batch_key`; α is structural, gains are not) are simulated together,
+``chunk_size`` at a time, along the batch axis with per-run gains. ``simulate`` is bitwise
+batch-invariant and each run's L² is computed on a contiguous copy of its series, so a cell
+equals the same point simulated alone, bit for bit (``tests/test_regimes.py``). Runs that
+do not depend on an axis (``proposed_integer`` on α, ``ntsmc`` on every proposed-family
+gain) are simulated once and shared; identical runs requested by several maps are
+simulated once.
+
+**Table 1's ordering** on the Δ map: the proposed controller below the existing controller
+(NTSMC) below Δ = 0, in both channels, each comparison by more than the report's tie
+tolerance (1 %). On the other maps the paper's implied claim is that the piece helps:
+ρ > 1.01 in both channels.
+
+References
+----------
+.. [1] N. Kumar, K. S. Chaudhary, Mathematical Modelling and Control 5(1):121–130, 2025,
+   eq. (3.1), (3.10), (4.1), (5.1), Table 1.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import Any, Callable, Sequence
+
+import numpy as np
+
+from fosmc.config import Scenario, apply_overrides, load_scenario
+
+__all__ = [
+    "AXES",
+    "MAPS",
+    "TIE_RTOL",
+    "Axis",
+    "MapSpec",
+    "RegimeMap",
+    "axis_values",
+    "n_runs",
+    "point_overrides",
+    "regime_maps",
+    "run_tasks",
+    "simulate_l2",
+]
+
+#: Two L² values closer than this (relative) are indistinguishable, as in the report.
+TIE_RTOL = 0.01
+
+
+# ============================================================================ axes
+@dataclass(frozen=True)
+class Axis:
+    """One axis of a regime map: a named scenario knob and its range.
+
+    ``kind`` selects how a value becomes scenario overrides (:func:`point_overrides`).
+    """
+
+    kind: str
+    label: str
+    lo: float
+    hi: float
+    log: bool
+
+    def shipped(self, base: Scenario) -> float:
+        """The base scenario's own value on this axis."""
+        c = base.controller
+        return {"p1_scale": 1.0, "attenuation": float(c.attenuation), "learning_rate": float(c.network.learning_rate),
+                "payload": float(base.mismatch.mass), "alpha": float(c.alpha)}[self.kind]
+
+
+#: The axes the maps use.
+AXES: dict[str, Axis] = {
+    "p1_scale": Axis("p1_scale", "P₁ scale (× scenario P₁)", 0.01, 3.0, True),
+    "attenuation": Axis("attenuation", "attenuation level π", 0.05, 5.0, True),
+    "learning_rate": Axis("learning_rate", "learning rate Λ_H = λ", 0.01, 100.0, True),
+    "payload": Axis("payload", "payload δ (true m, I = nominal × (1 + δ))", 0.0, 1.2, False),
+    "alpha": Axis("alpha", "fractional order α", 0.1, 0.9, False),
+}
+
+
+def axis_values(axis: Axis, base: Scenario, n: int) -> np.ndarray:
+    """``n`` grid values on ``axis``, the nearest one replaced by the scenario's own value.
+
+    Log axes are geometric, linear axes evenly spaced; values are rounded to 6 significant
+    digits so that they read well in tables and overrides.
+    """
+    if n < 2:
+        raise ValueError(f"`n` (grid points per axis) must be >= 2, got {n!r}")
+    grid = np.geomspace(axis.lo, axis.hi, n) if axis.log else np.linspace(axis.lo, axis.hi, n)
+    grid = np.array([float(f"{v:.6g}") for v in grid])
+    own = axis.shipped(base)
+    if axis.lo <= own <= axis.hi:
+        dist = np.abs(np.log(grid / own)) if axis.log else np.abs(grid - own)
+        grid[int(np.argmin(dist))] = own
+    return grid
+
+
+def point_overrides(base: Scenario, values: dict[str, float]) -> dict[str, Any]:
+    """Scenario overrides for one grid point ``{axis kind: value}`` (base values dropped).
+
+    ``p1_scale`` s sets P₁ = s × base P₁; ``attenuation`` sets π; ``learning_rate`` sets λ;
+    ``payload`` δ sets ``mismatch.mass`` = ``mismatch.inertia`` = δ; ``alpha`` sets α.
+    An override equal to the base value is left out, so the same run reached from two maps
+    has the same key and is simulated once.
+    """
+    c = base.controller
+    out: dict[str, Any] = {}
+    for kind, v in values.items():
+        v = float(v)
+        if kind == "p1_scale":
+            if v != 1.0:
+                out["controller.P1"] = [v * p for p in c.P1]
+        elif kind == "attenuation":
+            if v != float(c.attenuation):
+                out["controller.attenuation"] = v
+        elif kind == "learning_rate":
+            if v != float(c.network.learning_rate):
+                out["controller.network.learning_rate"] = v
+        elif kind == "payload":
+            if v != float(base.mismatch.mass) or v != float(base.mismatch.inertia):
+                out["mismatch.mass"] = v
+                out["mismatch.inertia"] = v
+        elif kind == "alpha":
+            if v != float(c.alpha):
+                out["controller.alpha"] = v
+        else:
+            raise ValueError(f"unknown axis kind {kind!r}; known: {', '.join(AXES)}")
+    return out
+
+
+# ============================================================================ maps
+@dataclass(frozen=True)
+class MapSpec:
+    """A regime map: two axes, the ablations compared with ``proposed``, what each ignores.
+
+    ``ignores[controller]`` lists the axis kinds that do not change that controller's run
+    (it is simulated at the base value of those axes and the run is shared along them).
+    """
+
+    key: str
+    piece: str
+    x: str
+    y: str
+    ablations: tuple[str, ...]
+    extra: tuple[str, ...] = ()
+    ignores: dict = field(default_factory=dict)
+    title: str = ""
+
+
+_GAINS = ("p1_scale", "attenuation", "learning_rate", "alpha")
+#: The maps of the report section (see the module docstring).
+MAPS: dict[str, MapSpec] = {
+    "delta": MapSpec("delta", "Δ", "attenuation", "p1_scale", ("proposed_delta0", "proposed_delta0_matched"),
+                     extra=("ntsmc",), ignores={"ntsmc": _GAINS},
+                     title="H∞ term Δ = Qχ̄ + r/(2π²)"),
+    "network_rate": MapSpec("network_rate", "network", "learning_rate", "p1_scale", ("proposed_no_nn",),
+                            ignores={"proposed_no_nn": ("learning_rate",)},
+                            title="RBF network Ĥᵀξ, by learning rate"),
+    "network_model": MapSpec("network_model", "network", "payload", "p1_scale", ("proposed_no_nn",),
+                             title="RBF network Ĥᵀξ, by model mismatch"),
+    "fractional": MapSpec("fractional", "fractional order", "alpha", "p1_scale", ("proposed_integer",),
+                          ignores={"proposed_integer": ("alpha",)},
+                          title="fractional term D^{α+1}χ̄ of (3.1)"),
+}
+
+
+@dataclass
+class RegimeMap:
+    """One computed map: axis values, each controller's L² on the grid, ratios.
+
+    ``l2[name]`` is (n_y, n_x, 2) (channels y, Θ; NaN where the run stopped early);
+    ``ok[name]`` is (n_y, n_x) True where the run reached the final time.
+    """
+
+    spec: MapSpec
+    scenario: str
+    x: np.ndarray
+    y: np.ndarray
+    l2: dict[str, np.ndarray]
+    ok: dict[str, np.ndarray]
+    shipped: tuple[float, float]
+    final_s: float
+
+    def ratio(self, ablation: str) -> np.ndarray:
+        """ρ = L²(ablation) / L²(proposed), (n_y, n_x, 2); inf where only the ablation failed."""
+        a, p = self.l2[ablation], self.l2["proposed"]
+        with np.errstate(divide="ignore", invalid="ignore"):
+            r = a / p
+        failed_a = ~self.ok[ablation] & self.ok["proposed"]
+        r[failed_a] = np.inf
+        return r
+
+    def helps(self, ablation: str) -> np.ndarray:
+        """(n_y, n_x) True where the piece improves L² by more than the tie tolerance in both channels."""
+        r = self.ratio(ablation)
+        return np.all(r > 1.0 + TIE_RTOL, axis=-1)
+
+    def hurts(self, ablation: str) -> np.ndarray:
+        """(n_y, n_x) True where removing the piece improves L² by more than the tolerance in both channels."""
+        r = self.ratio(ablation)
+        return np.all(r < 1.0 - TIE_RTOL, axis=-1)
+
+    def table1_order(self) -> np.ndarray | None:
+        """(n_y, n_x) True where proposed < NTSMC < Δ = 0 in both channels (each by > 1 %); Δ map only."""
+        if "ntsmc" not in self.l2 or "proposed_delta0" not in self.l2:
+            return None
+        p, e, d = self.l2["proposed"], self.l2["ntsmc"], self.l2["proposed_delta0"]
+        less = lambda a, b: a < b * (1.0 - TIE_RTOL)  # noqa: E731  (NaN compares False)
+        return np.all(less(p, e) & less(e, d), axis=-1)
+
+    def shipped_index(self) -> tuple[int, int]:
+        """(i_y, i_x) of the shipped configuration's cell."""
+        return int(np.argmin(np.abs(self.y - self.shipped[1]))), int(np.argmin(np.abs(self.x - self.shipped[0])))
+
+    def to_dict(self) -> dict:
+        """JSON-compatible form (NaN and inf as None/strings are left to the writer)."""
+        s = self.spec
+        out = {"key": s.key, "piece": s.piece, "title": s.title, "scenario": self.scenario, "final_s": self.final_s,
+               "x": {"kind": s.x, "label": AXES[s.x].label, "values": self.x.tolist()},
+               "y": {"kind": s.y, "label": AXES[s.y].label, "values": self.y.tolist()},
+               "shipped": list(self.shipped), "l2": {k: v.tolist() for k, v in self.l2.items()},
+               "ok": {k: v.tolist() for k, v in self.ok.items()},
+               "ratio": {a: self.ratio(a).tolist() for a in s.ablations if a in self.l2}}
+        order = self.table1_order()
+        if order is not None:
+            out["table1_order"] = order.tolist()
+        return out
+
+
+# ============================================================================ running
+def _task_key(controller: str, overrides: dict) -> tuple:
+    return (controller, tuple(sorted((k, tuple(v) if isinstance(v, list) else v) for k, v in overrides.items())))
+
+
+def _single_l2(result, b: int) -> np.ndarray:
+    """L² (5.1) of run ``b`` on a contiguous copy of its error (the same rounding whatever the batch)."""
+    from fosmc.metrics import l2_norm
+    from fosmc.result import Result
+
+    single = Result(t=result.t, series={"error": np.ascontiguousarray(result["error"][:, b:b + 1])},
+                    success=result.success[b:b + 1], message=(result.message[b],), controller=result.controller)
+    return l2_norm(single, "error")[0]
+
+
+def simulate_l2(job: tuple[str, list[Scenario]]) -> dict:
+    """Worker: simulate one batch ``(controller, scenarios)``; L² per run and success.
+
+    A batch that cannot be built or raises is retried run by run, so one bad point does not
+    take its neighbours with it (its L² is NaN and ``ok`` False).
+    """
+    from fosmc.simulate import simulate
+
+    controller, scenarios = job
+    try:
+        res = simulate(scenarios, controller, record=("error",))
+        return {"l2": np.array([_single_l2(res, b) for b in range(len(scenarios))]),
+                "ok": np.asarray(res.success, dtype=bool).copy()}
+    except Exception:  # noqa: BLE001 - one run at a time, each failure recorded
+        if len(scenarios) == 1:
+            return {"l2": np.full((1, 2), np.nan), "ok": np.zeros(1, dtype=bool)}
+        parts = [simulate_l2((controller, [s])) for s in scenarios]
+        return {"l2": np.concatenate([p["l2"] for p in parts]), "ok": np.concatenate([p["ok"] for p in parts])}
+
+
+def run_tasks(
+    tasks: dict[tuple, tuple[str, Scenario]],
+    worker: Callable[[tuple[str, list[Scenario]]], dict],
+    *,
+    workers: int = 1,
+    chunk_size: int = 64,
+    executor=None,
+) -> dict[tuple, dict]:
+    """Simulate ``{key: (controller, scenario)}`` in batches; ``{key: per-run output}``.
+
+    Runs are grouped by controller and :func:`fosmc.problem.batch_key`, split into chunks of
+    at most ``chunk_size``, and handed to ``worker`` through ``executor`` (default: serial for
+    ``workers == 1``, else a :class:`fosmc.experiments.executors.LocalExecutor`). The worker
+    returns a dict of arrays with a leading run axis; each task gets its row of every array.
+    """
+    from fosmc.experiments.executors import LocalExecutor, SerialExecutor
+    from fosmc.problem import batch_key
+
+    if chunk_size < 1:
+        raise ValueError(f"`chunk_size` must be >= 1, got {chunk_size!r}")
+    groups: dict[tuple, list[tuple]] = {}
+    for key, (controller, scenario) in tasks.items():
+        groups.setdefault((controller, batch_key(scenario)), []).append(key)
+    jobs, owners = [], []
+    for (controller, _), keys in groups.items():
+        for i in range(0, len(keys), chunk_size):
+            part = keys[i:i + chunk_size]
+            jobs.append((controller, [tasks[k][1] for k in part]))
+            owners.append(part)
+    # Largest chunks first: the pool's tail is then short.
+    order = sorted(range(len(jobs)), key=lambda j: -len(jobs[j][1]) * jobs[j][1][0].time.n_steps)
+    jobs, owners = [jobs[j] for j in order], [owners[j] for j in order]
+    own = executor is None
+    if own:
+        executor = SerialExecutor() if workers <= 1 or len(jobs) == 1 else LocalExecutor(workers=min(workers, len(jobs)))
+    out: dict[tuple, dict] = {}
+    with (executor if own else _NoClose(executor)):
+        for index, result in executor.map_unordered(worker, jobs):
+            for row, key in enumerate(owners[index]):
+                out[key] = {name: values[row] for name, values in result.items()}
+    return out
+
+
+class _NoClose:
+    """Use a caller's executor inside ``with`` without closing it."""
+
+    def __init__(self, executor):
+        self._e = executor
+
+    def __enter__(self):
+        return self._e
+
+    def __exit__(self, *exc):
+        return False
+
+
+def regime_maps(
+    scenario: str | Scenario = "paper",
+    maps: Sequence[str] = tuple(MAPS),
+    *,
+    n: int = 7,
+    final: float | None = None,
+    workers: int = 1,
+    chunk_size: int = 64,
+    executor=None,
+) -> dict[str, RegimeMap]:
+    """Compute the regime maps ``maps`` on ``scenario`` with ``n`` grid points per axis.
+
+    Parameters
+    ----------
+    scenario : str or Scenario
+        A shipped scenario name, a TOML path, or a scenario.
+    maps : sequence of str
+        Keys of :data:`MAPS`.
+    n : int
+        Grid points per axis (the cost is about n² × (1 + ablations) runs per map).
+    final : float, optional
+        Horizon in s (default the scenario's).
+    workers, chunk_size, executor
+        As :func:`run_tasks`.
+
+    Returns
+    -------
+    dict of str to RegimeMap
+    """
+    base = load_scenario(scenario) if not isinstance(scenario, Scenario) else scenario
+    if final is not None:
+        base = apply_overrides(base, {"time.final": float(final)})
+    from fosmc.controllers import CONTROLLERS
+
+    tasks: dict[tuple, tuple[str, Scenario]] = {}
+    layout: dict[str, tuple] = {}
+    cache: dict[tuple, Scenario] = {}
+
+    def scenario_for(overrides: dict) -> Scenario:
+        k = _task_key("", overrides)
+        if k not in cache:
+            cache[k] = apply_overrides(base, overrides) if overrides else base
+        return cache[k]
+
+    for key in maps:
+        if key not in MAPS:
+            raise ValueError(f"unknown regime map {key!r}; known: {', '.join(MAPS)}")
+        spec = MAPS[key]
+        xs, ys = axis_values(AXES[spec.x], base, n), axis_values(AXES[spec.y], base, n)
+        names = ("proposed",) + tuple(a for a in spec.ablations if a in CONTROLLERS) + spec.extra
+        cells: dict[str, list] = {}
+        for name in names:
+            ignored = spec.ignores.get(name, ())
+            grid = []
+            for yv in ys:
+                row = []
+                for xv in xs:
+                    values = {spec.x: xv, spec.y: yv}
+                    values = {k: (AXES[k].shipped(base) if k in ignored else v) for k, v in values.items()}
+                    ov = point_overrides(base, values)
+                    tk = _task_key(name, ov)
+                    tasks.setdefault(tk, (name, scenario_for(ov)))
+                    row.append(tk)
+                grid.append(row)
+            cells[name] = grid
+        layout[key] = (spec, xs, ys, cells)
+
+    done = run_tasks(tasks, simulate_l2, workers=workers, chunk_size=chunk_size, executor=executor)
+    out = {}
+    for key, (spec, xs, ys, cells) in layout.items():
+        l2 = {name: np.array([[done[k]["l2"] for k in row] for row in grid]) for name, grid in cells.items()}
+        ok = {name: np.array([[bool(done[k]["ok"]) for k in row] for row in grid]) for name, grid in cells.items()}
+        out[key] = RegimeMap(spec, base.name, xs, ys, l2, ok,
+                             (AXES[spec.x].shipped(base), AXES[spec.y].shipped(base)), float(base.time.final))
+    return out
+
+
+def n_runs(scenario: Scenario, maps: Sequence[str] = tuple(MAPS), n: int = 7) -> int:
+    """How many distinct runs :func:`regime_maps` simulates (for sizing the grid to a budget)."""
+    from fosmc.controllers import CONTROLLERS
+
+    keys = set()
+    for key in maps:
+        spec = MAPS[key]
+        xs, ys = axis_values(AXES[spec.x], scenario, n), axis_values(AXES[spec.y], scenario, n)
+        for name in ("proposed",) + tuple(a for a in spec.ablations if a in CONTROLLERS) + spec.extra:
+            ignored = spec.ignores.get(name, ())
+            for yv in ys:
+                for xv in xs:
+                    values = {k: (AXES[k].shipped(scenario) if k in ignored else v)
+                              for k, v in {spec.x: xv, spec.y: yv}.items()}
+                    keys.add(_task_key(name, point_overrides(scenario, values)))
+    return len(keys)
+
+
+def finite_or_none(x: float):
+    """A float for JSON: NaN → None, ±inf → "inf"/"-inf"."""
+    x = float(x)
+    if math.isnan(x):
+        return None
+    if math.isinf(x):
+        return "inf" if x > 0 else "-inf"
+    return x
