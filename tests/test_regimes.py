@@ -84,3 +84,56 @@ def test_regime_map_cell_equals_the_point_simulated_alone(short):
     np.testing.assert_array_equal(m.ratio("proposed_delta0")[i, j], alone["proposed_delta0"] / alone["proposed"])
     # NTSMC ignores the proposed family's gains: one run, the same in every cell.
     assert np.all(m.l2["ntsmc"] == m.l2["ntsmc"][0, 0])
+
+
+# ------------------------------------------------------------------ 11.3 bootstrap
+def test_bootstrap_interval_covers_a_known_median_at_about_the_nominal_rate():
+    """Lognormal ratios with median 0.52: one interval covers it, and ~95 % of 200 intervals do."""
+    from fosmc.experiments.claims import bootstrap_median
+
+    true = 0.52
+    rng = np.random.default_rng(11)
+    med, lo, hi = bootstrap_median(true * np.exp(0.2 * rng.standard_normal(200)), seed=1)
+    assert lo < true < hi and lo < med < hi and hi - lo < 0.05
+    covered = 0
+    reps = 200
+    for k in range(reps):
+        x = true * np.exp(0.2 * rng.standard_normal(100))
+        _, lo, hi = bootstrap_median(x, n_resamples=400, seed=k)
+        covered += lo <= true <= hi
+    # Binomial(200, 0.95) lies in [181, 199] with probability > 0.999.
+    assert 181 <= covered <= 199, covered
+    # Same seed, same interval; the level is honoured.
+    assert bootstrap_median(x, seed=3) == bootstrap_median(x, seed=3)
+    assert np.ptp(bootstrap_median(x, seed=3, level=0.5)[1:]) < np.ptp(bootstrap_median(x, seed=3, level=0.99)[1:])
+
+
+def test_bootstrap_interval_agrees_with_scipy_percentile_bootstrap():
+    from scipy.stats import bootstrap
+
+    from fosmc.experiments.claims import bootstrap_median
+
+    x = np.random.default_rng(5).gamma(3.0, size=150)
+    _, lo, hi = bootstrap_median(x, n_resamples=20000, seed=2)
+    ref = bootstrap((x,), np.median, n_resamples=20000, method="percentile", random_state=np.random.default_rng(9))
+    assert lo == pytest.approx(ref.confidence_interval.low, rel=0.03)
+    assert hi == pytest.approx(ref.confidence_interval.high, rel=0.03)
+
+
+# ------------------------------------------------------------------ 11.4 sensitivity
+def test_sensitivity_ranks_a_synthetic_case_including_a_non_monotone_input():
+    """Y = 3 x₁ + 2 x₂² + 0.3 x₃ + noise, x uniform on [−1, 1]: order x₁, x₂, x₃, then x₄ ≈ 0."""
+    from fosmc.experiments.claims import sensitivity
+
+    rng = np.random.default_rng(4)
+    x = {f"x{i}": rng.uniform(-1, 1, 200) for i in range(1, 5)}
+    y = 3 * x["x1"] + 2 * x["x2"] ** 2 + 0.3 * x["x3"] + 0.1 * rng.standard_normal(200)
+    rows = sensitivity(x, y)
+    assert [r["name"] for r in rows] == ["x1", "x2", "x3", "x4"]
+    s = {r["name"]: r for r in rows}
+    # Analytic first-order indices: Var(3x₁) = 3, Var(2x₂²) = 4·(1/5 − 1/9) = 16/45, Var(0.3x₃) = 0.03.
+    total = 3 + 16 / 45 + 0.03 + 0.01
+    assert s["x1"]["first_order"] == pytest.approx(3 / total, abs=0.05)
+    assert s["x2"]["first_order"] == pytest.approx(16 / 45 / total, abs=0.05)
+    assert abs(s["x4"]["first_order"]) < 0.03
+    assert s["x1"]["rho"] > 0.9 and abs(s["x2"]["rho"]) < 0.2  # rank correlation misses x₂; the index does not
