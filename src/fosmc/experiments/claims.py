@@ -448,8 +448,15 @@ def _is_less(a: float, b: float) -> bool:
 
 def sensitivity_table(result: ClaimsResult, keys: Sequence[str] = ("ntsmc", "proposed_delta0", "proposed"),
                       bins: int = 10) -> dict[str, dict[str, list[dict]]]:
-    """:func:`sensitivity` of each run's L² per channel to every uncertain input: ``{key: {channel: rows}}``."""
+    """:func:`sensitivity` of each run's L² per channel to every uncertain input: ``{key: {channel: rows}}``.
+
+    With fewer than 5 draws per bin the bins are fewer (at least 2); with fewer than 4 draws
+    the table is empty.
+    """
     out: dict[str, dict[str, list[dict]]] = {}
+    bins = max(2, min(int(bins), result.draws // 5))
+    if result.draws < 4:
+        return out
     for key in keys:
         if key not in result.runs:
             continue

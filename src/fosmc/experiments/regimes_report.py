@@ -1,0 +1,541 @@
+"""Report section "Where the paper's pieces matter": regime maps, claims over draws, sensitivity.
+
+:func:`section` is the section provider the reproduction calls (full mode):
+``section(context) -> (markdown, [figure paths])``. :func:`run` is the same section as a
+command of its own (``fosmc regimes --out results/regimes``): it writes ``regimes.md``,
+``regimes.json`` and the figures into a folder.
+
+What it computes (see :mod:`fosmc.experiments.regimes` and :mod:`fosmc.experiments.claims`):
+
+* the regime maps of each scenario (``grid`` points per axis), as heatmaps of the L² ratio
+  ablation / proposed per channel, with the cells where the piece helps (or, on the Δ map,
+  where Table 1's ordering holds) outlined and the shipped gains starred;
+* the claims of the report over ``draws`` Monte Carlo draws of the first scenario's
+  ``[uncertainty]`` table (common random numbers): the fraction of draws in which each
+  holds, and the median paired ratio of each comparison with its bootstrap interval, beside
+  the single-run verdicts;
+* the first-order sensitivity index of each controller's L² to each uncertain parameter.
+
+Cost: about ``grid² × 8`` runs per scenario for the maps plus ``7 × draws`` for the claims,
+each over the scenario's horizon (``final`` shortens it; the report then says so).
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import tempfile
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Mapping, Sequence
+
+import numpy as np
+
+__all__ = ["DEFAULTS", "RegimesContext", "compute", "figures", "markdown", "run", "section"]
+
+#: Sizes of the full section: grid points per axis, Monte Carlo draws, bootstrap resamples.
+DEFAULTS = {"grid": 7, "draws": 200, "n_resamples": 2000}
+TITLE = "Where the paper's pieces matter"
+
+
+@dataclass
+class RegimesContext:
+    """What the section needs: where to write figures, which scenarios, how big, how many workers."""
+
+    folder: Path
+    scenarios: Sequence[Any] = ("paper",)
+    grid: int = DEFAULTS["grid"]
+    draws: int = DEFAULTS["draws"]
+    final: float | None = None
+    workers: int = 2
+    n_resamples: int = DEFAULTS["n_resamples"]
+    analysis: Mapping | None = None  # the reproduction's analysis (its single-run verdicts), if any
+    quick: bool = False
+    extra: dict = field(default_factory=dict)
+
+    @classmethod
+    def of(cls, context) -> "RegimesContext":
+        """A context from a :class:`RegimesContext`, a mapping or any object with these attributes.
+
+        ``folder`` (or ``out``) is required; ``scenario`` (one) or ``scenarios`` (several) name
+        the scenarios.
+        """
+        if isinstance(context, cls):
+            return context
+        get = (lambda k, d=None: context.get(k, d)) if isinstance(context, Mapping) else \
+            (lambda k, d=None: getattr(context, k, d))  # noqa: E731
+        folder = get("folder") or get("out")
+        if folder is None:
+            raise ValueError("the section context needs `folder` (where the figures go)")
+        scenarios = get("scenarios") or ((get("scenario"),) if get("scenario") is not None else ("paper",))
+        if isinstance(scenarios, (str, os.PathLike)):
+            scenarios = (scenarios,)
+        return cls(folder=Path(folder), scenarios=tuple(scenarios), grid=int(get("grid", DEFAULTS["grid"])),
+                   draws=int(get("draws", DEFAULTS["draws"])), final=get("final"), workers=int(get("workers", 2)),
+                   n_resamples=int(get("n_resamples", DEFAULTS["n_resamples"])), analysis=get("analysis"),
+                   quick=bool(get("quick", False)))
+
+
+# ============================================================================ compute
+def compute(ctx: RegimesContext) -> dict:
+    """Run the maps and the Monte Carlo claims; every number of the section, in one dict."""
+    from fosmc.config import Scenario, load_scenario
+    from fosmc.experiments.claims import claims_over_draws, sensitivity_table
+    from fosmc.experiments.executors import LocalExecutor, SerialExecutor
+    from fosmc.experiments.regimes import regime_maps
+
+    t0 = time.perf_counter()
+    bases = [s if isinstance(s, Scenario) else load_scenario(s) for s in ctx.scenarios]
+    executor = SerialExecutor() if ctx.workers <= 1 else LocalExecutor(workers=ctx.workers)
+    timing: dict[str, float] = {}
+    maps: dict[str, dict] = {}
+    with executor:
+        for base in bases:
+            t = time.perf_counter()
+            maps[base.name] = regime_maps(base, n=ctx.grid, final=ctx.final, executor=executor)
+            timing[f"maps:{base.name}"] = time.perf_counter() - t
+        t = time.perf_counter()
+        mc_base = next((b for b in bases if b.uncertainty is not None), None)
+        claims = None
+        if mc_base is not None and ctx.draws >= 2:
+            claims = claims_over_draws(mc_base, draws=ctx.draws, final=ctx.final, executor=executor,
+                                       n_resamples=ctx.n_resamples)
+            timing[f"claims:{mc_base.name}"] = time.perf_counter() - t
+    from fosmc.experiments.regimes import n_runs as distinct_runs
+
+    cells = sum(int(np.prod(v.ok["proposed"].shape)) for m in maps.values() for v in m.values())
+    map_runs = sum(distinct_runs(b, n=ctx.grid) for b in bases)
+    steps = {b.name: (int(round((ctx.final if ctx.final is not None else b.time.final) / b.time.step))) for b in bases}
+    return {"maps": maps, "claims": claims, "sensitivity": sensitivity_table(claims) if claims else {},
+            "timing": {"phases_s": timing, "total_s": time.perf_counter() - t0, "workers": ctx.workers,
+                       "cpu_count": os.cpu_count()},
+            "sizes": {"grid": ctx.grid, "draws": ctx.draws if claims else 0, "n_resamples": ctx.n_resamples,
+                      "steps": steps, "cells": cells, "map_runs": map_runs,
+                      "mc_runs": sum(len(v["l2"]) for v in claims.runs.values()) if claims else 0},
+            "final": ctx.final, "scenarios": [b.name for b in bases]}
+
+
+# ============================================================================ figures
+def _edges(values: np.ndarray, log: bool) -> np.ndarray:
+    v = np.log(values) if log else np.asarray(values, dtype=float)
+    mid = (v[1:] + v[:-1]) / 2
+    e = np.concatenate([[v[0] - (mid[0] - v[0])], mid, [v[-1] + (v[-1] - mid[-1])]])
+    return np.exp(e) if log else e
+
+
+def _save(fig, path: Path) -> Path:
+    import io
+
+    from fosmc.result import atomic_write_bytes
+
+    buf = io.BytesIO()
+    fig.savefig(buf, format="png", dpi=110)
+    atomic_write_bytes(path, buf.getvalue())
+    return path
+
+
+_ABL_LABEL = {"proposed_delta0": "Δ = 0 (paper)", "proposed_delta0_matched": "Δ = 0, gain-matched",
+              "proposed_no_nn": "no network", "proposed_integer": "integer-order surface",
+              "proposed_no_nn_matched": "no network, gain-matched"}
+
+
+def _outline(ax, mask: np.ndarray, xe: np.ndarray, ye: np.ndarray, **style) -> None:
+    """Draw the boundary of the True cells of ``mask`` (n_y, n_x) on cell edges xe, ye."""
+    ny, nx = mask.shape
+    for i in range(ny):
+        for j in range(nx):
+            if not mask[i, j]:
+                continue
+            if i == 0 or not mask[i - 1, j]:
+                ax.plot([xe[j], xe[j + 1]], [ye[i], ye[i]], **style)
+            if i == ny - 1 or not mask[i + 1, j]:
+                ax.plot([xe[j], xe[j + 1]], [ye[i + 1], ye[i + 1]], **style)
+            if j == 0 or not mask[i, j - 1]:
+                ax.plot([xe[j], xe[j]], [ye[i], ye[i + 1]], **style)
+            if j == nx - 1 or not mask[i, j + 1]:
+                ax.plot([xe[j + 1], xe[j + 1]], [ye[i], ye[i + 1]], **style)
+
+
+def _stroke():
+    from matplotlib import patheffects
+
+    return patheffects.withStroke(linewidth=1.5, foreground="black")
+
+
+def map_figure(m, path: Path) -> Path:
+    """Heatmaps of log₂ ρ per ablation (rows) and channel (columns) of one regime map."""
+    import matplotlib
+
+    matplotlib.use("Agg", force=False)
+    import matplotlib.pyplot as plt
+    from matplotlib.colors import TwoSlopeNorm
+
+    from fosmc.experiments.regimes import AXES
+
+    abls = [a for a in m.spec.ablations if a in m.l2]
+    xa, ya = AXES[m.spec.x], AXES[m.spec.y]
+    xe, ye = _edges(m.x, xa.log), _edges(m.y, ya.log)
+    fig, axes = plt.subplots(len(abls), 2, figsize=(10, 3.9 * len(abls) + 0.6), squeeze=False, layout="constrained")
+    lim = 2.0  # colour range ±log₂ 4
+    norm = TwoSlopeNorm(vcenter=0.0, vmin=-lim, vmax=lim)
+    order = m.table1_order()
+    for r, abl in enumerate(abls):
+        ratio = m.ratio(abl)
+        for c, ch in enumerate(("y", "Θ")):
+            ax = axes[r, c]
+            val = np.log2(np.clip(ratio[..., c], 2.0**-lim, 2.0**lim))
+            val = np.where(np.isnan(ratio[..., c]), np.nan, val)
+            mesh = ax.pcolormesh(xe, ye, val, cmap=plt.get_cmap("RdBu_r").with_extremes(bad="0.75"), norm=norm,
+                                 shading="flat")
+            for i, yv in enumerate(m.y):
+                for j, xv in enumerate(m.x):
+                    q = ratio[i, j, c]
+                    txt = "stop" if not m.ok["proposed"][i, j] else ("∞" if math.isinf(q) else f"{q:.2f}")
+                    here = (i, j) == m.shipped_index()
+                    ax.annotate(txt, (xv, yv), xytext=(0, -6 if here else 0), textcoords="offset points",
+                                ha="center", va="center", fontsize=7,
+                                color="white" if np.isfinite(q) and abs(math.log2(max(q, 1e-9))) > 1.2 else "black")
+            _outline(ax, m.helps(abl), xe, ye, color="black", linewidth=2.2)
+            if order is not None and abl == "proposed_delta0":
+                _outline(ax, order, xe, ye, color="magenta", linewidth=1.6, linestyle="--")
+            ax.annotate("★", m.shipped, xytext=(0, 7), textcoords="offset points", ha="center", va="center",
+                        fontsize=13, color="gold", path_effects=[_stroke()])
+            if xa.log:
+                ax.set_xscale("log")
+            if ya.log:
+                ax.set_yscale("log")
+            ax.set_xlim(xe[0], xe[-1])
+            ax.set_ylim(ye[0], ye[-1])
+            ax.set_xlabel(xa.label)
+            ax.set_ylabel(ya.label)
+            ax.set_title(f"{_ABL_LABEL.get(abl, abl)} / proposed, L²[χ̄ {ch}]", fontsize=10)
+        cb = fig.colorbar(mesh, ax=axes[r, :].tolist(), shrink=0.9)
+        cb.set_label("ρ = L²(ablation) / L²(proposed)")
+        ticks = np.arange(-lim, lim + 1)
+        cb.set_ticks(ticks, labels=[f"{2.0 ** t:g}" for t in ticks])
+    what = "black outline: the piece helps by > 1 % in both channels"
+    if order is not None:
+        what += "; magenta dashes: Table 1's ordering proposed < existing < Δ = 0 holds"
+    fig.suptitle(f"{m.spec.title} — {m.scenario}, T = {m.final_s:g} s; red: the piece helps (ρ > 1); "
+                 f"★ shipped gains; grey: run stopped\n{what}", fontsize=10)
+    _save(fig, path)
+    plt.close(fig)
+    return path
+
+
+def claims_figure(claims, path: Path) -> Path:
+    """Forest plot: median paired ratio and its interval per comparison, with the fraction of draws."""
+    import matplotlib
+
+    matplotlib.use("Agg", force=False)
+    import matplotlib.pyplot as plt
+
+    rows = [c for c in claims.comparisons if c["claim"] != "g"] + \
+        [{**p, "claim": "piece", "label": f"L²[{p['channel']}]: {_ABL_LABEL.get(p['key'], p['key'])} / proposed",
+          "paper_way": p["helps"]} for p in claims.pieces]
+    fig, ax = plt.subplots(figsize=(10, 0.33 * len(rows) + 1.4), layout="constrained")
+    y = np.arange(len(rows))[::-1]
+    for yi, row in zip(y, rows):
+        color = "tab:green" if row["claim"] != "piece" else "tab:purple"
+        med, lo, hi = row["median"], row["lo"], row["hi"]
+        if not (np.isfinite(med) and med > 0):
+            continue
+        lo_, hi_ = (lo if np.isfinite(lo) and lo > 0 else med), (hi if np.isfinite(hi) and hi > 0 else med)
+        ax.errorbar(med, yi, xerr=[[med - lo_], [hi_ - med]], fmt="o", color=color, capsize=3, markersize=4)
+        ax.text(1.02, yi, f"{100 * row['paper_way']:.0f} %", transform=ax.get_yaxis_transform(), va="center",
+                fontsize=8)
+    ax.axvline(1.0, color="0.3", linewidth=1)
+    ax.axvspan(0.99, 1.01, color="0.85", zorder=0)
+    ax.set_xscale("log")
+    ax.set_yticks(y, [f"({r['claim']}) {r['label']}" if r["claim"] != "piece" else r["label"] for r in rows],
+                  fontsize=8)
+    ax.set_xlabel(f"median ratio over {claims.draws} draws, {100 * claims.level:g} % bootstrap interval\n"
+                  "green, claims (a)–(f): the paper says < 1; purple, pieces: > 1 means the piece helps")
+    ax.set_title(f"Claims over the [uncertainty] draws of {claims.scenario} (T = {claims.final_s:g} s)\nright: "
+                 "fraction of draws going the paper's way (pieces: helping by > 1 %)", fontsize=9)
+    _save(fig, path)
+    plt.close(fig)
+    return path
+
+
+def sensitivity_figure(sens: dict, path: Path) -> Path:
+    """Grouped horizontal bars of the first-order index per uncertain input, per channel."""
+    import matplotlib
+
+    matplotlib.use("Agg", force=False)
+    import matplotlib.pyplot as plt
+
+    keys = [k for k in ("ntsmc", "proposed_delta0", "proposed") if k in sens]
+    labels = {"ntsmc": "existing (NTSMC)", "proposed_delta0": "Δ = 0", "proposed": "proposed"}
+    colors = {"ntsmc": "tab:blue", "proposed_delta0": "tab:orange", "proposed": "tab:green"}
+    fig, axes = plt.subplots(1, 2, figsize=(11, 5.2), layout="constrained", sharey=False)
+    for ax, ch, sym in zip(axes, ("y", "theta"), ("χ̄₁ (y)", "χ̄₂ (Θ)")):
+        ref = sens.get("proposed", sens[keys[0]])[ch]
+        names = [d["name"] for d in ref][::-1]  # largest on top
+        y = np.arange(len(names))
+        h = 0.8 / len(keys)
+        for k, key in enumerate(keys):
+            by = {d["name"]: d for d in sens[key][ch]}
+            vals = [by[n]["first_order"] if n in by else np.nan for n in names]
+            ax.barh(y + (k - (len(keys) - 1) / 2) * h, vals, height=h, color=colors[key], label=labels[key])
+        for yi, n in zip(y, names):
+            d = {x["name"]: x for x in sens["proposed" if "proposed" in sens else keys[0]][ch]}[n]
+            ax.text(1.01, yi, f"ρ {d['rho']:+.2f}", transform=ax.get_yaxis_transform(), va="center", fontsize=7)
+        ax.set_yticks(y, names, fontsize=8)
+        ax.axvline(0, color="0.3", linewidth=0.8)
+        ax.set_xlabel("first-order index S_i = Var(E[L² | X_i]) / Var(L²)")
+        ax.set_title(f"L²[{sym}]", fontsize=10)
+    axes[0].legend(fontsize=8, loc="lower right")
+    fig.suptitle("Which uncertain parameter moves each controller's L²: given-data first-order indices from the "
+                 "claims' draws\nρ: Spearman rank correlation for the proposed controller", fontsize=9)
+    _save(fig, path)
+    plt.close(fig)
+    return path
+
+
+def figures(data: dict, folder: Path) -> list[Path]:
+    """Every figure of the section, written into ``folder``."""
+    folder.mkdir(parents=True, exist_ok=True)
+    out = []
+    for scen, maps in data["maps"].items():
+        for key, m in maps.items():
+            out.append(map_figure(m, folder / f"regimes_{scen}_{key}.png"))
+    if data["claims"] is not None:
+        out.append(claims_figure(data["claims"], folder / f"regimes_claims_{data['claims'].scenario}.png"))
+    if data["sensitivity"]:
+        out.append(sensitivity_figure(data["sensitivity"], folder / f"regimes_sensitivity_{data['claims'].scenario}.png"))
+    return out
+
+
+# ============================================================================ text
+def _g(x, d: int = 3) -> str:
+    x = float(x)
+    if math.isnan(x):
+        return "n/a"
+    if math.isinf(x):
+        return "∞"
+    return f"{x:.{d}g}"
+
+
+def _pct(q: float) -> str:
+    return "n/a" if not np.isfinite(q) else f"{100 * (q - 1):+.1f} %"
+
+
+def _where(m, mask: np.ndarray) -> str:
+    """The bounding box of a cell set, in axis terms."""
+    from fosmc.experiments.regimes import AXES
+
+    if not mask.any():
+        return f"no cell of {mask.size}"
+    iy, ix = np.nonzero(mask)
+    xa, ya = AXES[m.spec.x], AXES[m.spec.y]
+    span = lambda v, a, b: _g(v[a]) if a == b else f"{_g(v[a])}–{_g(v[b])}"  # noqa: E731
+    return (f"{mask.sum()} of {mask.size} cells ({ya.label.split(' (')[0]} {span(m.y, iy.min(), iy.max())}, "
+            f"{xa.label.split(' (')[0]} {span(m.x, ix.min(), ix.max())})")
+
+
+def map_summary(m) -> list[dict]:
+    """Per ablation: where it helps, the best ratio and where, the ratio at the shipped gains."""
+    from fosmc.experiments.regimes import AXES
+
+    rows = []
+    si = m.shipped_index()
+    for abl in m.spec.ablations:
+        if abl not in m.l2:
+            continue
+        r = m.ratio(abl)
+        fin = np.where(np.isfinite(r), r, np.nan)
+        worst = np.nanmin(fin, axis=-1)  # the piece's effect in its weaker channel
+        k = np.unravel_index(np.nanargmax(np.where(np.isnan(worst), -np.inf, worst)), worst.shape) \
+            if np.isfinite(worst).any() else None
+        best = None if k is None else {"y_value": float(m.y[k[0]]), "x_value": float(m.x[k[1]]),
+                                       "ratio": [float(v) for v in r[k]]}
+        rows.append({"ablation": abl, "helps": m.helps(abl), "hurts": m.hurts(abl), "best": best,
+                     "shipped": [float(v) for v in r[si]], "x": AXES[m.spec.x].label, "y": AXES[m.spec.y].label,
+                     "failed_proposed": int((~m.ok["proposed"]).sum()), "failed_ablation": int((~m.ok[abl]).sum())})
+    return rows
+
+
+def markdown(data: dict, figs: Sequence[Path], analysis: Mapping | None = None, heading: str = "##") -> str:
+    """The section's Markdown (figures referenced by file name, relative to the section's folder)."""
+    from fosmc.experiments.regimes import AXES, MAPS
+
+    fig_by = {Path(p).name: Path(p).name for p in figs}
+    final = data["final"]
+    sz = data["sizes"]
+    lines = [f"{heading} {TITLE}", ""]
+    lines.append(
+        "At the tuned gains the H∞ term Δ and the network change L² by well under 1 % (the claims above). "
+        "This section asks *where* each of the paper's pieces matters: regime maps of the ratio "
+        "ρ = L²(ablation) / L²(proposed) per channel over two parameters (ρ > 1: the piece improves tracking, "
+        "by ρ − 1), and the report's claims over a distribution of robots, frictions, disturbances and initial "
+        f"errors instead of one run. Grids: {sz['grid']} × {sz['grid']} points; P₁ scale multiplies both channels "
+        "of the scenario's P₁, every other gain stays as shipped; the shipped value of each axis is a grid "
+        "point (★). "
+        + (f"**Horizon shortened to {final:g} s** (not the scenario's)." if final is not None else
+           "Every run covers the scenario's whole horizon."))
+    lines.append("")
+    lines.append("The gain-matched Δ = 0 (`proposed_delta0_matched`) keeps (P₁ + 1/(2π²)) r and drops only Qχ̄: "
+                 "comparing it with the paper's Δ = 0 separates \"more proportional gain\" from the H∞ term's "
+                 "structure. No gain-matched network ablation is shown: Ĥ(0) = 0, so the network adds no static "
+                 "gain to match — its output is a learned, integral-like term (Ĥ̇ = Λξrᵀ), and replacing it by a "
+                 "PI term would be another controller, not an ablation.")
+    lines.append("")
+    summary_rows = []
+    for scen, maps in data["maps"].items():
+        lines += [f"{heading}# Regime maps — `{scen}`", ""]
+        for key, m in maps.items():
+            spec = MAPS[key]
+            name = f"regimes_{scen}_{key}.png"
+            lines.append(f"**{spec.title}** over ({AXES[spec.x].label}, {AXES[spec.y].label}).")
+            lines.append("")
+            for row in map_summary(m):
+                lab = _ABL_LABEL.get(row["ablation"], row["ablation"])
+                b = row["best"]
+                best = "n/a" if b is None else (
+                    f"ρ = {_g(b['ratio'][0], 4)} / {_g(b['ratio'][1], 4)} (y / Θ) at {AXES[spec.y].label.split(' (')[0]} "
+                    f"{_g(b['y_value'])}, {AXES[spec.x].label.split(' (')[0]} {_g(b['x_value'])}")
+                lines.append(f"- {lab}: the piece helps by > 1 % in both channels in {_where(m, row['helps'])}; "
+                             f"removing it helps in {_where(m, row['hurts'])}. Largest effect (in the weaker "
+                             f"channel): {best}. At the shipped gains ρ = {_g(row['shipped'][0], 4)} / "
+                             f"{_g(row['shipped'][1], 4)}."
+                             + (f" Runs that stopped early: proposed {row['failed_proposed']}, ablation "
+                                f"{row['failed_ablation']} (grey / ∞ cells)."
+                                if row["failed_proposed"] or row["failed_ablation"] else ""))
+                summary_rows.append((scen, spec, lab, row, m))
+            order = m.table1_order()
+            if order is not None:
+                lines.append(f"- Table 1's ordering (proposed < existing < Δ = 0 in both channels, each by > 1 %) "
+                             f"holds in {_where(m, order)}"
+                             f"{'' if not order[m.shipped_index()] else ' — including the shipped gains'}.")
+            lines.append("")
+            if name in fig_by:
+                lines += [f"![{spec.title}, {scen}]({name})", "", f"*{spec.title} on `{scen}`: ρ per channel; "
+                          "red: the piece helps; outlined: see the title; ★: the shipped gains.*", ""]
+    claims = data["claims"]
+    if claims is not None:
+        lines += [f"{heading}# The claims over {claims.draws} draws — `{claims.scenario}`", ""]
+        lines.append(
+            f"Each draw is one robot (mass, inertia, wheel radius), friction, disturbance (scale, frequency, phase) "
+            f"and initial error from the scenario's `[uncertainty]` table (master seed {claims.seed}); every "
+            "controller runs on the same draws (common random numbers), so each ratio is paired. A claim *holds* "
+            "on a draw when the report's own check (same comparisons, same 1 % tie rule) says \"holds\" on that "
+            f"draw's runs. Intervals: {100 * claims.level:g} % percentile bootstrap of the median "
+            f"({sz['n_resamples']} resamples, seeded). The single-run verdict is the report's (Table 1's scenario).")
+        lines.append("")
+        single = {c["id"]: c["verdict"] for c in (analysis or {}).get("claims", [])}
+        lines += ["| claim | single run | holds in | comparison (paper: < 1) | paper's way in | median ratio [CI] |",
+                  "|---|---|---|---|---|---|"]
+        for cid, text in claims.claim_text.items():
+            comps = [c for c in claims.comparisons if c["claim"] == cid]
+            first = True
+            for c in comps:
+                lead = (f"({cid}) {text}", f"{single.get(cid, '—')}", f"{100 * claims.fraction(cid):.0f} %") \
+                    if first else ("", "", "")
+                lines.append(f"| {lead[0]} | {lead[1]} | {lead[2]} | {c['label'].replace('|', chr(92) + '|')} | "
+                             f"{100 * c['paper_way']:.0f} % of {c['evaluated']} | "
+                             f"{_g(c['median'], 4)} [{_g(c['lo'], 4)}, {_g(c['hi'], 4)}] |")
+                first = False
+        lines.append("")
+        lines += ["The pieces over the same draws (ρ = L²(ablation) / L²(proposed); > 1: the piece helps):", "",
+                  "| ablation | channel | helps (> 1 %) in | hurts (< −1 %) in | median ρ [CI] |", "|---|---|---|---|---|"]
+        for p in claims.pieces:
+            lines.append(f"| {p['label']} | {p['channel']} | {100 * p['helps']:.0f} % | {100 * p['hurts']:.0f} % | "
+                         f"{_g(p['median'], 4)} [{_g(p['lo'], 4)}, {_g(p['hi'], 4)}] |")
+        lines.append("")
+        name = f"regimes_claims_{claims.scenario}.png"
+        if name in fig_by:
+            lines += [f"![Claims over the draws]({name})", "", "*Median paired ratio and interval per comparison; "
+                      "right: the fraction of draws going the paper's way.*", ""]
+    sens = data["sensitivity"]
+    if sens:
+        lines += [f"{heading}# Sensitivity — which uncertain parameter moves L²", ""]
+        lines.append(
+            "First-order indices S_i = Var(E[L² | X_i]) / Var(L²) estimated from the same draws (10 equal-count "
+            "bins per input, ω² bias correction; ≈ 0.05 standard error at 200 draws), with Spearman's ρ for the "
+            "sign. Chosen over Sobol indices from a Saltelli design, which would need N(d + 2) = "
+            f"{claims.draws * (len(claims.inputs) + 2)} extra runs per controller, and over a plain rank "
+            "correlation, which misses non-monotone effects (L² grows with |χ̄(0)| whatever its sign).")
+        lines.append("")
+        labels = {"ntsmc": "existing", "proposed_delta0": "Δ = 0", "proposed": "proposed"}
+        for key, by in sens.items():
+            parts = []
+            for ch, sym in (("y", "L²[χ̄₁]"), ("theta", "L²[χ̄₂]")):
+                top = ", ".join(f"{d['name']} {d['first_order']:.2f}" for d in by[ch][:3])
+                parts.append(f"{sym}: {top}")
+            lines.append(f"- {labels.get(key, key)}: " + "; ".join(parts))
+        lines.append("")
+        name = f"regimes_sensitivity_{claims.scenario}.png"
+        if name in fig_by:
+            lines += [f"![Sensitivity]({name})", "", "*First-order indices of each controller's L² per uncertain "
+                      "parameter.*", ""]
+    t = data["timing"]
+    cells = sz["cells"]
+    lines.append(f"Cost: {t['total_s']:.1f} s wall with {t['workers']} worker(s) on {t['cpu_count']} CPU(s) "
+                 f"({', '.join(f'{k} {v:.1f} s' for k, v in t['phases_s'].items())}); {sz['map_runs']} distinct map runs "
+                 f"({cells} cells) and {sz['mc_runs']} Monte Carlo runs. Regenerate with `fosmc regimes` "
+                 f"(`--grid {sz['grid']} --draws {sz['draws']}`).")
+    lines.append("")
+    return "\n".join(lines)
+
+
+def to_json(data: dict) -> dict:
+    from fosmc.experiments.claims import as_json
+
+    out = {"maps": {s: {k: m.to_dict() for k, m in maps.items()} for s, maps in data["maps"].items()},
+           "map_summary": {s: {k: [{**r, "helps": r["helps"].tolist(), "hurts": r["hurts"].tolist()}
+                                   for r in map_summary(m)] for k, m in maps.items()}
+                           for s, maps in data["maps"].items()},
+           "claims": data["claims"].to_dict() if data["claims"] is not None else None,
+           "sensitivity": data["sensitivity"], "timing": data["timing"], "sizes": data["sizes"],
+           "final": data["final"], "scenarios": data["scenarios"]}
+    return as_json(out)
+
+
+# ============================================================================ entry points
+def section(context) -> tuple[str, list[Path]]:
+    """The report section: ``(markdown, [figure paths])``; figures are written into ``context.folder``.
+
+    ``context`` is a :class:`RegimesContext`, a mapping or an object with ``folder`` (or
+    ``out``) and optionally ``scenario``/``scenarios``, ``grid``, ``draws``, ``final``,
+    ``workers``, ``analysis`` (the reproduction's analysis dict, for the single-run verdicts)
+    and ``quick`` (the section is skipped in quick mode: an empty section is returned).
+    The section's numbers are also written to ``regimes.json`` in the folder.
+    """
+    ctx = RegimesContext.of(context)
+    if ctx.quick:
+        return "", []
+    data = compute(ctx)
+    figs = figures(data, ctx.folder)
+    from fosmc.result import atomic_write_text
+
+    atomic_write_text(ctx.folder / "regimes.json", json.dumps(to_json(data), indent=1, allow_nan=False))
+    return markdown(data, figs, ctx.analysis), figs
+
+
+def run(out: str | os.PathLike = "results/regimes", *, scenarios: Sequence[Any] = ("paper",),
+        grid: int = DEFAULTS["grid"], draws: int = DEFAULTS["draws"], final: float | None = None,
+        workers: int = 2) -> Path:
+    """``fosmc regimes``: the section on its own, written into ``out`` (replaced as a whole).
+
+    Writes ``regimes.md`` (the section, with a title), ``regimes.json`` and the figures.
+    """
+    from fosmc.experiments.reproduce import publish
+    from fosmc.result import atomic_write_text
+
+    out = Path(out)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    tmp = Path(tempfile.mkdtemp(prefix=f".{out.name}.tmp-", dir=out.parent))
+    try:
+        text, _ = section(RegimesContext(folder=tmp, scenarios=tuple(scenarios), grid=grid, draws=draws, final=final,
+                                         workers=workers))
+        atomic_write_text(tmp / "regimes.md", text.replace(f"## {TITLE}", f"# {TITLE}", 1))
+        publish(tmp, out)
+    except BaseException:
+        import shutil
+
+        shutil.rmtree(tmp, ignore_errors=True)
+        raise
+    return out
