@@ -137,3 +137,29 @@ def test_sensitivity_ranks_a_synthetic_case_including_a_non_monotone_input():
     assert s["x2"]["first_order"] == pytest.approx(16 / 45 / total, abs=0.05)
     assert abs(s["x4"]["first_order"]) < 0.03
     assert s["x1"]["rho"] > 0.9 and abs(s["x2"]["rho"]) < 0.2  # rank correlation misses x₂; the index does not
+
+
+# ------------------------------------------------------------------ 11.5 the section
+def test_section_writes_its_figures_and_the_markdown_renders_as_report_blocks(tmp_path):
+    """A tiny section (2 × 2 grids, 6 draws, 0.1 s): every figure exists, the text names each part."""
+    from fosmc.experiments.regimes_report import blocks_from_markdown, section
+    from fosmc.report import render_html, render_markdown
+
+    md, figs = section({"folder": tmp_path, "scenario": "paper", "grid": 2, "draws": 6, "final": 0.1, "workers": 1,
+                        "n_resamples": 200})
+    assert md.startswith("## Where the paper's pieces matter")
+    names = {p.name for p in figs}
+    assert {"regimes_paper_delta.png", "regimes_paper_fractional.png", "regimes_claims_paper.png",
+            "regimes_sensitivity_paper.png"} <= names
+    assert all(p.is_file() and p.stat().st_size > 10_000 for p in figs)
+    assert "Horizon shortened to 0.1 s" in md and "holds in" in md and "(3.9) left / right" in md
+    assert (tmp_path / "regimes.json").is_file()
+    blocks = blocks_from_markdown(md)
+    kinds = [b.kind for b in blocks]
+    assert kinds.count("figure") == len(figs) and "table" in kinds
+    table = next(b for b in blocks if b.kind == "table" and "claim" in b.headers)
+    assert all(len(r) == len(table.headers) for r in table.rows)  # escaped pipes did not split cells
+    html = render_html(blocks, tmp_path, "t")
+    assert "missing" not in html and html.count("<img") == len(figs)
+    assert "Where the paper's pieces matter" in render_markdown(blocks)
+    assert section({"folder": tmp_path, "quick": True}) == ("", [])

@@ -431,6 +431,39 @@ def sweep_command(
 # ============================================================================ end of scale section
 
 
+# ============================================================================ regimes (issue 11)
+@app.command("regimes")
+def regimes_command(
+    out: Path = typer.Option(Path("results/regimes"), "--out", "-o", help="Result folder (replaced as a whole at the end)."),
+    scenario: List[str] = typer.Option(["paper"], "--scenario", "-s", help="Scenario name or TOML (repeatable: a map "
+                                       "set per scenario; the Monte Carlo claims use the first with [uncertainty])."),
+    grid: int = typer.Option(7, "--grid", "-g", min=2, help="Grid points per axis of each regime map."),
+    draws: int = typer.Option(200, "--draws", "-n", min=0, help="Monte Carlo draws for the claims (0: skip them)."),
+    final: Optional[float] = typer.Option(None, "--final", help="Horizon in s (default: the scenario's)."),
+    workers: int = typer.Option(2, "--workers", "-j", min=1, help="Worker processes (the numbers do not depend on it)."),
+) -> None:
+    """Where the paper's pieces matter: regime maps, the claims over Monte Carlo draws, sensitivity.
+
+    Writes regimes.md (the report section of `fosmc reproduce`), regimes.json and the figures into OUT.
+    """
+    from fosmc.config import ScenarioError
+    from fosmc.experiments.regimes_report import run as run_regimes
+
+    if final is not None and not final > 0:
+        fail(f"`--final` must be > 0 s, got {final!r}")
+    try:
+        folder = run_regimes(out, scenarios=tuple(scenario), grid=grid, draws=draws, final=final, workers=workers)
+    except ScenarioError as exc:
+        fail(str(exc))
+    except KeyboardInterrupt:
+        console.print(f"interrupted: nothing written; {out}/ is as it was", highlight=False)
+        raise typer.Exit(130)
+    except ValueError as exc:
+        fail(str(exc))
+    console.print(f"wrote {folder}/ (regimes.md, regimes.json, figures)", highlight=False)
+# ============================================================================ end of regimes
+
+
 def run() -> None:  # pragma: no cover - console entry point wrapper
     app()
 

@@ -430,6 +430,13 @@ def build_report(analysis: dict) -> list[Block]:
                    "easier to satisfy with the raw derivative for a reason that has nothing to do with "
                    "disturbance attenuation. The initial-corrected row is the more telling test."))
 
+    # [science] issue 11: sections from other modules, given as Markdown (full mode)
+    if analysis.get("sections"):
+        from fosmc.experiments.regimes_report import blocks_from_markdown
+
+        for sec in analysis["sections"]:
+            b += blocks_from_markdown(sec["markdown"])
+
     # ------------------------------------------------------------------ 6. timing
     tm = analysis.get("timing", {})
     b.append(H(2, "6. Timing"))

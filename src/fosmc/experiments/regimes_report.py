@@ -33,7 +33,7 @@ from typing import Any, Mapping, Sequence
 
 import numpy as np
 
-__all__ = ["DEFAULTS", "RegimesContext", "compute", "figures", "markdown", "run", "section"]
+__all__ = ["DEFAULTS", "RegimesContext", "blocks_from_markdown", "compute", "figures", "markdown", "run", "section"]
 
 #: Sizes of the full section: grid points per axis, Monte Carlo draws, bootstrap resamples.
 DEFAULTS = {"grid": 7, "draws": 200, "n_resamples": 2000}
@@ -539,3 +539,72 @@ def run(out: str | os.PathLike = "results/regimes", *, scenarios: Sequence[Any] 
         shutil.rmtree(tmp, ignore_errors=True)
         raise
     return out
+
+
+def blocks_from_markdown(text: str) -> list:
+    """The section's Markdown as :class:`fosmc.report.Block` objects (for the HTML report).
+
+    Handles what :func:`markdown` writes: headings, paragraphs, ``- `` lists, pipe tables and
+    ``![caption](file)`` figures (the italic caption line after a figure is dropped).
+    """
+    from fosmc.report import FIG, UL, H, P, T
+
+    blocks: list = []
+    lines = text.splitlines()
+    i = 0
+    while i < len(lines):
+        line = lines[i]
+        if not line.strip():
+            i += 1
+        elif line.startswith("#"):
+            level = len(line) - len(line.lstrip("#"))
+            blocks.append(H(level, line[level:].strip()))
+            i += 1
+        elif line.startswith("!["):
+            caption, src = line[2:].split("](", 1)
+            blocks.append(FIG(src.rstrip(")"), caption))
+            i += 1
+            while i < len(lines) and not lines[i].strip():
+                i += 1
+            if i < len(lines) and lines[i].startswith("*") and lines[i].endswith("*"):
+                blocks[-1].text = lines[i].strip("*")
+                i += 1
+        elif line.startswith("- "):
+            items = []
+            while i < len(lines) and lines[i].startswith("- "):
+                items.append(lines[i][2:])
+                i += 1
+            blocks.append(UL(items))
+        elif line.startswith("|"):
+            rows = []
+            while i < len(lines) and lines[i].startswith("|"):
+                cells = [c.strip().replace("\\|", "|") for c in _split_row(lines[i])]
+                rows.append(cells)
+                i += 1
+            blocks.append(T(rows[0], [r for r in rows[2:]]))
+        else:
+            para = []
+            while i < len(lines) and lines[i].strip() and not lines[i].startswith(("#", "- ", "|", "![")):
+                para.append(lines[i])
+                i += 1
+            blocks.append(P(" ".join(para)))
+    return blocks
+
+
+def _split_row(line: str) -> list[str]:
+    """Cells of a Markdown table row, honouring escaped pipes."""
+    body = line.strip()[1:-1]
+    cells, cur, k = [], "", 0
+    while k < len(body):
+        if body[k] == "\\" and k + 1 < len(body) and body[k + 1] == "|":
+            cur += "\\|"
+            k += 2
+            continue
+        if body[k] == "|":
+            cells.append(cur)
+            cur = ""
+        else:
+            cur += body[k]
+        k += 1
+    cells.append(cur)
+    return cells

@@ -1074,6 +1074,7 @@ def reproduce(
     integrator_final: float | None = None,
     progress: Callable[[str, int, int], None] | None = None,
     on_plan: Callable[[list[RunSpec], Scenario], None] | None = None,
+    regimes: bool | Mapping[str, Any] = True,
 ) -> Reproduction:
     """Run the reproduction and write the result folder ``out`` atomically.
 
@@ -1096,6 +1097,10 @@ def reproduce(
         ``progress(key, done, total)`` while the runs go.
     on_plan : callable, optional
         Called with the run list and the base scenario before the runs start.
+    regimes : bool or mapping
+        Full mode only: add the section "Where the paper's pieces matter"
+        (:func:`fosmc.experiments.regimes_report.section`); a mapping gives its sizes
+        (``grid``, ``draws``, ``final``). False leaves it out.
 
     Returns
     -------
@@ -1151,6 +1156,13 @@ def reproduce(
         analysis["timing"] = {"workers": int(workers), "cpu_count": os.cpu_count(), "phases_s": phases}
         atomic_write_text(tmp / "scenario.toml", base.to_toml())
         analysis["figures"] = figures
+        if regimes and not quick:  # [science] issue 11: the regime-map / Monte Carlo section
+            from fosmc.experiments.regimes_report import section
+
+            sizes = dict(regimes) if isinstance(regimes, Mapping) else {}
+            md, figs = section({"folder": tmp, "scenario": scenario, "workers": workers, "analysis": analysis, **sizes})
+            analysis["sections"] = [{"key": "regimes", "markdown": md, "figures": [p.name for p in figs]}]
+            lap("section: where the paper's pieces matter")
         write_tables(tmp, analysis)
         from fosmc.report import write_report
 
