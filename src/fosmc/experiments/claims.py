@@ -283,6 +283,13 @@ class ClaimsResult:
     comparisons: list[dict]
     pieces: list[dict]
     level: float
+    ratios: dict = None  # "(claim) label" → (draws,) paired ratios of each comparison
+
+    def deciders(self, key: str, top: int = 2) -> list[dict]:
+        """The inputs that explain most of comparison ``key``'s ratio across draws (:func:`sensitivity`)."""
+        r = self.ratios[key]
+        bins = max(2, min(10, self.draws // 5))
+        return sensitivity(self.inputs, np.log(np.where(r > 0, r, np.nan)), bins=bins)[:top] if self.draws >= 4 else []
 
     def fraction(self, claim: str, verdict: str = "holds") -> float:
         v = self.verdicts[claim]
@@ -402,6 +409,7 @@ def claims_over_draws(
             claim_text[c["id"]] = c["claim"]
 
     comparisons = []
+    ratios: dict[str, np.ndarray] = {}
     for j, (claim, label, a, b, measure, ch) in enumerate(COMPARISONS):
         if a not in per_run or b not in per_run:
             continue
@@ -414,7 +422,7 @@ def claims_over_draws(
                 num, den = num[:, ch], den[:, ch]
             way = np.array([_is_less(x, y) for x, y in zip(num, den)])
         row = _ratio_row(num, den, level=level, seed=seed + j, n_resamples=n_resamples)
-        row.pop("ratios")
+        ratios[f"({claim}) {label}"] = row.pop("ratios")
         evaluable = ~(np.isnan(num) | np.isnan(den))  # a time may be inf (never): still a comparison
         row.update({"claim": claim, "label": label, "paper_way": float(np.mean(way[evaluable])) if evaluable.any()
                     else nan, "evaluated": int(evaluable.sum())})
@@ -436,7 +444,7 @@ def claims_over_draws(
                             "hurts": float(np.mean(r[f] < 1 - 0.01)) if f.any() else nan})
                 pieces.append(row)
     return ClaimsResult(base.name, draws, seed, float(base.time.final), inputs, per_run, verdicts, claim_text,
-                        comparisons, pieces, level)
+                        comparisons, pieces, level, ratios)
 
 
 def _is_less(a: float, b: float) -> bool:

@@ -230,13 +230,17 @@ class RegimeMap:
         r = self.ratio(ablation)
         return np.all(r < 1.0 - TIE_RTOL, axis=-1)
 
-    def table1_order(self) -> np.ndarray | None:
-        """(n_y, n_x) True where proposed < NTSMC < Δ = 0 in both channels (each by > 1 %); Δ map only."""
+    def table1_order(self, channel: int | None = None) -> np.ndarray | None:
+        """(n_y, n_x) True where proposed < NTSMC < Δ = 0 (each by > 1 %); Δ map only.
+
+        ``channel`` None: in both channels; 0 or 1: in that channel (y, Θ).
+        """
         if "ntsmc" not in self.l2 or "proposed_delta0" not in self.l2:
             return None
         p, e, d = self.l2["proposed"], self.l2["ntsmc"], self.l2["proposed_delta0"]
         less = lambda a, b: a < b * (1.0 - TIE_RTOL)  # noqa: E731  (NaN compares False)
-        return np.all(less(p, e) & less(e, d), axis=-1)
+        both = less(p, e) & less(e, d)
+        return np.all(both, axis=-1) if channel is None else both[..., channel]
 
     def shipped_index(self) -> tuple[int, int]:
         """(i_y, i_x) of the shipped configuration's cell."""

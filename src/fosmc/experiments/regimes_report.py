@@ -103,6 +103,7 @@ def compute(ctx: RegimesContext) -> dict:
             claims = claims_over_draws(mc_base, draws=ctx.draws, final=ctx.final, executor=executor,
                                        n_resamples=ctx.n_resamples)
             timing[f"claims:{mc_base.name}"] = time.perf_counter() - t
+    notes = {b.name: map_notes(b, maps[b.name], ctx.final) for b in bases}
     from fosmc.experiments.regimes import n_runs as distinct_runs
 
     cells = sum(int(np.prod(v.ok["proposed"].shape)) for m in maps.values() for v in m.values())
@@ -114,7 +115,59 @@ def compute(ctx: RegimesContext) -> dict:
             "sizes": {"grid": ctx.grid, "draws": ctx.draws if claims else 0, "n_resamples": ctx.n_resamples,
                       "steps": steps, "cells": cells, "map_runs": map_runs,
                       "mc_runs": sum(len(v["l2"]) for v in claims.runs.values()) if claims else 0},
-            "final": ctx.final, "scenarios": [b.name for b in bases]}
+            "final": ctx.final, "scenarios": [b.name for b in bases], "notes": notes}
+
+
+def network_share(scenario, overrides: dict, final: float | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """RMS of the network's output Ĥᵀξ and of u per channel after the transient (t ≥ min(2 s, T/2)), one run."""
+    from fosmc.config import apply_overrides
+    from fosmc.simulate import simulate
+
+    s = apply_overrides(scenario, {**overrides, **({"time.final": float(final)} if final is not None else {})})
+    r = simulate(s, "proposed", record=("u", "h_hat"))
+    k = r.t >= min(2.0, 0.5 * float(r.t[-1]))
+    rms = lambda v: np.sqrt(np.mean(v[k, 0] ** 2, axis=0))  # noqa: E731
+    return rms(r["h_hat"]), rms(r["u"])
+
+
+def map_notes(base, maps: dict, final: float | None) -> dict[str, list[str]]:
+    """One-line findings per map that need more than the grid: Δ's split, the network's share of u."""
+    from fosmc.experiments.regimes import point_overrides
+
+    notes: dict[str, list[str]] = {}
+    m = maps.get("delta")
+    if m is not None and "proposed_delta0_matched" in m.l2:
+        d, g = m.ratio("proposed_delta0"), m.ratio("proposed_delta0_matched")
+        eff = np.nanmin(np.where(np.isfinite(d), d, np.nan), axis=-1)
+        if np.isfinite(eff).any():
+            i, j = np.unravel_index(np.nanargmax(eff), eff.shape)
+            parts = []
+            for c in (0, 1):
+                full, only_q = d[i, j, c] - 1, g[i, j, c] - 1
+                share = 1 - only_q / full if full > 0 else math.nan
+                parts.append((full, only_q, share))
+            notes["delta"] = [
+                f"Where Δ matters most (P₁ × {_g(m.y[i])}, π = {_g(m.x[j])}) removing Δ raises L² by "
+                f"{100 * parts[0][0]:.0f} % / {100 * parts[1][0]:.0f} % (y / Θ), removing only Qχ̄ (the gain-matched "
+                f"ablation) by {100 * parts[0][1]:.1f} % / {100 * parts[1][1]:.1f} %: "
+                f"{100 * parts[0][2]:.0f} % / {100 * parts[1][2]:.0f} % of Δ's effect there is the extra proportional "
+                "gain r/(2π²), not the H∞ structure."]
+    for key in ("network_rate", "network_model"):
+        m = maps.get(key)
+        if m is None:
+            continue
+        if key == "network_rate":
+            corner = point_overrides(base, {"p1_scale": float(m.y[0]), "learning_rate": float(m.x[-1])})
+            where = f"P₁ × {_g(m.y[0])}, λ = {_g(m.x[-1])}"
+            h0, u0 = network_share(base, {}, final)
+            h1, u1 = network_share(base, corner, final)
+            r = m.ratio("proposed_no_nn")[0, -1]
+            notes[key] = [
+                f"The network is active but its output is small beside the feedback: after the transient, RMS of "
+                f"Ĥᵀξ / RMS of u = {_g(h0[0] / u0[0], 2)} / {_g(h0[1] / u0[1], 2)} (y / Θ) at the shipped gains, "
+                f"{_g(h1[0] / u1[0], 2)} / {_g(h1[1] / u1[1], 2)} at {where}, where removing it changes L² by "
+                f"{_pct(r[0])} / {_pct(r[1])}."]
+    return notes
 
 
 # ============================================================================ figures
@@ -199,7 +252,7 @@ def map_figure(m, path: Path) -> Path:
                                 color="white" if np.isfinite(q) and abs(math.log2(max(q, 1e-9))) > 1.2 else "black")
             _outline(ax, m.helps(abl), xe, ye, color="black", linewidth=2.2)
             if order is not None and abl == "proposed_delta0":
-                _outline(ax, order, xe, ye, color="magenta", linewidth=1.6, linestyle="--")
+                _outline(ax, m.table1_order(c), xe, ye, color="magenta", linewidth=1.6, linestyle="--")
             ax.annotate("★", m.shipped, xytext=(0, 7), textcoords="offset points", ha="center", va="center",
                         fontsize=13, color="gold", path_effects=[_stroke()])
             if xa.log:
@@ -217,7 +270,7 @@ def map_figure(m, path: Path) -> Path:
         cb.set_ticks(ticks, labels=[f"{2.0 ** t:g}" for t in ticks])
     what = "black outline: the piece helps by > 1 % in both channels"
     if order is not None:
-        what += "; magenta dashes: Table 1's ordering proposed < existing < Δ = 0 holds"
+        what += "; magenta dashes: Table 1's ordering proposed < existing < Δ = 0 holds in this channel"
     fig.suptitle(f"{m.spec.title} — {m.scenario}, T = {m.final_s:g} s; red: the piece helps (ρ > 1); "
                  f"★ shipped gains; grey: run stopped\n{what}", fontsize=10)
     _save(fig, path)
@@ -407,9 +460,12 @@ def markdown(data: dict, figs: Sequence[Path], analysis: Mapping | None = None, 
                 summary_rows.append((scen, spec, lab, row, m))
             order = m.table1_order()
             if order is not None:
-                lines.append(f"- Table 1's ordering (proposed < existing < Δ = 0 in both channels, each by > 1 %) "
-                             f"holds in {_where(m, order)}"
-                             f"{'' if not order[m.shipped_index()] else ' — including the shipped gains'}.")
+                lines.append(f"- Table 1's ordering (proposed < existing < Δ = 0, each by > 1 %) holds in both "
+                             f"channels in {_where(m, order)}"
+                             f"{'' if not order[m.shipped_index()] else ' — including the shipped gains'}; in y alone "
+                             f"in {_where(m, m.table1_order(0))}; in Θ alone in {_where(m, m.table1_order(1))}.")
+            for note in data.get("notes", {}).get(scen, {}).get(key, []):
+                lines.append(f"- {note}")
             lines.append("")
             if name in fig_by:
                 lines += [f"![{spec.title}, {scen}]({name})", "", f"*{spec.title} on `{scen}`: ρ per channel; "
@@ -439,6 +495,17 @@ def markdown(data: dict, figs: Sequence[Path], analysis: Mapping | None = None, 
                              f"{_g(c['median'], 4)} [{_g(c['lo'], 4)}, {_g(c['hi'], 4)}] |")
                 first = False
         lines.append("")
+        contested = [c for c in claims.comparisons if 0.1 <= c["paper_way"] <= 0.9]
+        if contested:
+            lines.append("What decides the comparisons that go either way (first-order index of the log ratio over "
+                         "the draws, Spearman ρ for the direction):")
+            lines.append("")
+            for c in contested:
+                key = f"({c['claim']}) {c['label']}"
+                top = ", ".join(f"{d['name']} (S = {d['first_order']:.2f}, ρ = {d['rho']:+.2f})"
+                                for d in claims.deciders(key))
+                lines.append(f"- {key}: paper's way in {100 * c['paper_way']:.0f} % of draws; {top or 'n/a'}")
+            lines.append("")
         lines += ["The pieces over the same draws (ρ = L²(ablation) / L²(proposed); > 1: the piece helps):", "",
                   "| ablation | channel | helps (> 1 %) in | hurts (< −1 %) in | median ρ [CI] |", "|---|---|---|---|---|"]
         for p in claims.pieces:
