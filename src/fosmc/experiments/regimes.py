@@ -190,7 +190,7 @@ MAPS: dict[str, MapSpec] = {
                              title="RBF network Ĥᵀξ, by model mismatch"),
     "fractional": MapSpec("fractional", "fractional order", "alpha", "p1_scale", ("proposed_integer",),
                           ignores={"proposed_integer": ("alpha",)},
-                          title="fractional term D^{α+1}χ̄ of (3.1)"),
+                          title="fractional term D^(α+1)χ̄ of (3.1)"),
 }
 
 
