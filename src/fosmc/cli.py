@@ -447,8 +447,9 @@ def sweep_command(
 @app.command("regimes")
 def regimes_command(
     out: Path = typer.Option(Path("results/regimes"), "--out", "-o", help="Result folder (replaced as a whole at the end)."),
-    scenario: List[str] = typer.Option(["paper"], "--scenario", "-s", help="Scenario name or TOML (repeatable: a map "
-                                       "set per scenario; the Monte Carlo claims use the first with [uncertainty])."),
+    scenario: Optional[List[str]] = typer.Option(None, "--scenario", "-s", help="Scenario name or TOML (repeatable: a "
+                                                 "map set per scenario; the Monte Carlo claims use the first with "
+                                                 "[uncertainty]). Default: paper and traction."),
     grid: int = typer.Option(7, "--grid", "-g", min=2, help="Grid points per axis of each regime map."),
     draws: int = typer.Option(200, "--draws", "-n", min=0, help="Monte Carlo draws for the claims (0: skip them)."),
     final: Optional[float] = typer.Option(None, "--final", help="Horizon in s (default: the scenario's)."),
@@ -464,7 +465,7 @@ def regimes_command(
     if final is not None and not final > 0:
         fail(f"`--final` must be > 0 s, got {final!r}")
     try:
-        folder = run_regimes(out, scenarios=tuple(scenario), grid=grid, draws=draws, final=final, workers=workers)
+        folder = run_regimes(out, scenarios=tuple(scenario or ()), grid=grid, draws=draws, final=final, workers=workers)
     except ScenarioError as exc:
         fail(str(exc))
     except KeyboardInterrupt:

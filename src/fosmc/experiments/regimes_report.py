@@ -33,7 +33,25 @@ from typing import Any, Mapping, Sequence
 
 import numpy as np
 
-__all__ = ["DEFAULTS", "RegimesContext", "blocks_from_markdown", "compute", "figures", "markdown", "run", "section"]
+__all__ = ["DEFAULTS", "RegimesContext", "blocks_from_markdown", "compute", "default_scenarios", "figures", "markdown", "run", "section"]
+
+def default_scenarios(first="paper") -> tuple:
+    """``first`` and, for the shipped ``paper`` scenario, the shipped ``traction`` one (when installed).
+
+    ``traction`` is the paper comparison where the wheels must grip (torque limit 1.2 N·m, its
+    own tuned gains, π = 0.134): a second regime for the maps.
+    """
+    out = [first]
+    if isinstance(first, str) and first == "paper":
+        from fosmc.config import ScenarioError, load_scenario
+
+        try:
+            load_scenario("traction")
+            out.append("traction")
+        except (ScenarioError, OSError, ValueError):
+            pass
+    return tuple(out)
+
 
 #: Sizes of the full section: grid points per axis, Monte Carlo draws, bootstrap resamples.
 DEFAULTS = {"grid": 7, "draws": 200, "n_resamples": 2000}
@@ -69,7 +87,7 @@ class RegimesContext:
         folder = get("folder") or get("out")
         if folder is None:
             raise ValueError("the section context needs `folder` (where the figures go)")
-        scenarios = get("scenarios") or ((get("scenario"),) if get("scenario") is not None else ("paper",))
+        scenarios = get("scenarios") or default_scenarios(get("scenario") if get("scenario") is not None else "paper")
         if isinstance(scenarios, (str, os.PathLike)):
             scenarios = (scenarios,)
         return cls(folder=Path(folder), scenarios=tuple(scenarios), grid=int(get("grid", DEFAULTS["grid"])),
@@ -399,12 +417,16 @@ def map_summary(m) -> list[dict]:
         if abl not in m.l2:
             continue
         r = m.ratio(abl)
-        fin = np.where(np.isfinite(r), r, np.nan)
-        worst = np.nanmin(fin, axis=-1)  # the piece's effect in its weaker channel
-        k = np.unravel_index(np.nanargmax(np.where(np.isnan(worst), -np.inf, worst)), worst.shape) \
-            if np.isfinite(worst).any() else None
-        best = None if k is None else {"y_value": float(m.y[k[0]]), "x_value": float(m.x[k[1]]),
-                                       "ratio": [float(v) for v in r[k]]}
+        best = []  # per channel: the largest and the smallest finite ρ and where
+        for c in (0, 1):
+            fin = np.where(np.isfinite(r[..., c]), r[..., c], np.nan)
+            if not np.isfinite(fin).any():
+                best.append(None)
+                continue
+            hi = np.unravel_index(np.nanargmax(fin), fin.shape)
+            lo = np.unravel_index(np.nanargmin(fin), fin.shape)
+            best.append({"max": float(fin[hi]), "max_at": [float(m.y[hi[0]]), float(m.x[hi[1]])],
+                         "min": float(fin[lo]), "min_at": [float(m.y[lo[0]]), float(m.x[lo[1]])]})
         rows.append({"ablation": abl, "helps": m.helps(abl), "hurts": m.hurts(abl), "best": best,
                      "shipped": [float(v) for v in r[si]], "x": AXES[m.spec.x].label, "y": AXES[m.spec.y].label,
                      "failed_proposed": int((~m.ok["proposed"]).sum()), "failed_ablation": int((~m.ok[abl]).sum())})
@@ -446,13 +468,16 @@ def markdown(data: dict, figs: Sequence[Path], analysis: Mapping | None = None, 
             lines.append("")
             for row in map_summary(m):
                 lab = _ABL_LABEL.get(row["ablation"], row["ablation"])
-                b = row["best"]
-                best = "n/a" if b is None else (
-                    f"ρ = {_g(b['ratio'][0], 4)} / {_g(b['ratio'][1], 4)} (y / Θ) at {AXES[spec.y].label.split(' (')[0]} "
-                    f"{_g(b['y_value'])}, {AXES[spec.x].label.split(' (')[0]} {_g(b['x_value'])}")
+                yl, xl = AXES[spec.y].label.split(" (")[0], AXES[spec.x].label.split(" (")[0]
+                parts = []
+                for ch, bc in zip(("y", "Θ"), row["best"]):
+                    if bc is not None:
+                        parts.append(f"ρ_{ch} from {_g(bc['min'], 3)} ({yl} {_g(bc['min_at'][0])}, {xl} "
+                                     f"{_g(bc['min_at'][1])}) to {_g(bc['max'], 3)} ({yl} {_g(bc['max_at'][0])}, "
+                                     f"{xl} {_g(bc['max_at'][1])})")
+                best = "; ".join(parts) or "n/a"
                 lines.append(f"- {lab}: the piece helps by > 1 % in both channels in {_where(m, row['helps'])}; "
-                             f"removing it helps in {_where(m, row['hurts'])}. Largest effect (in the weaker "
-                             f"channel): {best}. At the shipped gains ρ = {_g(row['shipped'][0], 4)} / "
+                             f"removing it helps in {_where(m, row['hurts'])}. Range: {best}. At the shipped gains ρ = {_g(row['shipped'][0], 4)} / "
                              f"{_g(row['shipped'][1], 4)}."
                              + (f" Runs that stopped early: proposed {row['failed_proposed']}, ablation "
                                 f"{row['failed_ablation']} (grey / ∞ cells)."
@@ -582,7 +607,7 @@ def section(context) -> tuple[str, list[Path]]:
     return markdown(data, figs, ctx.analysis), figs
 
 
-def run(out: str | os.PathLike = "results/regimes", *, scenarios: Sequence[Any] = ("paper",),
+def run(out: str | os.PathLike = "results/regimes", *, scenarios: Sequence[Any] | None = None,
         grid: int = DEFAULTS["grid"], draws: int = DEFAULTS["draws"], final: float | None = None,
         workers: int = 2) -> Path:
     """``fosmc regimes``: the section on its own, written into ``out`` (replaced as a whole).
@@ -596,7 +621,8 @@ def run(out: str | os.PathLike = "results/regimes", *, scenarios: Sequence[Any] 
     out.parent.mkdir(parents=True, exist_ok=True)
     tmp = Path(tempfile.mkdtemp(prefix=f".{out.name}.tmp-", dir=out.parent))
     try:
-        text, _ = section(RegimesContext(folder=tmp, scenarios=tuple(scenarios), grid=grid, draws=draws, final=final,
+        scenarios = default_scenarios() if not scenarios else tuple(scenarios)
+        text, _ = section(RegimesContext(folder=tmp, scenarios=scenarios, grid=grid, draws=draws, final=final,
                                          workers=workers))
         atomic_write_text(tmp / "regimes.md", text.replace(f"## {TITLE}", f"# {TITLE}", 1))
         publish(tmp, out)
