@@ -163,3 +163,13 @@ def test_section_writes_its_figures_and_the_markdown_renders_as_report_blocks(tm
     assert "missing" not in html and html.count("<img") == len(figs)
     assert "Where the paper's pieces matter" in render_markdown(blocks)
     assert section({"folder": tmp_path, "quick": True}) == ("", [])
+
+
+def test_section_survives_runs_that_stop_early(tmp_path):
+    """Every map run stops at t = 0 (|χ̄(0)| = 0.3 m > 0.29 m); some draws do not: no warning, NaN shown as n/a."""
+    from fosmc.experiments.regimes_report import section
+
+    scn = apply_overrides(load_scenario("paper"), {"time.final": 0.05, "stop.max_error": [0.29, 3.0]})
+    md, figs = section({"folder": tmp_path, "scenarios": [scn], "grid": 2, "draws": 4, "workers": 1,
+                        "n_resamples": 100})
+    assert "no cell of 4" in md and len(figs) >= 4

@@ -156,9 +156,10 @@ def map_notes(base, maps: dict, final: float | None) -> dict[str, list[str]]:
     m = maps.get("delta")
     if m is not None and "proposed_delta0_matched" in m.l2:
         d, g = m.ratio("proposed_delta0"), m.ratio("proposed_delta0_matched")
-        eff = np.nanmin(np.where(np.isfinite(d), d, np.nan), axis=-1)
-        if np.isfinite(eff).any():
-            i, j = np.unravel_index(np.nanargmax(eff), eff.shape)
+        finite = np.isfinite(d).all(axis=-1)
+        eff = np.where(finite, np.where(np.isfinite(d), d, 0.0).min(axis=-1), -np.inf)
+        if finite.any():
+            i, j = np.unravel_index(np.argmax(eff), eff.shape)
             parts = []
             for c in (0, 1):
                 full, only_q = d[i, j, c] - 1, g[i, j, c] - 1
@@ -189,13 +190,6 @@ def map_notes(base, maps: dict, final: float | None) -> dict[str, list[str]]:
 
 
 # ============================================================================ figures
-def _edges(values: np.ndarray, log: bool) -> np.ndarray:
-    v = np.log(values) if log else np.asarray(values, dtype=float)
-    mid = (v[1:] + v[:-1]) / 2
-    e = np.concatenate([[v[0] - (mid[0] - v[0])], mid, [v[-1] + (v[-1] - mid[-1])]])
-    return np.exp(e) if log else e
-
-
 def _save(fig, path: Path) -> Path:
     import io
 
@@ -212,21 +206,27 @@ _ABL_LABEL = {"proposed_delta0": "Δ = 0 (paper)", "proposed_delta0_matched": "�
               "proposed_no_nn_matched": "no network, gain-matched"}
 
 
-def _outline(ax, mask: np.ndarray, xe: np.ndarray, ye: np.ndarray, **style) -> None:
-    """Draw the boundary of the True cells of ``mask`` (n_y, n_x) on cell edges xe, ye."""
+def _outline(ax, mask: np.ndarray, **style) -> None:
+    """Draw the boundary of the True cells of ``mask`` (n_y, n_x); cells are unit squares at their indices."""
+    from matplotlib.collections import LineCollection
+
     ny, nx = mask.shape
+    segs = []
     for i in range(ny):
         for j in range(nx):
             if not mask[i, j]:
                 continue
+            x0, x1, y0, y1 = j - 0.5, j + 0.5, i - 0.5, i + 0.5
             if i == 0 or not mask[i - 1, j]:
-                ax.plot([xe[j], xe[j + 1]], [ye[i], ye[i]], **style)
+                segs.append([(x0, y0), (x1, y0)])
             if i == ny - 1 or not mask[i + 1, j]:
-                ax.plot([xe[j], xe[j + 1]], [ye[i + 1], ye[i + 1]], **style)
+                segs.append([(x0, y1), (x1, y1)])
             if j == 0 or not mask[i, j - 1]:
-                ax.plot([xe[j], xe[j]], [ye[i], ye[i + 1]], **style)
+                segs.append([(x0, y0), (x0, y1)])
             if j == nx - 1 or not mask[i, j + 1]:
-                ax.plot([xe[j + 1], xe[j + 1]], [ye[i], ye[i + 1]], **style)
+                segs.append([(x1, y0), (x1, y1)])
+    if segs:
+        ax.add_collection(LineCollection(segs, **style))
 
 
 def _stroke():
@@ -236,7 +236,11 @@ def _stroke():
 
 
 def map_figure(m, path: Path) -> Path:
-    """Heatmaps of log₂ ρ per ablation (rows) and channel (columns) of one regime map."""
+    """Heatmaps of log₂ ρ per ablation (rows) and channel (columns) of one regime map.
+
+    Cells are drawn on their grid indices (equal squares; log axes are geometric grids), the
+    tick labels give the axis values.
+    """
     import matplotlib
 
     matplotlib.use("Agg", force=False)
@@ -247,43 +251,45 @@ def map_figure(m, path: Path) -> Path:
 
     abls = [a for a in m.spec.ablations if a in m.l2]
     xa, ya = AXES[m.spec.x], AXES[m.spec.y]
-    xe, ye = _edges(m.x, xa.log), _edges(m.y, ya.log)
-    fig, axes = plt.subplots(len(abls), 2, figsize=(10, 3.9 * len(abls) + 0.6), squeeze=False, layout="constrained")
+    rows = len(abls)
+    fig, axes = plt.subplots(rows, 2, figsize=(10.5, 3.9 * rows + 0.9), squeeze=False)
+    height = 3.9 * rows + 0.9
+    fig.subplots_adjust(left=0.09, right=0.88, bottom=0.55 / height, top=1 - 0.95 / height,
+                        wspace=0.28, hspace=0.42)
     lim = 2.0  # colour range ±log₂ 4
     norm = TwoSlopeNorm(vcenter=0.0, vmin=-lim, vmax=lim)
+    cmap = plt.get_cmap("RdBu_r").with_extremes(bad="0.75")
     order = m.table1_order()
+    si = m.shipped_index()
     for r, abl in enumerate(abls):
         ratio = m.ratio(abl)
         for c, ch in enumerate(("y", "Θ")):
             ax = axes[r, c]
-            val = np.log2(np.clip(ratio[..., c], 2.0**-lim, 2.0**lim))
+            with np.errstate(divide="ignore", invalid="ignore"):
+                val = np.log2(np.clip(ratio[..., c], 2.0**-lim, 2.0**lim))
             val = np.where(np.isnan(ratio[..., c]), np.nan, val)
-            mesh = ax.pcolormesh(xe, ye, val, cmap=plt.get_cmap("RdBu_r").with_extremes(bad="0.75"), norm=norm,
-                                 shading="flat")
-            for i, yv in enumerate(m.y):
-                for j, xv in enumerate(m.x):
+            im = ax.imshow(val, origin="lower", cmap=cmap, norm=norm, aspect="auto", interpolation="nearest")
+            for i in range(len(m.y)):
+                for j in range(len(m.x)):
                     q = ratio[i, j, c]
                     txt = "stop" if not m.ok["proposed"][i, j] else ("∞" if math.isinf(q) else f"{q:.2f}")
-                    here = (i, j) == m.shipped_index()
-                    ax.annotate(txt, (xv, yv), xytext=(0, -6 if here else 0), textcoords="offset points",
-                                ha="center", va="center", fontsize=7,
-                                color="white" if np.isfinite(q) and abs(math.log2(max(q, 1e-9))) > 1.2 else "black")
-            _outline(ax, m.helps(abl), xe, ye, color="black", linewidth=2.2)
+                    dark = np.isfinite(q) and q > 0 and abs(math.log2(q)) > 1.2
+                    ax.text(j, i - (0.18 if (i, j) == si else 0.0), txt, ha="center", va="center", fontsize=7,
+                            color="white" if dark else "black")
+            _outline(ax, m.helps(abl), colors="black", linewidths=2.2)
             if order is not None and abl == "proposed_delta0":
-                _outline(ax, m.table1_order(c), xe, ye, color="magenta", linewidth=1.6, linestyle="--")
-            ax.annotate("★", m.shipped, xytext=(0, 7), textcoords="offset points", ha="center", va="center",
-                        fontsize=13, color="gold", path_effects=[_stroke()])
-            if xa.log:
-                ax.set_xscale("log")
-            if ya.log:
-                ax.set_yscale("log")
-            ax.set_xlim(xe[0], xe[-1])
-            ax.set_ylim(ye[0], ye[-1])
-            ax.set_xlabel(xa.label)
-            ax.set_ylabel(ya.label)
+                _outline(ax, m.table1_order(c), colors="magenta", linewidths=1.6, linestyles="--")
+            ax.text(si[1], si[0] + 0.2, "★", ha="center", va="center", fontsize=13, color="gold",
+                    path_effects=[_stroke()])
+            ax.set_xticks(range(len(m.x)), [_g(v) for v in m.x], fontsize=8)
+            ax.set_yticks(range(len(m.y)), [_g(v) for v in m.y], fontsize=8)
+            ax.set_xlabel(xa.label + (" (log grid)" if xa.log else ""), fontsize=9)
+            ax.set_ylabel(ya.label + (" (log grid)" if ya.log else ""), fontsize=9)
             ax.set_title(f"{_ABL_LABEL.get(abl, abl)} / proposed, L²[χ̄ {ch}]", fontsize=10)
-        cb = fig.colorbar(mesh, ax=axes[r, :].tolist(), shrink=0.9)
-        cb.set_label("ρ = L²(ablation) / L²(proposed)")
+        box = axes[r, 1].get_position()
+        cax = fig.add_axes([0.9, box.y0, 0.015, box.height])
+        cb = fig.colorbar(im, cax=cax)
+        cb.set_label("ρ = L²(ablation) / L²(proposed)", fontsize=9)
         ticks = np.arange(-lim, lim + 1)
         cb.set_ticks(ticks, labels=[f"{2.0 ** t:g}" for t in ticks])
     what = "black outline: the piece helps by > 1 % in both channels"
@@ -306,7 +312,9 @@ def claims_figure(claims, path: Path) -> Path:
     rows = [c for c in claims.comparisons if c["claim"] != "g"] + \
         [{**p, "claim": "piece", "label": f"L²[{p['channel']}]: {_ABL_LABEL.get(p['key'], p['key'])} / proposed",
           "paper_way": p["helps"]} for p in claims.pieces]
-    fig, ax = plt.subplots(figsize=(10, 0.33 * len(rows) + 1.4), layout="constrained")
+    height = 0.33 * len(rows) + 1.6
+    fig, ax = plt.subplots(figsize=(10, height))
+    fig.subplots_adjust(left=0.36, right=0.92, bottom=0.9 / height, top=1 - 0.6 / height)
     y = np.arange(len(rows))[::-1]
     for yi, row in zip(y, rows):
         color = "tab:green" if row["claim"] != "piece" else "tab:purple"
@@ -341,7 +349,8 @@ def sensitivity_figure(sens: dict, path: Path) -> Path:
     keys = [k for k in ("ntsmc", "proposed_delta0", "proposed") if k in sens]
     labels = {"ntsmc": "existing (NTSMC)", "proposed_delta0": "Δ = 0", "proposed": "proposed"}
     colors = {"ntsmc": "tab:blue", "proposed_delta0": "tab:orange", "proposed": "tab:green"}
-    fig, axes = plt.subplots(1, 2, figsize=(11, 5.2), layout="constrained", sharey=False)
+    fig, axes = plt.subplots(1, 2, figsize=(11, 5.2), sharey=False)
+    fig.subplots_adjust(left=0.19, right=0.93, bottom=0.11, top=0.86, wspace=0.62)
     for ax, ch, sym in zip(axes, ("y", "theta"), ("χ̄₁ (y)", "χ̄₂ (Θ)")):
         ref = sens.get("proposed", sens[keys[0]])[ch]
         names = [d["name"] for d in ref][::-1]  # largest on top

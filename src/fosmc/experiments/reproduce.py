@@ -1156,7 +1156,8 @@ def reproduce(
         analysis["timing"] = {"workers": int(workers), "cpu_count": os.cpu_count(), "phases_s": phases}
         atomic_write_text(tmp / "scenario.toml", base.to_toml())
         analysis["figures"] = figures
-        if regimes and not quick:  # [science] issue 11: the regime-map / Monte Carlo section
+        # [science] issue 11: the regime-map / Monte Carlo section (needs Table 1's runs to complete)
+        if regimes and not quick and all(row["success"] for row in analysis["table1"]):
             from fosmc.experiments.regimes_report import section
 
             sizes = dict(regimes) if isinstance(regimes, Mapping) else {}
