@@ -17,9 +17,11 @@ map                axes (x, y)                 ablations
                                                ``proposed_delta0_matched`` (drops only Qχ̄,
                                                keeps (P₁ + 1/(2π²)) r: "more gain" removed
                                                from the comparison)
-``network_rate``   Λ_H = λ (learning rate),    ``proposed_no_nn`` (Ĥ ≡ 0)
-                   P₁ scale
-``network_model``  payload δ (mass and         ``proposed_no_nn``
+``network_rate``   Λ_H = λ (learning rate),    ``proposed_no_nn`` (Ĥ ≡ 0) and, where the
+                   P₁ scale                    registry has it, ``proposed_no_nn_matched``
+                                               (the network replaced by the integral action
+                                               of equal gain)
+``network_model``  payload δ (mass and         the same two
                    inertia mismatch), P₁ scale
 ``fractional``     α, P₁ scale                 ``proposed_integer`` (r = χ̄̇ + Aχ̄)
 =================  ==========================  ===========================================
@@ -183,10 +185,12 @@ MAPS: dict[str, MapSpec] = {
     "delta": MapSpec("delta", "Δ", "attenuation", "p1_scale", ("proposed_delta0", "proposed_delta0_matched"),
                      extra=("ntsmc",), ignores={"ntsmc": _GAINS},
                      title="H∞ term Δ = Qχ̄ + r/(2π²)"),
-    "network_rate": MapSpec("network_rate", "network", "learning_rate", "p1_scale", ("proposed_no_nn",),
+    "network_rate": MapSpec("network_rate", "network", "learning_rate", "p1_scale",
+                            ("proposed_no_nn", "proposed_no_nn_matched"),
                             ignores={"proposed_no_nn": ("learning_rate",)},
                             title="RBF network Ĥᵀξ, by learning rate"),
-    "network_model": MapSpec("network_model", "network", "payload", "p1_scale", ("proposed_no_nn",),
+    "network_model": MapSpec("network_model", "network", "payload", "p1_scale",
+                             ("proposed_no_nn", "proposed_no_nn_matched"),
                              title="RBF network Ĥᵀξ, by model mismatch"),
     "fractional": MapSpec("fractional", "fractional order", "alpha", "p1_scale", ("proposed_integer",),
                           ignores={"proposed_integer": ("alpha",)},

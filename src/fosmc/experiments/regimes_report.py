@@ -203,7 +203,7 @@ def _save(fig, path: Path) -> Path:
 
 _ABL_LABEL = {"proposed_delta0": "Δ = 0 (paper)", "proposed_delta0_matched": "Δ = 0, gain-matched",
               "proposed_no_nn": "no network", "proposed_integer": "integer-order surface",
-              "proposed_no_nn_matched": "no network, gain-matched"}
+              "proposed_no_nn_matched": "integral action of equal gain"}
 
 
 def _outline(ax, mask: np.ndarray, **style) -> None:
@@ -461,11 +461,19 @@ def markdown(data: dict, figs: Sequence[Path], analysis: Mapping | None = None, 
         + (f"**Horizon shortened to {final:g} s** (not the scenario's)." if final is not None else
            "Every run covers the scenario's whole horizon."))
     lines.append("")
-    lines.append("The gain-matched Δ = 0 (`proposed_delta0_matched`) keeps (P₁ + 1/(2π²)) r and drops only Qχ̄: "
-                 "comparing it with the paper's Δ = 0 separates \"more proportional gain\" from the H∞ term's "
-                 "structure. No gain-matched network ablation is shown: Ĥ(0) = 0, so the network adds no static "
-                 "gain to match — its output is a learned, integral-like term (Ĥ̇ = Λξrᵀ), and replacing it by a "
-                 "PI term would be another controller, not an ablation.")
+    from fosmc.controllers import CONTROLLERS
+
+    text = ("The gain-matched Δ = 0 (`proposed_delta0_matched`) keeps (P₁ + 1/(2π²)) r and drops only Qχ̄: "
+            "comparing it with the paper's Δ = 0 separates \"more proportional gain\" from the H∞ term's "
+            "structure. ")
+    if "proposed_no_nn_matched" in CONTROLLERS:
+        text += ("For the network, `proposed_no_nn_matched` replaces Ĥᵀξ by the integral action of equal gain "
+                 "λ‖ξ‖² ∫r dt (what (4.1) gives with ξ frozen, ‖ξ‖² averaged along the reference): a difference "
+                 "from `proposed` is what the state-dependent basis adds beyond integral action.")
+    else:
+        text += ("No gain-matched network ablation is shown: Ĥ(0) = 0, so the network adds no static gain to "
+                 "match — its output is a learned, integral-like term (Ĥ̇ = Λξrᵀ).")
+    lines.append(text)
     lines.append("")
     summary_rows = []
     for scen, maps in data["maps"].items():
