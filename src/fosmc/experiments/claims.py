@@ -45,6 +45,7 @@ from fosmc.config import Scenario, apply_overrides, load_scenario
 
 __all__ = [
     "COMPARISONS",
+    "DEFAULT_RUNS",
     "MC_RUNS",
     "PIECES",
     "ClaimsResult",
@@ -66,6 +67,11 @@ MC_RUNS: dict[str, tuple[str, str]] = {
     "proposed_no_nn": ("proposed_no_nn", ""),
     "proposed_integer": ("proposed_integer", ""),
 }
+#: The runs :func:`claims_over_draws` simulates by default: every claim's runs and the Δ and
+#: fractional ablations (the network ablation's ratio is 1.000 on every map cell near the shipped
+#: gains, so the report's Monte Carlo leaves it out to keep within budget; pass ``runs`` to add it).
+DEFAULT_RUNS: tuple[str, ...] = ("ntsmc", "proposed_delta0", "proposed", "proposed_other", "proposed_delta0_matched",
+                                 "proposed_integer")
 #: Controllers whose runs need every measure of the claims (the rest need only L²).
 _FULL = ("ntsmc", "proposed", "proposed_delta0")
 _RECORD_FULL = ("chi", "error", "error_rate", "tau", "tau_command", "tau_d", "r")
@@ -326,7 +332,7 @@ def claims_over_draws(
     executor=None,
     level: float = 0.95,
     n_resamples: int = 2000,
-    runs: Sequence[str] = tuple(MC_RUNS),
+    runs: Sequence[str] = DEFAULT_RUNS,
 ) -> ClaimsResult:
     """Every claim of the report on ``draws`` Monte Carlo draws of ``scenario``'s ``[uncertainty]``.
 
@@ -345,7 +351,8 @@ def claims_over_draws(
     level, n_resamples
         Bootstrap confidence level and resamples.
     runs : sequence of str
-        Keys of :data:`MC_RUNS` to simulate (the claims need the first four).
+        Keys of :data:`MC_RUNS` to simulate (the claims need the first four); default
+        :data:`DEFAULT_RUNS`.
     """
     from fosmc.controllers import CONTROLLERS
     from fosmc.experiments.montecarlo import run_scenario

@@ -16,7 +16,7 @@ What it computes (see :mod:`fosmc.experiments.regimes` and :mod:`fosmc.experimen
   the single-run verdicts;
 * the first-order sensitivity index of each controller's L² to each uncertain parameter.
 
-Cost: about ``grid² × 8`` runs per scenario for the maps plus ``7 × draws`` for the claims,
+Cost: about ``grid² × 9`` runs per scenario for the maps plus ``6 × draws`` for the claims,
 each over the scenario's horizon (``final`` shortens it; the report then says so).
 """
 
@@ -273,7 +273,7 @@ def map_figure(m, path: Path) -> Path:
                 for j in range(len(m.x)):
                     q = ratio[i, j, c]
                     txt = "stop" if not m.ok["proposed"][i, j] else ("∞" if math.isinf(q) else f"{q:.2f}")
-                    dark = np.isfinite(q) and q > 0 and abs(math.log2(q)) > 1.2
+                    dark = math.isinf(q) or (np.isfinite(q) and q > 0 and abs(math.log2(q)) > 1.2)
                     ax.text(j, i - (0.18 if (i, j) == si else 0.0), txt, ha="center", va="center", fontsize=7,
                             color="white" if dark else "black")
             _outline(ax, m.helps(abl), colors="black", linewidths=2.2)
@@ -438,7 +438,8 @@ def map_summary(m) -> list[dict]:
                          "min": float(fin[lo]), "min_at": [float(m.y[lo[0]]), float(m.x[lo[1]])]})
         rows.append({"ablation": abl, "helps": m.helps(abl), "hurts": m.hurts(abl), "best": best,
                      "shipped": [float(v) for v in r[si]], "x": AXES[m.spec.x].label, "y": AXES[m.spec.y].label,
-                     "failed_proposed": int((~m.ok["proposed"]).sum()), "failed_ablation": int((~m.ok[abl]).sum())})
+                     "failed_proposed": int((~m.ok["proposed"]).sum()), "failed_ablation": int((~m.ok[abl]).sum()),
+                     "only_ablation_failed": int((~m.ok[abl] & m.ok["proposed"]).sum())})
     return rows
 
 
@@ -497,7 +498,8 @@ def markdown(data: dict, figs: Sequence[Path], analysis: Mapping | None = None, 
                              f"removing it helps in {_where(m, row['hurts'])}. Range: {best}. At the shipped gains ρ = {_g(row['shipped'][0], 4)} / "
                              f"{_g(row['shipped'][1], 4)}."
                              + (f" Runs that stopped early: proposed {row['failed_proposed']}, ablation "
-                                f"{row['failed_ablation']} (grey / ∞ cells)."
+                                f"{row['failed_ablation']}; in {row['only_ablation_failed']} cells only the "
+                                "ablation's run stopped (∞: there the piece keeps the loop within its bounds)."
                                 if row["failed_proposed"] or row["failed_ablation"] else ""))
                 summary_rows.append((scen, spec, lab, row, m))
             order = m.table1_order()
@@ -511,7 +513,10 @@ def markdown(data: dict, figs: Sequence[Path], analysis: Mapping | None = None, 
             lines.append("")
             if name in fig_by:
                 lines += [f"![{spec.title}, {scen}]({name})", "", f"*{spec.title} on `{scen}`: ρ per channel; "
-                          "red: the piece helps; outlined: see the title; ★: the shipped gains.*", ""]
+                          "red: the piece helps; black outline: it helps by > 1 % in both channels"
+                          + ("; magenta dashes: Table 1's ordering holds in that channel" if key == "delta" else "")
+                          + "; ∞: only the ablation's run stopped early; grey: the proposed run stopped; "
+                          "★: the shipped gains.*", ""]
     claims = data["claims"]
     if claims is not None:
         lines += [f"{heading}# The claims over {claims.draws} draws — `{claims.scenario}`", ""]
