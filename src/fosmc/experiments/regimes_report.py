@@ -36,13 +36,14 @@ import numpy as np
 __all__ = ["DEFAULTS", "RegimesContext", "blocks_from_markdown", "compute", "default_scenarios", "figures", "markdown", "run", "section"]
 
 def default_scenarios(first="paper") -> tuple:
-    """``first`` and, for the shipped ``paper`` scenario, the shipped ``traction`` one (when installed).
+    """``first`` and, for the ``paper`` scenario (by name or a Scenario so named), the shipped ``traction`` one.
 
     ``traction`` is the paper comparison where the wheels must grip (torque limit 1.2 N·m, its
     own tuned gains, π = 0.134): a second regime for the maps.
     """
     out = [first]
-    if isinstance(first, str) and first == "paper":
+    name = first if isinstance(first, str) else getattr(first, "name", None)
+    if name == "paper":
         from fosmc.config import ScenarioError, load_scenario
 
         try:
