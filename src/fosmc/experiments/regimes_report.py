@@ -33,7 +33,7 @@ from typing import Any, Mapping, Sequence
 
 import numpy as np
 
-__all__ = ["DEFAULTS", "RegimesContext", "blocks_from_markdown", "compute", "default_scenarios", "figures", "markdown", "run", "section"]
+__all__ = ["COMMAND_DEFAULTS", "DEFAULTS", "RegimesContext", "blocks_from_markdown", "compute", "default_scenarios", "figures", "markdown", "run", "section"]
 
 def default_scenarios(first="paper") -> tuple:
     """``first`` and, for the ``paper`` scenario (by name or a Scenario so named), the shipped ``traction`` one.
@@ -54,8 +54,15 @@ def default_scenarios(first="paper") -> tuple:
     return tuple(out)
 
 
-#: Sizes of the full section: grid points per axis, Monte Carlo draws, bootstrap resamples.
-DEFAULTS = {"grid": 7, "draws": 200, "n_resamples": 2000}
+#: Sizes of the section inside ``fosmc reproduce`` (sized to its 60 s budget on 2 cores with the
+#: compiled kernels): grid points per axis, Monte Carlo draws, bootstrap resamples, and the
+#: Monte Carlo runs per draw (the claims' four and the fractional ablation).
+DEFAULTS = {"grid": 6, "draws": 200, "n_resamples": 2000,
+            "mc_runs": ("ntsmc", "proposed_delta0", "proposed", "proposed_other", "proposed_integer")}
+#: Sizes of ``fosmc regimes`` (no budget): a finer grid and the gain-matched Δ = 0 over the draws too.
+COMMAND_DEFAULTS = {"grid": 7, "draws": 200, "n_resamples": 2000,
+                    "mc_runs": ("ntsmc", "proposed_delta0", "proposed", "proposed_other", "proposed_delta0_matched",
+                                "proposed_integer")}
 TITLE = "Where the paper's pieces matter"
 
 
@@ -70,6 +77,7 @@ class RegimesContext:
     final: float | None = None
     workers: int = 2
     n_resamples: int = DEFAULTS["n_resamples"]
+    mc_runs: tuple = DEFAULTS["mc_runs"]
     analysis: Mapping | None = None  # the reproduction's analysis (its single-run verdicts), if any
     quick: bool = False
     extra: dict = field(default_factory=dict)
@@ -94,6 +102,7 @@ class RegimesContext:
         return cls(folder=Path(folder), scenarios=tuple(scenarios), grid=int(get("grid", DEFAULTS["grid"])),
                    draws=int(get("draws", DEFAULTS["draws"])), final=get("final"), workers=int(get("workers", 2)),
                    n_resamples=int(get("n_resamples", DEFAULTS["n_resamples"])), analysis=get("analysis"),
+                   mc_runs=tuple(get("mc_runs", DEFAULTS["mc_runs"])),
                    quick=bool(get("quick", False)))
 
 
@@ -120,7 +129,7 @@ def compute(ctx: RegimesContext) -> dict:
         claims = None
         if mc_base is not None and ctx.draws >= 2:
             claims = claims_over_draws(mc_base, draws=ctx.draws, final=ctx.final, executor=executor,
-                                       n_resamples=ctx.n_resamples)
+                                       n_resamples=ctx.n_resamples, runs=ctx.mc_runs)
             timing[f"claims:{mc_base.name}"] = time.perf_counter() - t
     notes = {b.name: map_notes(b, maps[b.name], ctx.final) for b in bases}
     from fosmc.experiments.regimes import n_runs as distinct_runs
@@ -631,8 +640,8 @@ def section(context) -> tuple[str, list[Path]]:
 
 
 def run(out: str | os.PathLike = "results/regimes", *, scenarios: Sequence[Any] | None = None,
-        grid: int = DEFAULTS["grid"], draws: int = DEFAULTS["draws"], final: float | None = None,
-        workers: int = 2) -> Path:
+        grid: int = COMMAND_DEFAULTS["grid"], draws: int = COMMAND_DEFAULTS["draws"], final: float | None = None,
+        workers: int = 2, mc_runs: Sequence[str] = COMMAND_DEFAULTS["mc_runs"]) -> Path:
     """``fosmc regimes``: the section on its own, written into ``out`` (replaced as a whole).
 
     Writes ``regimes.md`` (the section, with a title), ``regimes.json`` and the figures.
@@ -646,6 +655,7 @@ def run(out: str | os.PathLike = "results/regimes", *, scenarios: Sequence[Any] 
     try:
         scenarios = default_scenarios() if not scenarios else tuple(scenarios)
         text, _ = section(RegimesContext(folder=tmp, scenarios=scenarios, grid=grid, draws=draws, final=final,
+                                         mc_runs=tuple(mc_runs),
                                          workers=workers))
         atomic_write_text(tmp / "regimes.md", text.replace(f"## {TITLE}", f"# {TITLE}", 1))
         publish(tmp, out)
