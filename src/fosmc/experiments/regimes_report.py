@@ -536,7 +536,8 @@ def markdown(data: dict, figs: Sequence[Path], analysis: Mapping | None = None, 
             "controller runs on the same draws (common random numbers), so each ratio is paired. A claim *holds* "
             "on a draw when the report's own check (same comparisons, same 1 % tie rule) says \"holds\" on that "
             f"draw's runs. Intervals: {100 * claims.level:g} % percentile bootstrap of the median "
-            f"({sz['n_resamples']} resamples, seeded). The single-run verdict is the report's (Table 1's scenario).")
+            f"({sz['n_resamples']} resamples, seeded). The single-run verdict is the report's on Table 1's run "
+            "(— when the section is made by `fosmc regimes` alone).")
         lines.append("")
         single = {c["id"]: c["verdict"] for c in (analysis or {}).get("claims", [])}
         lines += ["| claim | single run | holds in | comparison (paper: < 1) | paper's way in | median ratio [CI] |",
