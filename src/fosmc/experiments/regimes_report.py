@@ -33,7 +33,8 @@ from typing import Any, Mapping, Sequence
 
 import numpy as np
 
-__all__ = ["COMMAND_DEFAULTS", "DEFAULTS", "RegimesContext", "blocks_from_markdown", "compute", "default_scenarios", "figures", "markdown", "run", "section"]
+__all__ = ["COMMAND_DEFAULTS", "DEFAULTS", "RegimesContext", "blocks_from_markdown", "compute", "default_scenarios",
+           "figures", "markdown", "run", "section"]
 
 def default_scenarios(first="paper") -> tuple:
     """``first`` and, for the ``paper`` scenario (by name or a Scenario so named), the shipped ``traction`` one.
@@ -505,7 +506,8 @@ def markdown(data: dict, figs: Sequence[Path], analysis: Mapping | None = None, 
                                      f"{xl} {_g(bc['max_at'][1])})")
                 best = "; ".join(parts) or "n/a"
                 lines.append(f"- {lab}: the piece helps by > 1 % in both channels in {_where(m, row['helps'])}; "
-                             f"removing it helps in {_where(m, row['hurts'])}. Range: {best}. At the shipped gains ρ = {_g(row['shipped'][0], 4)} / "
+                             f"removing it helps in {_where(m, row['hurts'])}. Range: {best}. "
+                             f"At the shipped gains ρ = {_g(row['shipped'][0], 4)} / "
                              f"{_g(row['shipped'][1], 4)}."
                              + (f" Runs that stopped early: proposed {row['failed_proposed']}, ablation "
                                 f"{row['failed_ablation']}; in {row['only_ablation_failed']} cells only the "
