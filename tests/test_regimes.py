@@ -142,8 +142,8 @@ def test_sensitivity_ranks_a_synthetic_case_including_a_non_monotone_input():
 # ------------------------------------------------------------------ 11.5 the section
 def test_section_writes_its_figures_and_the_markdown_renders_as_report_blocks(tmp_path):
     """A tiny section (2 × 2 grids, 6 draws, 0.1 s): every figure exists, the text names each part."""
-    from fosmc.experiments.regimes_report import blocks_from_markdown, section
-    from fosmc.report import render_html, render_markdown
+    from fosmc.experiments.regimes_report import section
+    from fosmc.report import parse_markdown, render_html, render_markdown
 
     md, figs = section({"folder": tmp_path, "scenario": "paper", "grid": 2, "draws": 6, "final": 0.1, "workers": 1,
                         "n_resamples": 200})
@@ -154,7 +154,7 @@ def test_section_writes_its_figures_and_the_markdown_renders_as_report_blocks(tm
     assert all(p.is_file() and p.stat().st_size > 10_000 for p in figs)
     assert "Horizon shortened to 0.1 s" in md and "holds in" in md and "(3.9) left / right" in md
     assert (tmp_path / "regimes.json").is_file()
-    blocks = blocks_from_markdown(md)
+    blocks = parse_markdown(md)
     kinds = [b.kind for b in blocks]
     assert kinds.count("figure") == len(figs) and "table" in kinds
     table = next(b for b in blocks if b.kind == "table" and "claim" in b.headers)
