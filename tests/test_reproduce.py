@@ -126,7 +126,9 @@ def test_second_run_in_one_process_gives_identical_numbers(quick, tmp_path):
     _, specs = quick_specs()
     assert f"simulations {len(specs)}/{len(specs)} runs" in [s for _, _, s in calls]
     stages = [s for _, _, s in calls if not s.startswith("simulations")]
-    assert stages == ["figures", "analysis", "tables and report"]
+    from fosmc.experiments.sections import SECTIONS  # providers run (and report a stage) whenever listed
+
+    assert stages == ["figures", "analysis"] + (["report sections"] if SECTIONS else []) + ["tables and report"]
     assert _numbers(tmp_path / "again") == _numbers(quick)
     assert (tmp_path / "again" / "table1.csv").read_text() == (quick / "table1.csv").read_text()
 
