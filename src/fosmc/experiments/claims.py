@@ -74,7 +74,10 @@ DEFAULT_RUNS: tuple[str, ...] = ("ntsmc", "proposed_delta0", "proposed", "propos
                                  "proposed_integer")
 #: Controllers whose runs need every measure of the claims (the rest need only L²).
 _FULL = ("ntsmc", "proposed", "proposed_delta0")
-_RECORD_FULL = ("chi", "error", "error_rate", "tau", "tau_command", "tau_d", "r")
+#: Series each run records: what the claims' measures read (L², fluctuation, reaching and settling
+#: times, TV of τ) and, for the proposed family, what the H∞ inequality (3.9) reads (χ, τ_d, r(0)).
+_RECORD_NTSMC = ("error", "error_rate", "tau")
+_RECORD_FULL = ("chi", "error", "error_rate", "tau", "tau_d", "r")
 _NAN_FIELDS = ("fluct", "reach", "settle")
 _SCALARS = ("tv", "saturated", "r0", "hinf_lhs", "hinf_rhs", "hinf_r_term", "hinf_chi_term", "hinf_dist")
 
@@ -217,7 +220,8 @@ def simulate_claims(job: tuple[str, list[Scenario]]) -> dict:
     for name in _SCALARS:
         out[name] = np.full(B, np.nan)
     try:
-        res = simulate(scenarios, controller, record=_RECORD_FULL if full else ("error",))
+        record = (_RECORD_NTSMC if controller == "ntsmc" else _RECORD_FULL) if full else ("error",)
+        res = simulate(scenarios, controller, record=record)
     except Exception:  # noqa: BLE001 - retried one by one, each failure recorded as NaN
         if B == 1:
             return out

@@ -57,10 +57,11 @@ def default_scenarios(first="paper") -> tuple:
 
 #: Sizes of the section inside ``fosmc reproduce`` (sized to its 60 s budget on 2 cores with the
 #: compiled kernels): grid points per axis, Monte Carlo draws, bootstrap resamples, and the
-#: Monte Carlo runs per draw (the claims' four and the fractional ablation).
-DEFAULTS = {"grid": 6, "draws": 200, "n_resamples": 2000,
-            "mc_runs": ("ntsmc", "proposed_delta0", "proposed", "proposed_other", "proposed_integer")}
-#: Sizes of ``fosmc regimes`` (no budget): a finer grid and the gain-matched Δ = 0 over the draws too.
+#: Monte Carlo runs per draw (the four the claims need).
+DEFAULTS = {"grid": 5, "draws": 200, "n_resamples": 2000,
+            "mc_runs": ("ntsmc", "proposed_delta0", "proposed", "proposed_other")}
+#: Sizes of ``fosmc regimes`` (no budget): a finer grid, and the gain-matched Δ = 0 and the
+#: integer-order surface over the draws too.
 COMMAND_DEFAULTS = {"grid": 7, "draws": 200, "n_resamples": 2000,
                     "mc_runs": ("ntsmc", "proposed_delta0", "proposed", "proposed_other", "proposed_delta0_matched",
                                 "proposed_integer")}
