@@ -9,7 +9,9 @@ from typing import Annotated, List, Optional
 
 import typer
 from rich.console import Console
+from rich.markup import escape
 from rich.table import Table
+from rich.text import Text
 
 from fosmc._version import __version__
 
@@ -21,7 +23,23 @@ app = typer.Typer(
     add_completion=False,
     pretty_exceptions_enable=False,
 )
-console = Console(stderr=True)
+# Emoji codes off and markup escaped: a scenario named "a:b:3" or "[/x]" is printed as written.
+console = Console(stderr=True, emoji=False, highlight=False, soft_wrap=True)
+
+
+def _stdout() -> Console:
+    """A console on stdout (made per call: the test runner swaps sys.stdout)."""
+    return Console(emoji=False, highlight=False)
+
+
+def esc(value) -> str:
+    """``str(value)`` with Rich markup escaped: for every user-written string printed through Rich."""
+    return escape(str(value))
+
+
+def say(text: str) -> None:
+    """Print plain text (no markup, no emoji codes) on stderr."""
+    console.print(Text(str(text)))
 
 
 def _version_callback(value: bool) -> None:
@@ -40,8 +58,13 @@ def main(
 
 
 def fail(message: str, code: int = 2) -> None:
-    """Print an error line and exit with ``code`` (2: bad input, 1: a run failed)."""
-    console.print(f"[bold red]error:[/] {message}", highlight=False)
+    """Print one error message and exit with ``code`` (2: bad input, 1: a run failed, 130: interrupted).
+
+    The message is printed as plain text: nothing in it (a path, a name, a value the user
+    wrote) is read as Rich markup or an emoji code. Every command reports bad input this way:
+    exit 2, one message naming the field or path, no traceback.
+    """
+    console.print(Text("error: ", style="bold red") + Text(str(message)))
     raise typer.Exit(code)
 
 
@@ -84,8 +107,8 @@ def list_controllers() -> None:
     table.add_column("name")
     table.add_column("what it is")
     for name, spec in CONTROLLERS.items():
-        table.add_row(name, spec.summary)
-    Console().print(table)
+        table.add_row(esc(name), esc(spec.summary))
+    _stdout().print(table)
 
 
 @app.command("scenarios")
@@ -103,13 +126,17 @@ def tune_command(
     controller: Optional[List[str]] = typer.Option(
         None, "--controller", "-c", help="Controller to tune (proposed, ntsmc; repeatable). Default: both."
     ),
-    budget: int = typer.Option(64, help="Candidates per round (one batched simulation)."),
-    rounds: int = typer.Option(3, help="Rounds per structural option."),
-    shrink: float = typer.Option(0.5, help="Box shrink factor per round."),
-    seed: int = typer.Option(0, help="Seed of the Sobol scrambling."),
+    budget: int = typer.Option(64, min=2, help="Candidates per round (one batched simulation)."),
+    rounds: int = typer.Option(3, min=1, help="Rounds per structural option."),
+    shrink: float = typer.Option(0.5, help="Box shrink factor per round, in (0, 1]."),
+    seed: int = typer.Option(0, min=0, help="Seed of the Sobol scrambling."),
     quiet: _Quiet = False,
 ) -> None:
     """Tune gains by the documented procedure (fosmc.experiments.tuning) and print them as TOML."""
+    import math
+
+    from fosmc import memory
+    from fosmc.config import ScenarioError
     from fosmc.experiments.tuning import SEARCH_SPACES, tune
     from fosmc.progress import progress_bar as bar_for
 
@@ -118,10 +145,22 @@ def tune_command(
     for name in names:
         if name not in SEARCH_SPACES:
             fail(f"`--controller` must be one of {', '.join(SEARCH_SPACES)}, got {name!r}")
+    if not (math.isfinite(shrink) and 0 < shrink <= 1):
+        fail(f"`--shrink` must lie in (0, 1], got {shrink!r}")
+    try:  # a round is one batch of `budget` runs: refuse it before the Sobol points are even drawn
+        memory.check(memory.simulation_bytes(scn.time.n_steps, budget, ("error", "tau"))
+                     + budget * memory.PLAN_BYTES_PER_RUN,
+                     f"a tuning round of {budget} candidates × {scn.time.n_steps + 1} samples",
+                     "a smaller --budget, or a shorter `time.final`")
+    except memory.MemoryRefused as exc:
+        fail(str(exc))
     for name in names:
-        with bar_for(console, quiet=quiet) as advance:
-            result = tune(scn, name, budget=budget, rounds=rounds, shrink=shrink, seed=seed,
-                          progress=lambda line: console.print(line, highlight=False), on_progress=advance)
+        try:
+            with bar_for(console, quiet=quiet) as advance:
+                result = tune(scn, name, budget=budget, rounds=rounds, shrink=shrink, seed=seed,
+                              progress=say, on_progress=advance)
+        except (ScenarioError, ValueError) as exc:  # e.g. the tuning scenario cannot be built
+            fail(str(exc))
         typer.echo(f"# {name}: J = {result.score:.6g} (start {result.initial_score:.6g}), "
                    f"{result.evaluations} simulations")
         for path, value in result.best.items():
@@ -133,6 +172,37 @@ def _metric_units(values: dict) -> dict:
     from fosmc.metrics import METRICS
 
     return {k: METRICS[k].unit for k in values if k in METRICS}
+
+
+def metrics_record(values: dict[str, float], success: bool, message: str) -> dict:
+    """One controller's entry of ``metrics.json``: strict JSON, with units.
+
+    A metric that is not a finite number is written as ``null`` with the reason in
+    ``null_reason`` (``inf``: the quantity never happened within the horizon, e.g. a settling
+    time; NaN: it cannot be computed, e.g. the run stopped early), so any JSON reader can
+    load the file (``NaN`` and ``Infinity`` are not JSON).
+    """
+    import math
+
+    out: dict = {}
+    reasons: dict[str, str] = {}
+    for key, value in values.items():
+        value = float(value)
+        if math.isfinite(value):
+            out[key] = value
+            continue
+        out[key] = None
+        if math.isinf(value) and value > 0:
+            reasons[key] = "+inf: never happened within the horizon (e.g. never settled)"
+        elif math.isinf(value):
+            reasons[key] = "-inf"
+        else:
+            reasons[key] = "not computed: the run did not reach the final time" if not success else "not computed (NaN)"
+    out["success"] = bool(success)
+    out["message"] = str(message)
+    out["null_reason"] = reasons
+    out["units"] = _metric_units(values)
+    return out
 
 
 def _with_plant(scn, plant: Optional[str]):
@@ -150,14 +220,21 @@ def simulate_command(
     controller: Optional[List[str]] = typer.Option(
         None, "--controller", "-c", help="Controller to run (repeatable); default: the scenario's `controllers`."
     ),
-    out: Path = typer.Option(Path("results/simulate"), "--out", "-o", help="Output folder."),
+    out: Path = typer.Option(Path("results/simulate"), "--out", "-o",
+                             help="Output folder: new, or one fosmc made (replaced as a whole at the end)."),
     plot: bool = typer.Option(True, "--plot/--no-plot", help="Write a quick-look figure."),
+    force: bool = typer.Option(False, "--force", help="Replace fosmc output of another kind at --out (never a folder "
+                               "fosmc did not make)."),
     plant: Optional[str] = typer.Option(
         None, "--plant", help="model (fosmc's plant) or mujoco (the robot on MuJoCo); default: the scenario's `plant.kind`."
     ),
 ) -> None:
     """Simulate a scenario: writes each result (.npz + .json), metrics.json and quicklook.png."""
+    import shutil
+
+    from fosmc import outdir
     from fosmc.controllers import CONTROLLERS
+    from fosmc.memory import MemoryRefused
     from fosmc.metrics import summary
     from fosmc.result import atomic_write_text
     from fosmc.simulate import simulate
@@ -167,34 +244,43 @@ def simulate_command(
     for name in names:
         if name not in CONTROLLERS:
             fail(f"`--controller` must be one of {', '.join(CONTROLLERS)}, got {name!r}")
+    try:
+        tmp = outdir.staging(out, "simulate", force)  # refused at once if --out is not ours to write
+    except outdir.OutputFolderError as exc:
+        fail(str(exc))
     results, metrics = {}, {}
-    with progress_bar() as bar:
-        for name in names:
-            task = bar.add_task(f"{name:18s}", total=scn.time.n_steps)
-            try:
-                res = simulate(scn, name, progress=lambda done, total: bar.update(task, completed=done))
-            except ValueError as exc:
-                fail(str(exc))
-            results[name] = res
-            metrics[name] = {k: float(v[0]) for k, v in summary(res).items()}
-            metrics[name]["success"] = bool(res.success[0])
-            metrics[name]["message"] = res.message[0]
-            metrics[name]["units"] = _metric_units(metrics[name])
-            res.save(out / name)
-    atomic_write_text(out / "metrics.json", json.dumps(metrics, indent=2))
-    if plot:
-        from fosmc.plots import quicklook, save_figure
+    try:
+        with progress_bar() as bar:
+            for name in names:
+                task = bar.add_task(f"{name:18s}", total=scn.time.n_steps)
+                try:
+                    res = simulate(scn, name, progress=lambda done, total: bar.update(task, completed=done))
+                except (MemoryRefused, ValueError) as exc:
+                    fail(str(exc))
+                results[name] = res
+                metrics[name] = metrics_record({k: float(v[0]) for k, v in summary(res).items()},
+                                               bool(res.success[0]), res.message[0])
+                res.save(tmp / name)
+        atomic_write_text(tmp / "metrics.json", json.dumps(metrics, indent=2, allow_nan=False, ensure_ascii=False))
+        if plot:
+            from fosmc.plots import quicklook, save_figure
 
-        save_figure(quicklook(results, title=f"{scn.name}: quick look, {scn.time.final:g} s "
-                              "(errors, tracking, wheel torques)"), out / "quicklook", formats=("png",))
-    table = Table(title=f"{scn.name}: L² norm (5.1) and torque", header_style="bold")
+            save_figure(quicklook(results, title=f"{scn.name}: quick look, {scn.time.final:g} s "
+                                  "(errors, tracking, wheel torques)"), tmp / "quicklook", formats=("png",))
+        outdir.publish(tmp, out, "simulate", force)
+    except outdir.OutputFolderError as exc:
+        fail(str(exc))
+    finally:
+        shutil.rmtree(tmp, ignore_errors=True)
+    table = Table(title=f"{esc(scn.name)}: L² norm (5.1) and torque", header_style="bold")
     for col in ("controller", "L²[χ̄₁] (m)", "L²[χ̄₂] (rad)", "peak |τ| (N·m)", "status"):
         table.add_column(col)
+    shown = lambda v, f: "—" if v is None else format(v, f)  # noqa: E731
     for name, m in metrics.items():
-        table.add_row(name, f"{m['l2_y']:.4g}", f"{m['l2_theta']:.4g}", f"{m['peak_torque']:.3g}",
-                      "ok" if m["success"] else m["message"])
-    Console().print(table)
-    console.print(f"wrote {out}/", highlight=False)
+        table.add_row(esc(name), shown(m["l2_y"], ".4g"), shown(m["l2_theta"], ".4g"), shown(m["peak_torque"], ".3g"),
+                      "ok" if m["success"] else esc(m["message"]))
+    _stdout().print(table)
+    say(f"wrote {out}/")
     if not all(m["success"] for m in metrics.values()):
         raise typer.Exit(1)
 
@@ -219,23 +305,32 @@ def animate_command(
     if run >= res.batch_size:
         fail(f"`--run` must be below the result's {res.batch_size} run(s), got {run}")
     target = out if out is not None else stem.with_suffix(".gif")
+    from fosmc.outdir import read_marker
+
+    if target.is_dir() or (target.exists() and read_marker(target.parent) is None):
+        # A file outside the folders fosmc made may be anyone's: never overwritten (fosmc.outdir).
+        fail(f"`--out` {target} already exists outside a folder fosmc made; fosmc never overwrites your files. "
+             "Choose another --out")
     try:
         path = animate(res, target, run=run, fps=fps, speed=speed)
     except ValueError as exc:
         fail(str(exc))
-    console.print(f"wrote {path}", highlight=False)
+    say(f"wrote {path}")
 
 
 # ============================================================================ reproduce (begin)
 # The paper's Table 1 and Figures 1–5: fosmc.experiments.reproduce and fosmc.report.
 @app.command("reproduce")
 def reproduce_command(
-    out: Path = typer.Option(Path("results/paper"), "--out", "-o", help="Result folder (replaced as a whole at the end)."),
+    out: Path = typer.Option(Path("results/paper"), "--out", "-o",
+                             help="Result folder: new, or one fosmc made (replaced as a whole at the end)."),
     quick: bool = typer.Option(False, "--quick", help="A short horizon and fewer checks (≤ 10 s), labelled QUICK everywhere."),
     scenario: str = typer.Option("paper", "--scenario", "-s", help="Scenario TOML file or shipped name."),
     workers: int = typer.Option(2, "--workers", "-j", min=1, help="Worker processes (the numbers do not depend on it)."),
     animation: bool = typer.Option(True, "--animation/--no-animation", help="Write animation.gif (the robot from above)."),
     quiet: _Quiet = False,
+    force: bool = typer.Option(False, "--force", help="Replace fosmc output of another kind at --out (never a folder "
+                               "fosmc did not make)."),
 ) -> None:
     """Reproduce the paper's Table 1 and Figures 1–5, with a report that tests its claims.
 
@@ -249,6 +344,8 @@ def reproduce_command(
 
     from fosmc.config import ScenarioError
     from fosmc.experiments.reproduce import reproduce
+    from fosmc.memory import MemoryRefused
+    from fosmc.outdir import OutputFolderError
     from fosmc.progress import progress_bar as bar_for
 
     def terminated(signum, frame):  # SIGTERM cleans up like Ctrl-C: no half-written folder stays
@@ -259,11 +356,11 @@ def reproduce_command(
     try:
         with bar_for(console, quiet=quiet) as advance:
             rep = reproduce(out, scenario=scenario, quick=quick, workers=workers, progress=advance,
-                            animation=animation)
-    except ScenarioError as exc:
+                            animation=animation, force=force)
+    except (ScenarioError, OutputFolderError, MemoryRefused) as exc:
         fail(str(exc))
     except KeyboardInterrupt:
-        console.print(f"interrupted: nothing written; {out}/ is as it was", highlight=False)
+        say(f"interrupted: nothing written; {out}/ is as it was")
         raise typer.Exit(130)
     except ValueError as exc:  # a scenario the reproduction cannot use (e.g. time.integrator = "rk45")
         fail(str(exc))
@@ -287,11 +384,10 @@ def _print_reproduction(rep, quick: bool) -> None:
         table.add_row(PAPER_LABELS[row["key"]], num(row["l2_y"]), num(row["paper_l2_y"]),
                       num(row["l2_theta"]), num(row["paper_l2_theta"]), num(row["peak_torque"], 3),
                       "ok" if row["success"] else "FAILED")
-    Console().print(table)
+    _stdout().print(table)
     for claim in a["claims"]:
-        Console().print(f"({claim['id']}) {claim['verdict']:>13s}  {claim['claim']}", highlight=False)
-    console.print(f"wrote {rep.folder}/ (report.html, report.md, table1.*, figure1–5) in {rep.wall_time_s:.1f} s",
-                  highlight=False)
+        _stdout().print(Text(f"({claim['id']}) {claim['verdict']:>13s}  {claim['claim']}"))
+    say(f"wrote {rep.folder}/ (report.html, report.md, table1.*, figure1–5) in {rep.wall_time_s:.1f} s")
     if not rep.complete:
         lines = "; ".join(f"{f['key']}: {f['message']}" for f in rep.failed)
         fail(f"{len(rep.failed)} run(s) failed, the report is marked incomplete — {lines}", code=1)
@@ -334,11 +430,14 @@ def _run_study_command(study_kwargs: dict, scenario: str, grid: list[str], out: 
                        chunk_size: Optional[int], executor, force: bool, plot: bool, quiet: bool = False) -> None:
     from concurrent.futures.process import BrokenProcessPool
 
+    import re
+
+    from fosmc import outdir
     from fosmc.config import ScenarioError
     from fosmc.experiments.executors import ExecutorError
-    from fosmc.experiments.store import StudyFolderError
-    from fosmc.experiments.study import Study, StudyInterrupted, command_line, plan_study, run_study
+    from fosmc.experiments.study import ChunkError, Study, StudyInterrupted, command_line, plan_study, run_study
     from fosmc.experiments.sweep import parse_grid
+    from fosmc.memory import MemoryRefused
 
     scn = _load(scenario)
     if chunk_size is not None and chunk_size < 1:
@@ -346,39 +445,44 @@ def _run_study_command(study_kwargs: dict, scenario: str, grid: list[str], out: 
     try:
         axes = tuple(parse_grid(spec, scn) for spec in grid)
         study = Study(scenario=scn, grid=axes, **study_kwargs)
-        plan = plan_study(study)  # every run validated before anything runs
     except (ScenarioError, ValueError) as exc:
         fail(str(exc))
-    folder = out if out is not None else Path("results") / f"{default_out}-{scn.name}"
+    safe = re.sub(r"[^A-Za-z0-9._-]+", "_", scn.name).strip("._") or "scenario"  # a name is not a path
+    folder = out if out is not None else Path("results") / f"{default_out}-{safe}"
+    try:
+        outdir.check(folder, "study", force)  # a folder fosmc must not write is refused before planning
+        plan = plan_study(study)  # every run validated before anything runs (refused first if it cannot fit)
+    except (ScenarioError, ValueError, outdir.OutputFolderError) as exc:  # MemoryRefused is a ValueError
+        fail(str(exc))
     if study.kind == "montecarlo" and scn.uncertainty is None:
-        console.print(f"note: scenario {scn.name!r} has no \\[uncertainty] table; the runs differ only in their seeds "
-                      "(disturbance and sensor noise)", highlight=False)
+        say(f"note: scenario {scn.name!r} has no [uncertainty] table; the runs differ only in their seeds "
+            "(disturbance and sensor noise)")
     n_points = len({r.point for r in plan.runs})
     what = (f"{study.runs} runs" if study.kind == "montecarlo" else f"{n_points} grid points × {max(study.runs, 1)} run(s)")
-    console.print(f"{study.kind} of {scn.name!r}: {what} × {len(study.controllers)} controller(s) "
-                  f"= {plan.n_tasks} simulations on {executor.name} → {folder}/", highlight=False)
+    say(f"{study.kind} of {scn.name!r}: {what} × {len(study.controllers)} controller(s) "
+        f"= {plan.n_tasks} simulations on {executor.name} → {folder}/")
     try:
         from fosmc.progress import progress_bar as bar_for
 
         with bar_for(console, quiet=quiet, units="simulations") as advance:
             result = run_study(study, folder, executor, chunk_size=chunk_size, force=force, plot=plot,
-                               command=command_line(), plan=plan,
+                               command=command_line(), plan=plan, on_note=lambda text: say(f"note: {text}"),
                                progress=lambda done, total: advance(done, total, f"{study.kind}: simulations"))
     except StudyInterrupted as exc:
         fail(str(exc), code=130)
-    except StudyFolderError as exc:
+    except (outdir.OutputFolderError, MemoryRefused) as exc:  # StudyFolderError, StudyLocked are OutputFolderErrors
         fail(str(exc))
+    except ChunkError as exc:
+        fail(str(exc), code=1)
     except ExecutorError as exc:
         fail(str(exc), code=1)
     except BrokenProcessPool as exc:
         fail(f"a worker process died ({exc}); out of memory? Finished chunks are saved in {folder}: rerun with a "
              "smaller --chunk-size or fewer --workers to resume", code=1)
     if result.resumed:
-        console.print(f"resumed: {result.runs_skipped} of {plan.n_tasks} simulations were already saved",
-                      highlight=False)
+        say(f"resumed: {result.runs_skipped} of {plan.n_tasks} simulations were already saved")
     _print_study_table(result)
-    console.print(f"wrote {folder}/ (runs.csv, summary.md, summary.csv{', figures/' if plot else ''})",
-                  highlight=False)
+    say(f"wrote {folder}/ (runs.csv, summary.md, summary.csv{', figures/' if plot else ''})")
 
 
 def _print_study_table(result) -> None:
@@ -389,10 +493,10 @@ def _print_study_table(result) -> None:
     study = result.plan.study
     columns = group_columns(result.plan)
     several = max(study.runs, 1) > 1
-    table = Table(title=f"{study.scenario.name}: {study.kind}, L² (5.1) over successful runs", header_style="bold")
+    table = Table(title=f"{esc(study.scenario.name)}: {study.kind}, L² (5.1) over successful runs", header_style="bold")
     stats = ["L²y mean (m)", "p95", "L²Θ mean (rad)", "p95"] if several else ["L²y (m)", "L²Θ (rad)"]
     for col in columns + ["runs", "failed"] + stats:
-        table.add_column(col.removeprefix("grid."))
+        table.add_column(esc(col.removeprefix("grid.")))
     for head, part in groups(result.table, result.plan):
         ok = part["success"].to_numpy(dtype=bool)
         cells = []
@@ -401,8 +505,8 @@ def _print_study_table(result) -> None:
             v = v[np.isfinite(v)]
             values = [v.mean(), np.quantile(v, 0.95)] if v.size else [None, None]
             cells += ["—" if x is None else f"{x:.4g}" for x in (values if several else values[:1])]
-        table.add_row(*[str(head[c]) for c in columns], str(len(part)), str(int((~ok).sum())), *cells)
-    Console().print(table)
+        table.add_row(*[esc(head[c]) for c in columns], str(len(part)), str(int((~ok).sum())), *cells)
+    _stdout().print(table)
 
 
 _SCENARIO_ARG = "Scenario TOML file, or the name of a shipped scenario (e.g. paper)."
