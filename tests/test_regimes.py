@@ -173,3 +173,22 @@ def test_section_survives_runs_that_stop_early(tmp_path):
     md, figs = section({"folder": tmp_path, "scenarios": [scn], "grid": 2, "draws": 4, "workers": 1,
                         "n_resamples": 100})
     assert "no cell of 4" in md and len(figs) >= 4
+
+
+def test_regimes_command_writes_its_folder_and_refuses_a_users_folder(tmp_path):
+    from typer.testing import CliRunner
+
+    from fosmc.cli import app
+
+    out = tmp_path / "reg"
+    args = ["regimes", "--out", str(out), "-s", "paper", "--grid", "2", "--draws", "0", "--final", "0.05", "-j", "1"]
+    result = CliRunner().invoke(app, args)
+    assert result.exit_code == 0, result.output
+    assert {"regimes.md", "regimes.json", "regimes_paper_delta.png"} <= {p.name for p in out.iterdir()}
+    assert CliRunner().invoke(app, args).exit_code == 0  # its own folder is replaced
+    mine = tmp_path / "mine"
+    mine.mkdir()
+    (mine / "data.txt").write_text("keep")
+    result = CliRunner().invoke(app, ["regimes", "--out", str(mine), "--grid", "2", "--draws", "0", "--final", "0.05"])
+    assert result.exit_code == 2 and "did not make" in result.output and (mine / "data.txt").read_text() == "keep"
+    assert CliRunner().invoke(app, args[:-4] + ["--final", "-1"]).exit_code == 2

@@ -600,19 +600,22 @@ def regimes_command(
     draws: int = typer.Option(200, "--draws", "-n", min=0, help="Monte Carlo draws for the claims (0: skip them)."),
     final: Optional[float] = typer.Option(None, "--final", help="Horizon in s (default: the scenario's)."),
     workers: int = typer.Option(2, "--workers", "-j", min=1, help="Worker processes (the numbers do not depend on it)."),
+    force: bool = typer.Option(False, "--force", help="Replace fosmc output of another kind in OUT (never a user's folder)."),
 ) -> None:
     """Where the paper's pieces matter: regime maps, the claims over Monte Carlo draws, sensitivity.
 
     Writes regimes.md (the report section of `fosmc reproduce`), regimes.json and the figures into OUT.
     """
+    from fosmc import outdir
     from fosmc.config import ScenarioError
     from fosmc.experiments.regimes_report import run as run_regimes
 
     if final is not None and not final > 0:
         fail(f"`--final` must be > 0 s, got {final!r}")
     try:
-        folder = run_regimes(out, scenarios=tuple(scenario or ()), grid=grid, draws=draws, final=final, workers=workers)
-    except ScenarioError as exc:
+        folder = run_regimes(out, scenarios=tuple(scenario or ()), grid=grid, draws=draws, final=final, workers=workers,
+                             force=force)
+    except (ScenarioError, outdir.OutputFolderError) as exc:
         fail(str(exc))
     except KeyboardInterrupt:
         console.print(f"interrupted: nothing written; {out}/ is as it was", highlight=False)

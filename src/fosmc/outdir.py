@@ -40,7 +40,7 @@ __all__ = ["MARKER", "OutputFolderError", "check", "claim", "publish", "read_mar
 #: The file that marks a folder as made by fosmc.
 MARKER = ".fosmc-output.json"
 #: Kinds of output folders ("tune" writes none today: it prints TOML; the kind is here for when it does).
-KINDS = ("reproduce", "simulate", "study", "tune")
+KINDS = ("reproduce", "simulate", "study", "tune", "regimes")
 
 
 class OutputFolderError(RuntimeError):

@@ -25,7 +25,6 @@ from __future__ import annotations
 import json
 import math
 import os
-import tempfile
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -649,24 +648,24 @@ def section(context) -> tuple[str, list[Path]]:
 
 def run(out: str | os.PathLike = "results/regimes", *, scenarios: Sequence[Any] | None = None,
         grid: int = COMMAND_DEFAULTS["grid"], draws: int = COMMAND_DEFAULTS["draws"], final: float | None = None,
-        workers: int = 2, mc_runs: Sequence[str] = COMMAND_DEFAULTS["mc_runs"]) -> Path:
+        workers: int = 2, mc_runs: Sequence[str] = COMMAND_DEFAULTS["mc_runs"], force: bool = False) -> Path:
     """``fosmc regimes``: the section on its own, written into ``out`` (replaced as a whole).
 
-    Writes ``regimes.md`` (the section, with a title), ``regimes.json`` and the figures.
+    Writes ``regimes.md`` (the section, with a title), ``regimes.json`` and the figures. ``out``
+    must be new or a folder fosmc made (:mod:`fosmc.outdir`; ``force`` replaces fosmc output of
+    another kind); it is checked before anything runs.
     """
-    from fosmc.experiments.reproduce import publish
+    from fosmc import outdir
     from fosmc.result import atomic_write_text
 
     out = Path(out)
-    out.parent.mkdir(parents=True, exist_ok=True)
-    tmp = Path(tempfile.mkdtemp(prefix=f".{out.name}.tmp-", dir=out.parent))
+    tmp = outdir.staging(out, "regimes", force)
     try:
         scenarios = default_scenarios() if not scenarios else tuple(scenarios)
         text, _ = section(RegimesContext(folder=tmp, scenarios=scenarios, grid=grid, draws=draws, final=final,
-                                         mc_runs=tuple(mc_runs),
-                                         workers=workers))
+                                         mc_runs=tuple(mc_runs), workers=workers))
         atomic_write_text(tmp / "regimes.md", text.replace(f"## {TITLE}", f"# {TITLE}", 1))
-        publish(tmp, out)
+        outdir.publish(tmp, out, "regimes", force)
     except BaseException:
         import shutil
 
