@@ -339,6 +339,14 @@ def claims_figure(claims, path: Path) -> Path:
     ax.axvline(1.0, color="0.3", linewidth=1)
     ax.axvspan(0.99, 1.01, color="0.85", zorder=0)
     ax.set_xscale("log")
+    from matplotlib.ticker import FixedLocator, NullFormatter, NullLocator
+
+    lo_, hi_ = ax.get_xlim()
+    ticks = [t for t in (1e-3, 2e-3, 5e-3, 0.01, 0.02, 0.05, 0.1, 0.2, 0.5, 1, 2, 5, 10) if lo_ <= t <= hi_]
+    ax.xaxis.set_major_locator(FixedLocator(ticks))
+    ax.set_xticks(ticks, [f"{t:g}" for t in ticks])
+    ax.xaxis.set_minor_locator(NullLocator())
+    ax.xaxis.set_minor_formatter(NullFormatter())
     ax.set_yticks(y, [f"({r['claim']}) {r['label']}" if r["claim"] != "piece" else r["label"] for r in rows],
                   fontsize=8)
     ax.set_xlabel(f"median ratio over {claims.draws} draws, {100 * claims.level:g} % bootstrap interval\n"
