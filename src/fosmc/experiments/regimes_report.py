@@ -79,6 +79,7 @@ class RegimesContext:
     workers: int = 2
     n_resamples: int = DEFAULTS["n_resamples"]
     mc_runs: tuple = DEFAULTS["mc_runs"]
+    claims_all: bool = False  # Monte Carlo claims on every scenario with [uncertainty] (else the first only)
     analysis: Mapping | None = None  # the reproduction's analysis (its single-run verdicts), if any
     quick: bool = False
     extra: dict = field(default_factory=dict)
@@ -103,7 +104,7 @@ class RegimesContext:
         return cls(folder=Path(folder), scenarios=tuple(scenarios), grid=int(get("grid", DEFAULTS["grid"])),
                    draws=int(get("draws", DEFAULTS["draws"])), final=get("final"), workers=int(get("workers", 2)),
                    n_resamples=int(get("n_resamples", DEFAULTS["n_resamples"])), analysis=get("analysis"),
-                   mc_runs=tuple(get("mc_runs", DEFAULTS["mc_runs"])),
+                   mc_runs=tuple(get("mc_runs", DEFAULTS["mc_runs"])), claims_all=bool(get("claims_all", False)),
                    quick=bool(get("quick", False)))
 
 
@@ -125,12 +126,12 @@ def compute(ctx: RegimesContext) -> dict:
             t = time.perf_counter()
             maps[base.name] = regime_maps(base, n=ctx.grid, final=ctx.final, executor=executor)
             timing[f"maps:{base.name}"] = time.perf_counter() - t
-        t = time.perf_counter()
-        mc_base = next((b for b in bases if b.uncertainty is not None), None)
-        claims = None
-        if mc_base is not None and ctx.draws >= 2:
-            claims = claims_over_draws(mc_base, draws=ctx.draws, final=ctx.final, executor=executor,
-                                       n_resamples=ctx.n_resamples, runs=ctx.mc_runs)
+        mc_bases = [b for b in bases if b.uncertainty is not None][:None if ctx.claims_all else 1]
+        claims = []
+        for mc_base in mc_bases if ctx.draws >= 2 else []:
+            t = time.perf_counter()
+            claims.append(claims_over_draws(mc_base, draws=ctx.draws, final=ctx.final, executor=executor,
+                                            n_resamples=ctx.n_resamples, runs=ctx.mc_runs))
             timing[f"claims:{mc_base.name}"] = time.perf_counter() - t
     notes = {b.name: map_notes(b, maps[b.name], ctx.final) for b in bases}
     from fosmc.experiments.regimes import n_runs as distinct_runs
@@ -138,12 +139,12 @@ def compute(ctx: RegimesContext) -> dict:
     cells = sum(int(np.prod(v.ok["proposed"].shape)) for m in maps.values() for v in m.values())
     map_runs = sum(distinct_runs(b, n=ctx.grid) for b in bases)
     steps = {b.name: (int(round((ctx.final if ctx.final is not None else b.time.final) / b.time.step))) for b in bases}
-    return {"maps": maps, "claims": claims, "sensitivity": sensitivity_table(claims) if claims else {},
+    return {"maps": maps, "claims": claims, "sensitivity": {c.scenario: sensitivity_table(c) for c in claims},
             "timing": {"phases_s": timing, "total_s": time.perf_counter() - t0, "workers": ctx.workers,
                        "cpu_count": os.cpu_count()},
             "sizes": {"grid": ctx.grid, "draws": ctx.draws if claims else 0, "n_resamples": ctx.n_resamples,
                       "steps": steps, "cells": cells, "map_runs": map_runs,
-                      "mc_runs": sum(len(v["l2"]) for v in claims.runs.values()) if claims else 0},
+                      "mc_runs": sum(len(v["l2"]) for c in claims for v in c.runs.values())},
             "final": ctx.final, "scenarios": [b.name for b in bases], "notes": notes}
 
 
@@ -401,10 +402,11 @@ def figures(data: dict, folder: Path) -> list[Path]:
     for scen, maps in data["maps"].items():
         for key, m in maps.items():
             out.append(map_figure(m, folder / f"regimes_{scen}_{key}.png"))
-    if data["claims"] is not None:
-        out.append(claims_figure(data["claims"], folder / f"regimes_claims_{data['claims'].scenario}.png"))
-    if data["sensitivity"]:
-        out.append(sensitivity_figure(data["sensitivity"], folder / f"regimes_sensitivity_{data['claims'].scenario}.png"))
+    for claims in data["claims"]:
+        out.append(claims_figure(claims, folder / f"regimes_claims_{claims.scenario}.png"))
+        if data["sensitivity"].get(claims.scenario):
+            out.append(sensitivity_figure(data["sensitivity"][claims.scenario],
+                                          folder / f"regimes_sensitivity_{claims.scenario}.png"))
     return out
 
 
@@ -537,19 +539,18 @@ def markdown(data: dict, figs: Sequence[Path], analysis: Mapping | None = None, 
                           + ("; magenta dashes: Table 1's ordering holds in that channel" if key == "delta" else "")
                           + "; ∞: only the ablation's run stopped early; grey: the proposed run stopped; "
                           "★: the shipped gains.*", ""]
-    claims = data["claims"]
-    if claims is not None:
+    for n_claims, claims in enumerate(data["claims"]):
         lines += [f"{heading}# The claims over {claims.draws} draws — `{claims.scenario}`", ""]
         lines.append(
             f"Each draw is one robot (mass, inertia, wheel radius), friction, disturbance (scale, frequency, phase) "
             f"and initial error from the scenario's `[uncertainty]` table (master seed {claims.seed}); every "
             "controller runs on the same draws (common random numbers), so each ratio is paired. A claim *holds* "
             "on a draw when the report's own check (same comparisons, same 1 % tie rule) says \"holds\" on that "
-            f"draw's runs. Intervals: {100 * claims.level:g} % percentile bootstrap of the median "
+            f"draw's runs (a time ratio of 0: the existing controller never gets there). Intervals: {100 * claims.level:g} % percentile bootstrap of the median "
             f"({sz['n_resamples']} resamples, seeded). The single-run verdict is the report's on Table 1's run "
             "(— when the section is made by `fosmc regimes` alone).")
         lines.append("")
-        single = {c["id"]: c["verdict"] for c in (analysis or {}).get("claims", [])}
+        single = {c["id"]: c["verdict"] for c in (analysis or {}).get("claims", [])} if n_claims == 0 else {}
         lines += ["| claim | single run | holds in | comparison (paper: < 1) | paper's way in | median ratio [CI] |",
                   "|---|---|---|---|---|---|"]
         for cid, text in claims.claim_text.items():
@@ -584,28 +585,28 @@ def markdown(data: dict, figs: Sequence[Path], analysis: Mapping | None = None, 
         if name in fig_by:
             lines += [f"![Claims over the draws]({name})", "", "*Median paired ratio and interval per comparison; "
                       "right: the fraction of draws going the paper's way.*", ""]
-    sens = data["sensitivity"]
-    if sens:
-        lines += [f"{heading}# Sensitivity — which uncertain parameter moves L²", ""]
-        lines.append(
-            "First-order indices S_i = Var(E[L² | X_i]) / Var(L²) estimated from the same draws (10 equal-count "
-            "bins per input, ω² bias correction; ≈ 0.05 standard error at 200 draws), with Spearman's ρ for the "
-            "sign. Chosen over Sobol indices from a Saltelli design, which would need N(d + 2) = "
-            f"{claims.draws * (len(claims.inputs) + 2)} extra runs per controller, and over a plain rank "
-            "correlation, which misses non-monotone effects (L² grows with |χ̄(0)| whatever its sign).")
-        lines.append("")
-        labels = {"ntsmc": "existing", "proposed_delta0": "Δ = 0", "proposed": "proposed"}
-        for key, by in sens.items():
-            parts = []
-            for ch, sym in (("y", "L²[χ̄₁]"), ("theta", "L²[χ̄₂]")):
-                top = ", ".join(f"{d['name']} {d['first_order']:.2f}" for d in by[ch][:3])
-                parts.append(f"{sym}: {top}")
-            lines.append(f"- {labels.get(key, key)}: " + "; ".join(parts))
-        lines.append("")
-        name = f"regimes_sensitivity_{claims.scenario}.png"
-        if name in fig_by:
-            lines += [f"![Sensitivity]({name})", "", "*First-order indices of each controller's L² per uncertain "
-                      "parameter.*", ""]
+        sens = data["sensitivity"].get(claims.scenario, {})
+        if sens:
+            lines += [f"{heading}# Sensitivity — which uncertain parameter moves L² — `{claims.scenario}`", ""]
+            lines.append(
+                "First-order indices S_i = Var(E[L² | X_i]) / Var(L²) estimated from the same draws (10 equal-count "
+                "bins per input, ω² bias correction; ≈ 0.05 standard error at 200 draws), with Spearman's ρ for the "
+                "sign. Chosen over Sobol indices from a Saltelli design, which would need N(d + 2) = "
+                f"{claims.draws * (len(claims.inputs) + 2)} extra runs per controller, and over a plain rank "
+                "correlation, which misses non-monotone effects (L² grows with |χ̄(0)| whatever its sign).")
+            lines.append("")
+            labels = {"ntsmc": "existing", "proposed_delta0": "Δ = 0", "proposed": "proposed"}
+            for key, by in sens.items():
+                parts = []
+                for ch, sym in (("y", "L²[χ̄₁]"), ("theta", "L²[χ̄₂]")):
+                    top = ", ".join(f"{d['name']} {d['first_order']:.2f}" for d in by[ch][:3])
+                    parts.append(f"{sym}: {top}")
+                lines.append(f"- {labels.get(key, key)}: " + "; ".join(parts))
+            lines.append("")
+            name = f"regimes_sensitivity_{claims.scenario}.png"
+            if name in fig_by:
+                lines += [f"![Sensitivity]({name})", "", "*First-order indices of each controller's L² per uncertain "
+                          "parameter.*", ""]
     t = data["timing"]
     cells = sz["cells"]
     lines.append(f"Cost: {t['total_s']:.1f} s wall with {t['workers']} worker(s) on {t['cpu_count']} CPU(s) "
@@ -623,7 +624,7 @@ def to_json(data: dict) -> dict:
            "map_summary": {s: {k: [{**r, "helps": r["helps"].tolist(), "hurts": r["hurts"].tolist()}
                                    for r in map_summary(m)] for k, m in maps.items()}
                            for s, maps in data["maps"].items()},
-           "claims": data["claims"].to_dict() if data["claims"] is not None else None,
+           "claims": {c.scenario: c.to_dict() for c in data["claims"]},
            "sensitivity": data["sensitivity"], "timing": data["timing"], "sizes": data["sizes"],
            "final": data["final"], "scenarios": data["scenarios"]}
     return as_json(out)
@@ -671,7 +672,7 @@ def run(out: str | os.PathLike = "results/regimes", *, scenarios: Sequence[Any] 
     try:
         scenarios = default_scenarios() if not scenarios else tuple(scenarios)
         text, _ = section(RegimesContext(folder=tmp, scenarios=scenarios, grid=grid, draws=draws, final=final,
-                                         mc_runs=tuple(mc_runs), workers=workers))
+                                         mc_runs=tuple(mc_runs), workers=workers, claims_all=True))
         atomic_write_text(tmp / "regimes.md", text.replace(f"## {TITLE}", f"# {TITLE}", 1))
         outdir.publish(tmp, out, "regimes", force)
     except BaseException:
