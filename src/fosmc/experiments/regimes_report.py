@@ -331,12 +331,16 @@ def claims_figure(claims, path: Path) -> Path:
     for yi, row in zip(y, rows):
         color = "tab:green" if row["claim"] != "piece" else "tab:purple"
         med, lo, hi = row["median"], row["lo"], row["hi"]
+        if np.isfinite(row["paper_way"]):
+            ax.text(1.02, yi, f"{100 * row['paper_way']:.0f} %", transform=ax.get_yaxis_transform(), va="center",
+                    fontsize=8)
         if not (np.isfinite(med) and med > 0):
+            if med == 0:  # a time ratio of 0: the existing controller never gets there in most draws
+                ax.text(0.01, yi, "◀ 0 (existing never gets there)", transform=ax.get_yaxis_transform(),
+                        va="center", fontsize=7, color=color)
             continue
         lo_, hi_ = (lo if np.isfinite(lo) and lo > 0 else med), (hi if np.isfinite(hi) and hi > 0 else med)
         ax.errorbar(med, yi, xerr=[[med - lo_], [hi_ - med]], fmt="o", color=color, capsize=3, markersize=4)
-        ax.text(1.02, yi, f"{100 * row['paper_way']:.0f} %", transform=ax.get_yaxis_transform(), va="center",
-                fontsize=8)
     ax.axvline(1.0, color="0.3", linewidth=1)
     ax.axvspan(0.99, 1.01, color="0.85", zorder=0)
     ax.set_xscale("log")
