@@ -45,6 +45,7 @@ __all__ = ["SECTIONS", "ReportContext", "SectionProvider", "resolve", "run_secti
 
 #: The section providers of the report, in order ("module:function" or a callable).
 SECTIONS: list[Union[str, Callable]] = [
+    "fosmc.experiments.physics_report:section",  # [physics] issue 10: the controllers on MuJoCo
     "fosmc.experiments.regimes_report:section",  # [science] issue 11: where the paper's pieces matter
 ]
 
