@@ -98,7 +98,9 @@ def test_figures_are_valid_images_and_report_is_self_contained(quick):
         assert np.ptp(image) > 0  # not blank
         assert (quick / f"{name}.pdf").read_bytes().startswith(b"%PDF")
     page = (quick / "report.html").read_text(encoding="utf-8")
-    assert page.count("data:image/png;base64,") == len(FIGURES)
+    pngs = {p.stem for p in quick.glob("*.png")}  # Figures 1–5, §4.1 and the report sections' figures
+    assert set(FIGURES) <= pngs
+    assert page.count("data:image/png;base64,") == len(pngs)  # every one embedded, none linked
     assert 'src="figure' not in page and "<link" not in page and "<script" not in page
     report = (quick / "report.md").read_text(encoding="utf-8")
     for n in range(1, 6):
@@ -343,7 +345,7 @@ def test_report_renders_in_a_headless_browser(quick, tmp_path):
     found = re.search(r'<pre id="fosmc-probe">([^<]*)</pre>', dom)
     assert found, dom[-2000:]
     images = json.loads(found.group(1))
-    assert len(images) == page.count("<img") == len(FIGURES)
+    assert len(images) == page.count("<img") == len(list(quick.glob("*.png")))  # paper figures + sections' figures
     for complete, width, height in images:
         assert complete and width > 200 and height > 200
     # Results first: Table 1's heading and rows come before the appendix, which is collapsible.
