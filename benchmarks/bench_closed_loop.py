@@ -137,7 +137,7 @@ def run() -> str:
     for name in ("proposed", "ntsmc"):
         for record in (("error", "tau"), None):
             wall = _wall(lambda: simulate(scenario, name, record=record), 5)
-            rows.append((f"fosmc `{name}`", "error, tau" if record else "all series", wall))
+            rows.append((f"fosmc `{name}`", "error, tau" if record else "default (all series, x_d included)", wall))
     wall = _wall(lambda: simulate(scenario, _PlainPython(build_controller("proposed", scenario)),
                                   record=("error", "tau")), 3)
     rows.append(("fosmc, Python-level driver (`proposed` behind a plain-Python controller)", "error, tau", wall))
@@ -182,7 +182,7 @@ def run() -> str:
     lines += ["### Where one run's time goes (proposed, error and tau; median run of 5)", "",
               "| part | time | share |", "|---|---|---|"]
     for key, label in (("kernel", "compiled loop (plant, RK4, controller, recording)"),
-                       ("tables", "time-only inputs tabulated in numpy per block (reference, τ_d at the RK4 stages)"),
+                       ("tables", "time-only inputs tabulated per block (reference in numpy, τ_d at the RK4 stages compiled)"),
                        ("outside", "setup and series derivation (Problem, controller build, `_derive`)")):
         lines.append(f"| {label} | {parts[key] * 1e3:.1f} ms | {parts[key] / parts['total']:.0%} |")
     lines.append("")

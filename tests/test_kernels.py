@@ -316,3 +316,22 @@ def test_rk4_tables_fall_back_to_sample_grid_for_a_term_without_a_kernel():
     tables = _Tables(fallback_problem, 2)
     assert tables._pack is None
     np.testing.assert_allclose(tables.block(3, 50)[1], kernel, rtol=1e-13, atol=1e-14)
+
+
+@pytest.mark.parametrize("substeps", [1, 3])
+def test_rk4_tables_hold_tau_d_at_the_stage_times(substeps):
+    """DIST[:, n, 3i + s] = τ_d(t_n + i dt + s dt/2) to rounding; the last stage of a period is the next period's first."""
+    from fosmc.simulate import _Tables
+
+    problem = Problem.from_scenarios([load_scenario("paper"), apply_overrides(load_scenario("paper"), {"seed": 5})])
+    h, S, n0, nb = problem.h, substeps, 10_001, 40
+    dist = _Tables(problem, S).block(n0, nb)[1]
+    dt = h / S
+    t = np.arange(n0, n0 + nb) * h
+    ti = t[:, None] + np.arange(S)[None, :] * dt
+    times = np.stack([ti, ti + 0.5 * dt, ti + dt], axis=2).reshape(-1)
+    expected = np.broadcast_to(problem.disturbance.sample_grid(times), (times.size, 2, 3))
+    expected = expected.reshape(nb, 3 * S, 2, 3).transpose(2, 0, 1, 3)
+    assert dist.shape == (2, nb, 3 * S, 3)
+    np.testing.assert_allclose(dist, expected, rtol=1e-13, atol=1e-14)
+    np.testing.assert_array_equal(dist[:, 1:, 0], dist[:, :-1, -1])

@@ -71,7 +71,7 @@ class _Tables:
 
     ``block(n0, nb)`` returns the reference ``REF`` (nb, 3, 2) at t_n = n h, the disturbance
     ``DIST`` at the RK4 stage times of each period (B or 1, nb, 3 substeps, 3; None for an
-    adaptive integrator) and the sensor noise ``NOISE`` (B or 1, nb, 4), run-major. Both drivers use
+    adaptive integrator; evaluated once per distinct time, the end of a period being t_{n+1}) and the sensor noise ``NOISE`` (B or 1, nb, 4), run-major. Both drivers use
     these same tables, so they see the same numbers.
     """
 
@@ -100,18 +100,22 @@ class _Tables:
             if p.disturbance is None:
                 dist = self._zero_dist[:, :nb]
             else:
+                # Stage times of substep i of period n: t_n + 2i·δ, t_n + (2i+1)·δ, t_n + (2i+2)·δ
+                # with δ = h/(2S); the last one of a period is t_{n+1} = (n+1) h itself, shared with the
+                # next period's first, so τ_d is evaluated at 2S times per period instead of 3S.
                 S = self.substeps
-                dt = h / S
-                half = 0.5 * dt
-                ti = t[:, None] + np.arange(S)[None, :] * dt  # substep starts t + i dt
-                times = np.stack([ti, ti + half, ti + dt], axis=2).reshape(nb, 3 * S)
+                half = 0.5 * (h / S)
+                ends = np.arange(n0, n0 + nb + 1) * h
+                times = np.concatenate([(ends[:nb, None] + np.arange(2 * S)[None, :] * half).reshape(-1), ends[nb:]])
+                idx = (2 * S * np.arange(nb)[:, None] + (2 * np.arange(S)[:, None] + np.arange(3)[None, :]).reshape(-1))
                 if self._pack is not None:
                     # τ_d by the compiled formula of fosmc.kernels.disturbance (the one RK45 uses), run-major.
-                    dist = np.empty((self._pack[1].shape[1], nb, 3 * S, 3))
-                    _kd.tau_d_table(times.reshape(-1), *self._pack, dist.reshape(dist.shape[0], nb * 3 * S, 3))
+                    values = np.empty((self._pack[1].shape[1], times.size, 3))
+                    _kd.tau_d_table(times, *self._pack, values)
                 else:
-                    values = np.asarray(p.disturbance.sample_grid(times.reshape(-1)))
-                    dist = np.ascontiguousarray(values.reshape(nb, 3 * S, values.shape[-2], 3).transpose(2, 0, 1, 3))
+                    grid = np.asarray(p.disturbance.sample_grid(times))  # (n_t, runs, 3)
+                    values = grid.transpose(1, 0, 2)
+                dist = np.ascontiguousarray(values[:, idx])  # (runs, nb, 3 S, 3)
         if p.sensor is None:
             noise = self._zero_noise[:, :nb]
         else:
