@@ -89,9 +89,9 @@ def test_simulate_exits_1_when_a_run_fails(tmp_path):
     assert "singular band" in res.output
 
 
-def test_tune_prints_toml_lines(tmp_path):
+def test_tune_prints_toml(tmp_path):
     path = tmp_path / "s.toml"
     path.write_text(SCENARIO)
     res = runner.invoke(app, ["tune", str(path), "-c", "ntsmc", "--budget", "4", "--rounds", "1"])
     assert res.exit_code == 0, res.output
-    assert "ntsmc.beta.0 = " in res.stdout and "ntsmc.p = " in res.stdout
+    assert "[ntsmc]" in res.stdout and "beta = [" in res.stdout and "p = " in res.stdout

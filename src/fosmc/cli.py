@@ -83,13 +83,77 @@ def list_controllers() -> None:
     Console().print(table)
 
 
-@app.command("scenarios")
-def list_scenarios() -> None:
-    """List the scenarios shipped with the package (usable by name)."""
+# ============================================================================ scenarios: list, show, --set
+scenarios_app = typer.Typer(help="List the shipped scenarios; `fosmc scenarios show NAME` prints one.",
+                            no_args_is_help=False)
+app.add_typer(scenarios_app, name="scenarios")
+
+
+@scenarios_app.callback(invoke_without_command=True)
+def list_scenarios(ctx: typer.Context) -> None:
+    """List the scenarios shipped with the package (usable by name); `show NAME` prints one."""
+    if ctx.invoked_subcommand is not None:
+        return
     from fosmc.config import load_scenario, shipped_scenarios
 
     for name in shipped_scenarios():
         typer.echo(f"{name:12s} {load_scenario(name).description}")
+
+
+@scenarios_app.command("show")
+def show_scenario(
+    name: str = typer.Argument(..., help="Name of a shipped scenario (see `fosmc scenarios`)."),
+    resolved: bool = typer.Option(False, "--resolved", help="Print every field, defaults filled in, "
+                                  "as validated (no comments) instead of the file as shipped."),
+    sets: Optional[List[str]] = typer.Option(None, "--set", help="PATH=VALUE applied before printing "
+                                             "(implies --resolved; repeatable)."),
+) -> None:
+    """Print the TOML of a shipped scenario with its comments: copy it, edit it, pass the file."""
+    from fosmc.config import ScenarioError
+    from fosmc.overrides import shipped_text
+
+    try:
+        text = shipped_text(name)
+    except ScenarioError as exc:
+        fail(str(exc))
+    if resolved or sets:
+        text = _load_with_sets(name, sets).to_toml()
+    typer.echo(text, nl=not text.endswith("\n"))
+
+
+_SET_HELP = ("Override one scenario field, PATH=VALUE with VALUE a TOML value (repeatable), e.g. "
+             "--set controller.alpha=0.5 --set 'controller.A=[40, 30]' --set time.integrator=rk45.")
+_Sets = Annotated[Optional[List[str]], typer.Option("--set", help=_SET_HELP)]
+
+
+def _load_with_sets(scenario: str, sets: Optional[List[str]]):
+    """The scenario (file or shipped name) with every ``--set`` applied; exit 2 naming the path on error."""
+    from fosmc.config import ScenarioError
+    from fosmc.overrides import apply_sets
+
+    scn = _load(scenario)
+    try:
+        return apply_sets(scn, sets or ())
+    except ScenarioError as exc:
+        fail(str(exc))
+
+
+def _parsed_sets(sets: Optional[List[str]]) -> dict:
+    """``--set`` options as a {path: value} dict (for commands that load the scenario themselves)."""
+    from fosmc.config import ScenarioError
+    from fosmc.overrides import parse_set
+
+    out: dict = {}
+    try:
+        for spec in sets or ():
+            path, value = parse_set(spec)
+            if path in out:
+                raise ScenarioError(f"`--set {path}` is given more than once")
+            out[path] = value
+    except ScenarioError as exc:
+        fail(str(exc))
+    return out
+# ============================================================================ scenarios (end)
 
 
 @app.command("tune")
@@ -102,11 +166,17 @@ def tune_command(
     rounds: int = typer.Option(3, help="Rounds per structural option."),
     shrink: float = typer.Option(0.5, help="Box shrink factor per round."),
     seed: int = typer.Option(0, help="Seed of the Sobol scrambling."),
+    digits: int = typer.Option(3, min=0, help="Significant digits of the printed gains (0: full precision)."),
+    sets: _Sets = None,
 ) -> None:
-    """Tune gains by the documented procedure (fosmc.experiments.tuning) and print them as TOML."""
-    from fosmc.experiments.tuning import SEARCH_SPACES, tune
+    """Tune gains by the documented procedure (fosmc.experiments.tuning) and print them as TOML.
 
-    scn = _load(scenario)
+    The output is TOML a scenario file accepts as is: paste its tables into the scenario.
+    """
+    from fosmc.experiments.tuning import SEARCH_SPACES, tune
+    from fosmc.overrides import tuned_toml
+
+    scn = _load_with_sets(scenario, sets)
     names = list(controller) if controller else list(SEARCH_SPACES)
     for name in names:
         if name not in SEARCH_SPACES:
@@ -116,8 +186,7 @@ def tune_command(
                       progress=lambda line: console.print(line, highlight=False))
         typer.echo(f"# {name}: J = {result.score:.6g} (start {result.initial_score:.6g}), "
                    f"{result.evaluations} simulations")
-        for path, value in result.best.items():
-            typer.echo(f"{path} = {value:.3g}" if isinstance(value, float) else f"{path} = {value}")
+        typer.echo(tuned_toml(scn, result.best, digits=digits or None))
 
 
 @app.command("simulate")
@@ -128,6 +197,7 @@ def simulate_command(
     ),
     out: Path = typer.Option(Path("results/simulate"), "--out", "-o", help="Output folder."),
     plot: bool = typer.Option(True, "--plot/--no-plot", help="Write a quick-look figure."),
+    sets: _Sets = None,
 ) -> None:
     """Simulate a scenario: writes each result (.npz + .json), metrics.json and quicklook.png."""
     from fosmc.controllers import CONTROLLERS
@@ -135,7 +205,7 @@ def simulate_command(
     from fosmc.result import atomic_write_text
     from fosmc.simulate import simulate
 
-    scn = _load(scenario)
+    scn = _load_with_sets(scenario, sets)
     names = list(controller) if controller else list(scn.controllers)
     for name in names:
         if name not in CONTROLLERS:
@@ -178,6 +248,7 @@ def reproduce_command(
     quick: bool = typer.Option(False, "--quick", help="A short horizon and fewer checks (≤ 10 s), labelled QUICK everywhere."),
     scenario: str = typer.Option("paper", "--scenario", "-s", help="Scenario TOML file or shipped name."),
     workers: int = typer.Option(2, "--workers", "-j", min=1, help="Worker processes (the numbers do not depend on it)."),
+    sets: _Sets = None,
 ) -> None:
     """Reproduce the paper's Table 1 and Figures 1–5, with a report that tests its claims.
 
@@ -196,6 +267,7 @@ def reproduce_command(
         raise KeyboardInterrupt
 
     in_main_thread = threading.current_thread() is threading.main_thread()
+    settings = _parsed_sets(sets)
     previous = signal.signal(signal.SIGTERM, terminated) if in_main_thread else None
     tasks: dict = {}
     try:
@@ -210,7 +282,7 @@ def reproduce_command(
                     bar.update(tasks[key], completed=done, total=total)
 
             rep = reproduce(out, scenario=scenario, quick=quick, workers=workers, progress=on_progress,
-                            on_plan=on_plan)
+                            on_plan=on_plan, **({"settings": settings} if settings else {}))
     except ScenarioError as exc:
         fail(str(exc))
     except KeyboardInterrupt:
@@ -282,7 +354,8 @@ def _study_executor(executor: Optional[str], workers: Optional[int], scheduler: 
 
 
 def _run_study_command(study_kwargs: dict, scenario: str, grid: list[str], out: Optional[Path], default_out: str,
-                       chunk_size: Optional[int], executor, force: bool, plot: bool) -> None:
+                       chunk_size: Optional[int], executor, force: bool, plot: bool,
+                       sets: Optional[List[str]] = None) -> None:
     from concurrent.futures.process import BrokenProcessPool
 
     from fosmc.config import ScenarioError
@@ -291,7 +364,7 @@ def _run_study_command(study_kwargs: dict, scenario: str, grid: list[str], out: 
     from fosmc.experiments.study import Study, StudyInterrupted, command_line, plan_study, run_study
     from fosmc.experiments.sweep import parse_grid
 
-    scn = _load(scenario)
+    scn = _load_with_sets(scenario, sets)
     if chunk_size is not None and chunk_size < 1:
         fail(f"`--chunk-size` must be >= 1, got {chunk_size}")
     try:
@@ -387,6 +460,7 @@ def montecarlo_command(
     save_series: _SaveSeries = False,
     plot: _Plot = True,
     force: _Force = False,
+    sets: _Sets = None,
 ) -> None:
     """Monte Carlo: RUNS draws from the scenario's uncertainty table, every controller on each.
 
@@ -398,7 +472,8 @@ def montecarlo_command(
     """
     ex = _study_executor(executor, workers, scheduler, dask_workers)
     _run_study_command(dict(kind="montecarlo", controllers=tuple(controller or ()), runs=runs, seed=seed,
-                            save_series=save_series), scenario, [], out, "montecarlo", chunk_size, ex, force, plot)
+                            save_series=save_series), scenario, [], out, "montecarlo", chunk_size, ex, force, plot,
+                      sets)
 
 
 @app.command("sweep")
@@ -418,6 +493,7 @@ def sweep_command(
     save_series: _SaveSeries = False,
     plot: _Plot = True,
     force: _Force = False,
+    sets: _Sets = None,
 ) -> None:
     """Parameter sweep: every combination of the --grid values, each validated before anything runs.
 
@@ -427,7 +503,8 @@ def sweep_command(
     """
     ex = _study_executor(executor, workers, scheduler, dask_workers)
     _run_study_command(dict(kind="sweep", controllers=tuple(controller or ()), runs=runs, seed=seed,
-                            save_series=save_series), scenario, list(grid), out, "sweep", chunk_size, ex, force, plot)
+                            save_series=save_series), scenario, list(grid), out, "sweep", chunk_size, ex, force, plot,
+                      sets)
 # ============================================================================ end of scale section
 
 

@@ -1074,6 +1074,7 @@ def reproduce(
     integrator_final: float | None = None,
     progress: Callable[[str, int, int], None] | None = None,
     on_plan: Callable[[list[RunSpec], Scenario], None] | None = None,
+    settings: Mapping[str, Any] | None = None,
 ) -> Reproduction:
     """Run the reproduction and write the result folder ``out`` atomically.
 
@@ -1096,6 +1097,8 @@ def reproduce(
         ``progress(key, done, total)`` while the runs go.
     on_plan : callable, optional
         Called with the run list and the base scenario before the runs start.
+    settings : mapping, optional
+        Dotted path -> value applied to the scenario first (``fosmc reproduce --set``).
 
     Returns
     -------
@@ -1105,6 +1108,8 @@ def reproduce(
     t0 = time.perf_counter()
     out = Path(out)
     base = load_scenario(scenario)
+    if settings:  # --set PATH=VALUE on the command line
+        base = apply_overrides(base, dict(settings))
     overrides = {"time.final": QUICK_FINAL} if quick and base.time.final > QUICK_FINAL else {}
     if overrides:
         base = apply_overrides(base, overrides)
