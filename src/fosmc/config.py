@@ -143,12 +143,29 @@ class HarmonicsSettings(_Settings):
         return self
 
 
+class WaypointSettings(_Settings):
+    """Waypoints (t_k, y_k, Θ_k) of a C² cubic-spline reference (``kind = "waypoints"``).
+
+    See :class:`fosmc.trajectories.WaypointReference`. The times must increase strictly and
+    cover the horizon [0, ``time.final``]; the spline's heading must keep
+    |sin Θ_d| >= ``reference.min_abs_sin`` between the waypoints too (checked densely).
+    """
+
+    times: list[Finite] = Field(description="t_k in s, strictly increasing, from <= 0 to >= time.final")
+    y: list[Finite] = Field(description="y_k in m, one per time")
+    theta: list[Finite] = Field(description="Θ_k in rad, one per time, away from sin Θ = 0")
+    boundary: Literal["clamped", "natural", "not-a-knot"] = Field(
+        "clamped", description="spline end conditions: 'clamped' starts and ends at rest (χ̇_d = 0)"
+    )
+
+
 class ReferenceSettings(_Settings):
     """The desired trajectory χ_d(t) = [y_d, Θ_d]."""
 
-    kind: Literal["paper", "aggressive", "sinusoid", "constant"] = "paper"
+    kind: Literal["paper", "aggressive", "sinusoid", "constant", "waypoints"] = "paper"
     y: HarmonicsSettings | None = Field(None, description="for kind = 'sinusoid' / 'constant'")
     theta: HarmonicsSettings | None = Field(None, description="for kind = 'sinusoid' / 'constant'")
+    waypoints: WaypointSettings | None = Field(None, description="for kind = 'waypoints'")
     min_abs_sin: Annotated[float, _rule(lambda v: 0 < v < 1, "must lie in (0, 1)")] = Field(
         0.2, description="reject a reference whose |sin Θ_d| comes below this (the chart is singular at 0)"
     )
@@ -157,9 +174,51 @@ class ReferenceSettings(_Settings):
     def _needs_harmonics(self):
         if self.kind in ("sinusoid", "constant") and (self.y is None or self.theta is None):
             raise ValueError(f"`reference.y` and `reference.theta` are required for kind = {self.kind!r}")
-        if self.kind in ("paper", "aggressive") and (self.y is not None or self.theta is not None):
-            raise ValueError(f"`reference.y` / `reference.theta` must not be given for the preset kind {self.kind!r}")
+        if self.kind in ("paper", "aggressive", "waypoints") and (self.y is not None or self.theta is not None):
+            what = "the preset kind" if self.kind != "waypoints" else "kind"
+            raise ValueError(f"`reference.y` / `reference.theta` must not be given for {what} {self.kind!r}"
+                             + (" (give `reference.waypoints.y` and `.theta`)" if self.kind == "waypoints" else ""))
+        if (self.kind == "waypoints") != (self.waypoints is not None):
+            raise ValueError("`reference.waypoints` is required for kind = 'waypoints'" if self.kind == "waypoints"
+                             else f"`reference.waypoints` must not be given for kind = {self.kind!r}")
+        if self.waypoints is not None:
+            _check_waypoints(self.waypoints, self.min_abs_sin)
         return self
+
+
+def _check_waypoints(w: WaypointSettings, min_abs_sin: float) -> None:
+    """Waypoint rules the field types cannot say: lengths, order, and the chart along the spline."""
+    from fosmc.trajectories import SingularReferenceError, WaypointReference
+
+    where = "`reference.waypoints"
+    n = len(w.times)
+    if n < 2:
+        raise ValueError(f"{where}.times` must hold at least two waypoints, got {n}")
+    for name in ("y", "theta"):
+        if len(getattr(w, name)) != n:
+            raise ValueError(f"{where}.{name}` must have one entry per time ({n}), got {len(getattr(w, name))}")
+    for k in range(n - 1):
+        if not w.times[k + 1] > w.times[k]:
+            raise ValueError(f"{where}.times` must be strictly increasing, got times.{k} = {w.times[k]!r} "
+                             f"then times.{k + 1} = {w.times[k + 1]!r}")
+    for k, theta in enumerate(w.theta):
+        if abs(math.sin(theta)) < min_abs_sin:
+            raise ValueError(f"{where}.theta.{k}` = {theta!r} rad is too near the chart's singular set sin Θ = 0: "
+                             f"|sin Θ| = {abs(math.sin(theta)):.3g} < reference.min_abs_sin = {min_abs_sin:g}")
+    reference = WaypointReference(w.times, w.y, w.theta, boundary=w.boundary)
+    try:
+        reference.check_chart(max(w.times[-1], 0.0), min_abs_sin=min_abs_sin)
+    except SingularReferenceError as exc:
+        raise ValueError(f"{where}.theta`: the spline between the waypoints overshoots: {exc}; add waypoints or "
+                         "choose headings further from 0 and π") from None
+
+
+def _check_waypoint_horizon(scenario: "Scenario") -> None:
+    """The waypoints must cover [0, time.final]: the spline is not extrapolated into the run."""
+    w = scenario.reference.waypoints
+    if w is not None and (w.times[0] > 0.0 or w.times[-1] < scenario.time.final):
+        raise ValueError(f"`reference.waypoints.times` must cover the horizon [0, time.final = {scenario.time.final:g}] s, "
+                         f"got [{w.times[0]:g}, {w.times[-1]:g}] s")
 
 
 class InitialSettings(_Settings):
@@ -409,6 +468,7 @@ class Scenario(_Settings):
                 raise ValueError(f"`controllers` names an unknown controller {name!r}; known: {', '.join(CONTROLLERS)}")
         if not self.controllers:
             raise ValueError("`controllers` must name at least one controller")
+        _check_waypoint_horizon(self)
         return self
 
     def replace(self, overrides: dict[str, Any]) -> "Scenario":

@@ -31,7 +31,7 @@ from fosmc.disturbances import (
 )
 from fosmc.integrators import Integrator, make_integrator
 from fosmc.robot import ChartY, DifferentialDrive, RobotParams
-from fosmc.trajectories import PRESETS, ConstantReference, Reference, SinusoidalReference
+from fosmc.trajectories import PRESETS, ConstantReference, Reference, SinusoidalReference, WaypointReference
 
 __all__ = ["Problem", "build_reference", "batch_key", "STRUCTURAL_PATHS", "run_seed"]
 
@@ -82,6 +82,9 @@ def build_reference(settings) -> Reference:
     """The :class:`~fosmc.trajectories.Reference` a ``[reference]`` table describes."""
     if settings.kind in PRESETS:
         return PRESETS[settings.kind]()
+    if settings.kind == "waypoints":
+        w = settings.waypoints
+        return WaypointReference(w.times, w.y, w.theta, boundary=w.boundary)
     y, th = settings.y, settings.theta
     if settings.kind == "constant":
         return ConstantReference(y.offset, th.offset)
@@ -176,8 +179,13 @@ class Problem:
         return len(self.scenarios)
 
     @classmethod
-    def from_scenarios(cls, scenarios: Scenario | Sequence[Scenario]) -> "Problem":
-        """Compile one scenario or a batch of them (see the module docstring)."""
+    def from_scenarios(cls, scenarios: Scenario | Sequence[Scenario], *, reference: Reference | None = None) -> "Problem":
+        """Compile one scenario or a batch of them (see the module docstring).
+
+        ``reference`` replaces the scenario's ``[reference]`` with a trajectory of your own
+        (any :class:`~fosmc.trajectories.Reference`); it is checked against the chart on the
+        horizon like a configured one.
+        """
         runs = (scenarios,) if isinstance(scenarios, Scenario) else tuple(scenarios)
         if not runs:
             raise ValueError("`scenarios` must hold at least one scenario")
@@ -208,7 +216,7 @@ class Problem:
             coulomb_v=col("friction.coulomb_v"), coulomb_omega=col("friction.coulomb_omega"),
             coulomb_smoothing=first.friction.smoothing,
         )
-        reference = build_reference(first.reference)
+        reference = build_reference(first.reference) if reference is None else reference
         reference.check_chart(first.time.final, min_abs_sin=first.reference.min_abs_sin)
 
         # Initial state: χ(0) = χ_d(0) − χ̄(0), χ̇(0) = χ̇_d(0) − χ̄̇(0).

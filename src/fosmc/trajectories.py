@@ -33,19 +33,22 @@ References
 from __future__ import annotations
 
 import math
-from abc import ABC, abstractmethod
-from typing import Callable, ClassVar, NamedTuple
+from abc import ABC
+from typing import Callable, ClassVar, NamedTuple, Protocol, runtime_checkable
 
 import numpy as np
 from scipy.optimize import minimize_scalar
 
 __all__ = [
     "ReferenceSample",
+    "ReferenceTrajectory",
     "Reference",
     "SingularReferenceError",
     "SinusoidalReference",
     "PolynomialReference",
     "ConstantReference",
+    "WaypointReference",
+    "SPLINE_BOUNDARIES",
     "paper_reference",
     "aggressive_reference",
     "REFERENCES",
@@ -136,30 +139,95 @@ def _readonly(arr: np.ndarray) -> np.ndarray:
     return arr
 
 
+@runtime_checkable
+class ReferenceTrajectory(Protocol):
+    """The public reference-trajectory protocol: what the simulator and the controllers ask of χ_d.
+
+    Any object with these two methods is a reference trajectory. Subclass :class:`Reference`
+    to get them consistent with each other (implement either one, the base derives the
+    other) together with the chart check :meth:`Reference.check_chart` and the consistent
+    x position :meth:`Reference.x_position`, which :class:`fosmc.problem.Problem` needs.
+
+    Both return a :class:`ReferenceSample` ``(chi, chi_dot, chi_ddot)`` = (χ_d, χ̇_d, χ̈_d)
+    with χ = [y, Θ] in m and rad and its first two time derivatives, analytic (the sliding
+    variable (3.1) differentiates the error, and the RBF input of (3.7) holds χ̇_d and χ̈_d).
+    """
+
+    def sample(self, t: float) -> ReferenceSample:
+        """χ_d, χ̇_d, χ̈_d at the time ``t`` (s), each shaped (1, 2)."""
+        ...
+
+    def sample_grid(self, ts: np.ndarray) -> ReferenceSample:
+        """χ_d, χ̇_d, χ̈_d on a 1-D time grid ``ts`` (s), each shaped (n_t, 1, 2)."""
+        ...
+
+
 class Reference(ABC):
-    """A reference χ_d(t) = [y_d(t), Θ_d(t)] with analytic first and second derivatives.
+    """Base class of reference trajectories χ_d(t) = [y_d(t), Θ_d(t)] with analytic derivatives.
 
-    Subclasses implement :meth:`sample` (cheap, one time) and :meth:`_grid` (vectorised);
-    they may override :meth:`_time_scale` (the shortest time over which χ_d changes
-    appreciably, used to choose grids) and :meth:`_x_rate_parts`.
+    A subclass implements **one** of
 
-    Calling the reference is the same as :meth:`sample`.
+    * :meth:`sample_grid` ``(ts) -> ReferenceSample`` of ``(n_t, 1, 2)`` arrays (vectorised;
+      the natural choice), or
+    * :meth:`sample` ``(t) -> ReferenceSample`` of ``(1, 2)`` arrays (one time),
+
+    and the base class derives the other (override both when each can be made fast, as the
+    shipped references do). It may also override :meth:`_time_scale` (the shortest time
+    over which χ_d changes appreciably, used to choose grids in :meth:`min_abs_sin` and
+    :meth:`x_position`; default: none, the grids then adapt to Θ̇_d).
+
+    Everything else — :meth:`check_chart`, :meth:`min_abs_sin`, :meth:`x_position` — is
+    built on those. Calling the reference is the same as :meth:`sample`.
+
+    Examples
+    --------
+    A circle-like weave in y at a constant heading offset::
+
+        class Weave(Reference):
+            def sample_grid(self, ts):
+                ts = np.asarray(ts, dtype=float)
+                w = 2 * np.pi * 0.1
+                chi = np.stack([0.5 * np.sin(w * ts), np.full_like(ts, np.pi / 2)], axis=-1)
+                dot = np.stack([0.5 * w * np.cos(w * ts), np.zeros_like(ts)], axis=-1)
+                ddot = np.stack([-0.5 * w**2 * np.sin(w * ts), np.zeros_like(ts)], axis=-1)
+                return ReferenceSample(chi[:, None], dot[:, None], ddot[:, None])
     """
 
     #: Registry name of the reference kind (see :data:`REFERENCES`).
     kind: ClassVar[str] = ""
 
-    # ------------------------------------------------------------------ to implement
-    @abstractmethod
+    def __init_subclass__(cls, **kwargs) -> None:
+        super().__init_subclass__(**kwargs)
+        own = {name for klass in cls.__mro__ if klass is not Reference for name in vars(klass)}
+        if not own & {"sample", "sample_grid", "_grid"}:
+            raise TypeError(f"{cls.__name__} must implement `sample_grid(ts)` or `sample(t)` (fosmc.trajectories.Reference)")
+
+    # ------------------------------------------------------------------ the protocol
     def sample(self, t: float) -> ReferenceSample:
-        """χ_d, χ̇_d, χ̈_d at time ``t`` (s), each shaped (1, 2)."""
+        """χ_d, χ̇_d, χ̈_d at time ``t`` (s), each shaped (1, 2).
+
+        Default: one point of :meth:`sample_grid`.
+        """
+        g = self.sample_grid(np.array([float(t)]))
+        return ReferenceSample(g.chi[0], g.chi_dot[0], g.chi_ddot[0])
 
     def __call__(self, t: float) -> ReferenceSample:
         return self.sample(t)
 
-    @abstractmethod
     def _grid(self, t: np.ndarray) -> np.ndarray:
-        """Rows [y, Θ, ẏ, Θ̇, ÿ, Θ̈] on a validated 1-D grid, shape (n_t, 6)."""
+        """Rows [y, Θ, ẏ, Θ̇, ÿ, Θ̈] on a validated 1-D grid, shape (n_t, 6).
+
+        The internal form of :meth:`sample_grid`; derived from the public methods unless a
+        subclass provides it directly.
+        """
+        if type(self).sample_grid is not Reference.sample_grid:
+            g = type(self).sample_grid(self, t)
+            parts = [np.asarray(a, dtype=float).reshape(t.shape[0], 2) for a in g]
+        else:  # only `sample` is implemented: a loop over the grid
+            rows = [self.sample(float(s)) for s in t]
+            parts = [np.array([np.asarray(r[k], dtype=float).reshape(2) for r in rows]).reshape(t.shape[0], 2)
+                     for k in range(3)]
+        return np.concatenate(parts, axis=1)
 
     def _time_scale(self) -> float:
         """Shortest time scale of the reference in s (``inf`` if it has none, e.g. a constant)."""
@@ -177,7 +245,7 @@ class Reference(ABC):
         return None
 
     def sample_grid(self, t: np.ndarray) -> ReferenceSample:
-        """The reference on a time grid, vectorised (for recording and plotting).
+        """The reference on a time grid, vectorised (recording, plotting, tabulating a loop).
 
         Parameters
         ----------
@@ -628,6 +696,116 @@ class ConstantReference(Reference):
         return f"ConstantReference(y={self.y!r}, theta={self.theta!r})"
 
 
+# ---------------------------------------------------------------------- waypoints
+#: Boundary conditions of :class:`WaypointReference` (scipy.interpolate.CubicSpline's names).
+SPLINE_BOUNDARIES = ("clamped", "natural", "not-a-knot")
+
+
+class WaypointReference(Reference):
+    """A C²-smooth cubic spline through waypoints (t_k, y_k, Θ_k), with analytic χ̇_d and χ̈_d.
+
+    Each channel is the cubic spline interpolant of its waypoints: a cubic polynomial on
+    each interval [t_k, t_{k+1}], with value, first and second derivative continuous at
+    every interior waypoint (C²), so χ̈_d — which the RBF input of (3.7) holds — has no
+    jumps. The derivatives are those of the polynomials, evaluated exactly (no differencing).
+    Before the first and after the last waypoint the end polynomials continue (as
+    :class:`scipy.interpolate.CubicSpline` extrapolates), so the trajectory stays C² there
+    too; a scenario requires the waypoints to cover its horizon anyway.
+
+    Parameters
+    ----------
+    times : 1-D array, length K >= 2
+        t_k in s, strictly increasing.
+    y : 1-D array, length K
+        y_k in m.
+    theta : 1-D array, length K
+        Θ_k in rad; keep them (and the spline between them: see :meth:`check_chart`) away
+        from the chart's singular set sin Θ = 0.
+    boundary : {"clamped", "natural", "not-a-knot"}
+        End conditions: ``"clamped"`` (default) starts and ends at rest, χ̇_d = 0 at t₀ and
+        t_K; ``"natural"`` has χ̈_d = 0 there; ``"not-a-knot"`` makes the third derivative
+        continuous at the second and the second-to-last waypoint (needs K >= 4 for a
+        true cubic; with fewer points scipy's lower-degree rules apply).
+
+    Raises
+    ------
+    ValueError
+        Naming the argument: lengths that differ, fewer than two waypoints, times that do
+        not increase, non-finite values, an unknown boundary.
+
+    Notes
+    -----
+    The coefficients come from :class:`scipy.interpolate.CubicSpline` once; evaluation is
+    Horner's rule on the interval found by :func:`numpy.searchsorted`:
+    p = ((c₀ s + c₁) s + c₂) s + c₃, p' = (3c₀ s + 2c₁) s + c₂, p'' = 6c₀ s + 2c₁ with s = t − t_k.
+
+    References
+    ----------
+    .. [4] C. de Boor, *A Practical Guide to Splines*, revised ed., Springer, 2001, ch. IV
+       (cubic spline interpolation and its end conditions).
+    """
+
+    kind = "waypoints"
+
+    def __init__(self, times, y, theta, *, boundary: str = "clamped") -> None:
+        from scipy.interpolate import CubicSpline
+
+        t = _vector("times", times)
+        yk, thk = _vector("y", y), _vector("theta", theta)
+        if t.size < 2:
+            raise ValueError(f"`times` must hold at least two waypoints, got {t.size}")
+        for name, arr in (("y", yk), ("theta", thk)):
+            if arr.shape != t.shape:
+                raise ValueError(f"`{name}` must have one entry per waypoint time ({t.size}), got {arr.size}")
+        steps = np.diff(t)
+        if np.any(steps <= 0):
+            k = int(np.argmax(steps <= 0))
+            raise ValueError(f"`times` must be strictly increasing, got times[{k}] = {t[k]!r} then "
+                             f"times[{k + 1}] = {t[k + 1]!r}")
+        if boundary not in SPLINE_BOUNDARIES:
+            raise ValueError(f"`boundary` must be one of {', '.join(map(repr, SPLINE_BOUNDARIES))}, got {boundary!r}")
+        self.times, self.y, self.theta = _readonly(t), _readonly(yk), _readonly(thk)
+        self.boundary = boundary
+        spline = CubicSpline(t, np.stack([yk, thk], axis=1), bc_type=boundary, axis=0)
+        c = spline.c  # (4, K-1, 2), highest power first; scipy lowers the degree for tiny K
+        if c.shape[0] < 4:
+            c = np.concatenate([np.zeros((4 - c.shape[0],) + c.shape[1:]), c], axis=0)
+        self._c = np.ascontiguousarray(c)
+        self._knots = np.ascontiguousarray(spline.x)
+        self._min_step = float(steps.min())
+
+    def _interval(self, t: np.ndarray) -> np.ndarray:
+        return np.clip(np.searchsorted(self._knots, t, side="right") - 1, 0, self._knots.size - 2)
+
+    def sample(self, t: float) -> ReferenceSample:
+        """χ_d, χ̇_d, χ̈_d at time ``t`` (s), each a (1, 2) array [y, Θ]."""
+        k = int(self._interval(np.array(float(t))))
+        s = float(t) - self._knots[k]
+        c0, c1, c2, c3 = self._c[:, k]
+        chi = ((c0 * s + c1) * s + c2) * s + c3
+        dot = (3.0 * c0 * s + 2.0 * c1) * s + c2
+        ddot = 6.0 * c0 * s + 2.0 * c1
+        return ReferenceSample(chi[None, :], dot[None, :], ddot[None, :])
+
+    __call__ = sample
+
+    def _grid(self, t: np.ndarray) -> np.ndarray:
+        k = self._interval(t)
+        s = (t - self._knots[k])[:, None]
+        c0, c1, c2, c3 = (self._c[j, k] for j in range(4))
+        chi = ((c0 * s + c1) * s + c2) * s + c3
+        dot = (3.0 * c0 * s + 2.0 * c1) * s + c2
+        ddot = 6.0 * c0 * s + 2.0 * c1
+        return np.concatenate([chi, dot, ddot], axis=1)
+
+    def _time_scale(self) -> float:
+        return self._min_step
+
+    def __repr__(self) -> str:
+        return (f"WaypointReference(times={self.times.tolist()!r}, y={self.y.tolist()!r}, "
+                f"theta={self.theta.tolist()!r}, boundary={self.boundary!r})")
+
+
 # ---------------------------------------------------------------------- presets
 def paper_reference() -> SinusoidalReference:
     """The "paper-style" reference: y_d = 1.0 sin(2π·0.05 t) m, Θ_d = π/2 + 0.5 sin(2π·0.1 t) rad.
@@ -669,6 +847,7 @@ REFERENCES: dict[str, type[Reference]] = {
     SinusoidalReference.kind: SinusoidalReference,
     PolynomialReference.kind: PolynomialReference,
     ConstantReference.kind: ConstantReference,
+    WaypointReference.kind: WaypointReference,
 }
 
 #: Named preset references.
