@@ -118,10 +118,11 @@ def sweep(tmp_path_factory):
 def test_structural_grid_fields_split_batches(sweep):
     s, _ = sweep
     jobs = make_chunks(plan_study(s), 10)
-    # α is structural: two groups (α = 0.3, 0.7) per controller, two points each.
-    assert [(j.controller, j.keys) for j in jobs] == [
-        ("proposed", ((0, 0), (1, 0))), ("proposed", ((2, 0), (3, 0))),
-        ("ntsmc", ((0, 0), (1, 0))), ("ntsmc", ((2, 0), (3, 0))),
+    # α is structural: two groups (α = 0.3, 0.7) for the proposed controller, two points each.
+    # NTSMC reads neither α nor π (fosmc.experiments.reuse): one run stands for all four points.
+    assert [(j.controller, j.keys, j.copies) for j in jobs] == [
+        ("proposed", ((0, 0), (1, 0)), ()), ("proposed", ((2, 0), (3, 0)), ()),
+        ("ntsmc", ((0, 0),), (((1, 0), (2, 0), (3, 0)),)),
     ]
 
 

@@ -381,6 +381,10 @@ def _run_study_command(study_kwargs: dict, scenario: str, grid: list[str], out: 
     what = (f"{study.runs} runs" if study.kind == "montecarlo" else f"{n_points} grid points × {max(study.runs, 1)} run(s)")
     console.print(f"{study.kind} of {scn.name!r}: {what} × {len(study.controllers)} controller(s) "
                   f"= {plan.n_tasks} simulations on {executor.name} → {folder}/", highlight=False)
+    from fosmc.experiments.reuse import describe as describe_reuse
+
+    for line in describe_reuse(plan):  # controllers the swept fields cannot affect run once per group
+        console.print(f"  {line}", highlight=False)
     try:
         with progress_bar() as bar:
             task = bar.add_task(f"{study.kind:10s}", total=plan.n_tasks)

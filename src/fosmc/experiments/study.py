@@ -278,6 +278,9 @@ class ChunkJob:
     scenarios: tuple[Scenario, ...]
     record: tuple[str, ...]
     save_series: bool
+    #: Per simulated run, the (point, run) keys of the runs that share its result
+    #: (fosmc.experiments.reuse); their rows are written from it.
+    copies: tuple[tuple[tuple[int, int], ...], ...] = ()
 
 
 @dataclass(frozen=True)
@@ -309,20 +312,26 @@ def make_chunks(plan: Plan, chunk_size: int, done: set[tuple] = frozenset()) -> 
     """The chunks of the tasks not in ``done``: per controller and batch group, ``chunk_size`` runs each."""
     if int(chunk_size) != chunk_size or chunk_size < 1:
         raise ValueError(f"`--chunk-size` must be an integer >= 1, got {chunk_size!r}")
+    from fosmc.experiments.reuse import shared_runs
+
     study = plan.study
     jobs = []
     for controller in study.controllers:
+        pending = [r for r in plan.runs
+                   if ((controller, r.point, r.run) if study.grid else (controller, r.run)) not in done]
+        # Runs this controller cannot tell apart (a sweep of another controller's gains) run once.
+        copies = shared_runs(pending, controller)
         for group in sorted({r.group for r in plan.runs}):
-            todo = [r for r in plan.runs if r.group == group
-                    and ((controller, r.point, r.run) if study.grid else (controller, r.run)) not in done]
+            todo = [r for r in pending if r.group == group and (r.point, r.run) in copies]
             for start in range(0, len(todo), chunk_size):
                 part = todo[start:start + chunk_size]
                 keys = tuple((r.point, r.run) for r in part)
                 digest = _digest([plan.spec_hash, controller, [list(k) for k in keys]])[:10]
                 chunk_id = f"{controller}-p{keys[0][0]:04d}-r{keys[0][1]:06d}-n{len(keys):05d}-{digest}"
+                shared = tuple(copies[k] for k in keys)
                 jobs.append(ChunkJob(chunk_id=chunk_id, controller=controller, keys=keys,
                                      scenarios=tuple(r.scenario for r in part), record=study.record,
-                                     save_series=study.save_series))
+                                     save_series=study.save_series, copies=shared if any(shared) else ()))
     return jobs
 
 
@@ -492,6 +501,7 @@ def run_study(
     StudyInterrupted
         On Ctrl-C; the folder keeps every finished chunk.
     """
+    from fosmc.experiments.reuse import expand
     from fosmc.experiments.summary import write_outputs
 
     start = time.perf_counter()
@@ -514,7 +524,7 @@ def run_study(
                 outputs = executor.map_unordered(run_chunk, jobs, keys=[j.chunk_id for j in jobs])
                 try:
                     for index, output in outputs:
-                        job = jobs[index]
+                        job, output = expand(jobs[index], output)  # rows of the runs that share a result
                         store.write_chunk(job.chunk_id, _rows(by_key, job, output), output.series)
                         written += 1
                         finished += len(job.keys)
