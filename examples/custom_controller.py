@@ -1,0 +1,81 @@
+"""A controller of your own in one file: a computed-torque PD law in the paper's chart.
+
+It follows the controller protocol (``init`` and ``step``, batch axis first), registers
+under a name, and is then simulated like a shipped one — by name, on batches, with the
+scenario's plant, disturbance, noise and torque limit.
+
+    python examples/custom_controller.py --final 2
+
+The law: u = M̄₀(Θ) (χ̈_d + K_d χ̄̇ + K_p χ̄) + V̄₀ χ̇ with the nominal chart model (2.6),
+M̄₀ = diag(m / sin²Θ, I) and V̄₀ χ̇ = [−m Θ̇ cos Θ / sin³Θ · ẏ, 0] (DESIGN §3).
+"""
+
+import argparse
+
+import numpy as np
+
+import fosmc
+from fosmc.controllers import Controller, ControllerSpec, ControllerState, register
+
+
+class PDState(ControllerState):
+    """Nothing to remember between samples but the last sliding-free error (for diagnostics)."""
+
+    def __init__(self, batch):
+        self.e = np.zeros((batch, 2))
+
+
+class ComputedTorquePD(Controller):
+    name = "computed_torque_pd"
+    diagnostics = ("e",)  # state attributes the recorder may save: record=("e",)
+
+    def __init__(self, h, mass, inertia, kp=(25.0, 25.0), kd=(10.0, 10.0)):
+        super().__init__(h)
+        self.mass = np.asarray(mass, dtype=float).reshape(-1, 1)  # (B, 1) or (1, 1)
+        self.inertia = np.asarray(inertia, dtype=float).reshape(-1, 1)
+        self.kp, self.kd = np.asarray(kp, dtype=float), np.asarray(kd, dtype=float)
+
+    def init(self, batch, measurement, reference):
+        return PDState(batch)
+
+    def step(self, t, measurement, reference, state):
+        e = reference.chi - measurement.chi  # χ̄ = χ_d − χ, (B, 2)
+        e_dot = reference.chi_dot - measurement.chi_dot
+        accel = reference.chi_ddot + self.kd * e_dot + self.kp * e
+        theta, y_dot, theta_dot = measurement.chi[:, 1:2], measurement.chi_dot[:, 0:1], measurement.chi_dot[:, 1:2]
+        s = np.sin(theta)
+        u = np.empty_like(accel)
+        u[:, 0:1] = self.mass / s**2 * accel[:, 0:1] - self.mass * theta_dot * np.cos(theta) / s**3 * y_dot
+        u[:, 1:2] = self.inertia * accel[:, 1:2]
+        state.e[...] = e
+        return u, state
+
+    def describe(self):
+        return {"name": self.name, "kp": self.kp.tolist(), "kd": self.kd.tolist()}
+
+
+def build(scenarios):
+    """Registry builder: one controller for a batch of scenarios (the nominal robot per run)."""
+    return ComputedTorquePD(scenarios[0].time.step, mass=[s.robot.mass for s in scenarios],
+                            inertia=[s.robot.inertia for s in scenarios])
+
+
+if "computed_torque_pd" not in fosmc.CONTROLLERS:
+    register(ControllerSpec("computed_torque_pd", "computed-torque PD in the χ-chart (examples/custom_controller.py)",
+                            build))
+
+
+def main(argv=None):
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--final", type=float, default=20.0, help="horizon in s")
+    args = parser.parse_args(argv)
+
+    scenario = fosmc.load_scenario("paper").replace({"time.final": args.final})
+    for name in ("computed_torque_pd", "proposed"):
+        res = fosmc.simulate(scenario, name)
+        l2 = fosmc.metrics.l2_norm(res)[0]
+        print(f"{name:20s} L²[χ̄₁] = {l2[0]:.4g} m   L²[χ̄₂] = {l2[1]:.4g} rad   {res.message[0]}")
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,97 @@
+"""The documentation site builds with warnings as errors; its generated pages are current."""
+
+import importlib.util
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def _load(name: str):
+    spec = importlib.util.spec_from_file_location(name, ROOT / "tools" / f"{name}.py")
+    module = importlib.util.module_from_spec(spec)
+    sys.modules[name] = module  # dataclasses look their module up there
+    spec.loader.exec_module(module)
+    return module
+
+
+def test_scenario_reference_page_is_up_to_date():
+    gen = _load("gen_scenario_reference")
+    current = (ROOT / "docs" / "reference" / "scenario.md").read_text(encoding="utf-8")
+    assert current == gen.render(), "docs/reference/scenario.md is stale: run python tools/gen_scenario_reference.py"
+
+
+def test_scenario_reference_lists_every_key():
+    from fosmc.config import Scenario
+
+    gen = _load("gen_scenario_reference")
+    text = gen.render()
+
+    def walk(model, path=""):
+        for name, field in model.model_fields.items():
+            key = f"{path}.{name}" if path else name
+            yield key, name
+            for sub in gen._models_of(field.annotation):
+                if len(gen._models_of(field.annotation)) == 1:
+                    yield from walk(sub, key)
+
+    keys = list(walk(Scenario))
+    assert len(keys) > 100
+    for key, name in keys:
+        assert f"| `{name}` |" in text, key
+    # a few facts: a bound, a unit, a default
+    assert "| `step` | float | s | `0.001` | must lie in (0, 0.1] s |" in text
+    assert "| `substeps` | int | — | `1` | ≥ 1; ≤ 1000 |" in text
+    assert "## `[reference.waypoints]`" in text
+
+
+def test_equation_scanner_finds_comments_and_docstrings(tmp_path):
+    hooks = _load("docs_hooks")
+    pkg = tmp_path / "pkg"
+    pkg.mkdir()
+    (pkg / "mod.py").write_text(
+        '"""Module implementing (3.6)–(3.8)."""\n'
+        "\n"
+        "class Law:\n"
+        '    """The law (3.10)."""\n'
+        "\n"
+        "    def step(self, e):\n"
+        "        r = e + 1  # (3.1)\n"
+        "        return r  # not an equation: (x)\n",
+        encoding="utf-8",
+    )
+    found = hooks.scan(tmp_path)
+    code = [(m.equation, m.line, m.obj) for m in found if m.kind == "code"]
+    doc = sorted((m.equation, m.line, m.obj) for m in found if m.kind == "doc")
+    assert code == [("3.1", 7, "Law.step")]
+    assert doc == [("3.10", 4, "Law"), ("3.6", 1, ""), ("3.7", 1, ""), ("3.8", 1, "")]
+    page = hooks.equations_page(found)
+    assert "[`pkg/mod.py:7`](source/pkg/mod.md#__codelineno-0-7) in `Law.step`" in page
+
+
+def test_the_real_source_marks_the_main_equations():
+    hooks = _load("docs_hooks")
+    found = hooks.scan()
+    implemented = {m.equation for m in found if m.kind == "code"}
+    assert {"3.1", "3.7", "3.10", "4.1"} <= implemented
+
+
+def test_docs_build_strict(tmp_path):
+    pytest.importorskip("mkdocs", reason="mkdocs is in the test extra: pip install -e '.[test]'")
+    site = tmp_path / "site"
+    env = {**os.environ, "NO_MKDOCS_2_WARNING": "1", "MPLBACKEND": "Agg"}
+    proc = subprocess.run([sys.executable, "-m", "mkdocs", "build", "--strict", "-f", str(ROOT / "mkdocs.yml"),
+                           "-d", str(site)], capture_output=True, text=True, cwd=ROOT, env=env, timeout=600)
+    log = proc.stdout + proc.stderr
+    assert proc.returncode == 0, log
+    assert "WARNING" not in log, log
+    equations = (site / "equations" / "index.html").read_text(encoding="utf-8")
+    assert "(3.10)" in equations and "__codelineno-0-" in equations
+    api = (site / "reference" / "api" / "running" / "index.html").read_text(encoding="utf-8")
+    assert 'id="fosmc.simulate.simulate"' in api
+    assert (site / "reference" / "scenario" / "index.html").exists()
+    assert (site / "reference" / "cli" / "index.html").read_text(encoding="utf-8").count("Usage: fosmc") >= 8
