@@ -95,3 +95,28 @@ def test_docs_build_strict(tmp_path):
     assert 'id="fosmc.simulate.simulate"' in api
     assert (site / "reference" / "scenario" / "index.html").exists()
     assert (site / "reference" / "cli" / "index.html").read_text(encoding="utf-8").count("Usage: fosmc") >= 8
+
+
+def _python_blocks(page: str) -> list[str]:
+    text = (ROOT / "docs" / page).read_text(encoding="utf-8")
+    blocks, inside, lines = [], False, []
+    for line in text.splitlines():
+        if line.strip() == "```python":
+            inside, lines = True, []
+        elif inside and line.strip() == "```":
+            inside = False
+            blocks.append("\n".join(lines))
+        elif inside:
+            lines.append(line)
+    return blocks
+
+
+@pytest.mark.parametrize("page", ["howto/own-loop.md", "howto/own-robot-trajectory.md", "getting-started.md"])
+def test_python_code_on_the_page_runs(page, tmp_path, monkeypatch):
+    """The how-to code is code: each page's python blocks run, in order, in one namespace."""
+    monkeypatch.chdir(tmp_path)
+    blocks = _python_blocks(page)
+    assert blocks
+    namespace: dict = {"__name__": "__docs__"}
+    for block in blocks:
+        exec(compile(block, page, "exec"), namespace)  # noqa: S102

@@ -46,6 +46,9 @@ EQUATIONS = {
     "5.1": "L² norm of the tracking error (Table 1)",
 }
 
+#: Every equation number the paper has (Sections 2–5); other numbers, e.g. a book's (2.54), are not the paper's.
+PAPER = {f"2.{k}" for k in range(1, 7)} | {f"3.{k}" for k in range(1, 11)} | {f"4.{k}" for k in range(1, 15)} | {"5.1"}
+
 _NUMBER = re.compile(r"\((\d\.\d{1,2})\)")
 _RANGE = re.compile(r"\((\d\.\d{1,2})\)\s*[–-]\s*\((\d\.\d{1,2})\)")
 
@@ -69,7 +72,7 @@ def _numbers(text: str) -> list[str]:
         sa, sb = a.split("."), b.split(".")
         if sa[0] == sb[0]:
             found.update(f"{sa[0]}.{k}" for k in range(int(sa[1]), int(sb[1]) + 1))
-    return sorted(found, key=lambda n: tuple(int(x) for x in n.split(".")))
+    return sorted(found & PAPER, key=lambda n: tuple(int(x) for x in n.split(".")))
 
 
 def _scopes(tree: ast.AST) -> list[tuple[int, int, str, ast.AST]]:
@@ -141,7 +144,7 @@ def equations_page(mentions: list[Mention], *, prefix: str = "") -> str:
         "docstrings that derive or discuss it. The table is generated at every documentation build by "
         "scanning the source (`tools/docs_hooks.py`), so the links follow the code when it moves.",
         "",
-        "| eq. | what it is | implemented at | documented in |",
+        "| eq. | what it is | implemented at (a line marked with the number) | derived or discussed in |",
         "|---|---|---|---|",
     ]
     for n in numbers:

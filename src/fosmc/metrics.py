@@ -240,7 +240,7 @@ def l2_norm(
     energy = ise(result, name, t_start, t_end)
     if not per_channel:
         energy = energy.sum(axis=-1)
-    return np.sqrt(energy / duration)
+    return np.sqrt(energy / duration)  # (5.1): the RMS of each error channel over [t_start, t_end]
 
 
 def max_abs(result: Result, name: str = "error", after: float = 0.0) -> np.ndarray:
