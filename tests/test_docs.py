@@ -70,7 +70,8 @@ def test_equation_scanner_finds_comments_and_docstrings(tmp_path):
     assert code == [("3.1", 7, "Law.step")]
     assert doc == [("3.10", 4, "Law"), ("3.6", 1, ""), ("3.7", 1, ""), ("3.8", 1, "")]
     page = hooks.equations_page(found)
-    assert "[`pkg/mod.py:7`](source/pkg/mod.md#__codelineno-0-7) in `Law.step`" in page
+    assert "- [`pkg/mod.py:7`](source/pkg/mod.md#__codelineno-0-7) in `Law.step` — `(3.1)`" in page
+    assert "| [(3.1)](#eq-3-1) |" in page
 
 
 def test_the_real_source_marks_the_main_equations():

@@ -133,6 +133,10 @@ def _md_escape(text: str) -> str:
     return text.replace("|", r"\|").replace("<", "&lt;").replace("*", r"\*").replace("_", r"\_")
 
 
+def _code_link(m: Mention, prefix: str) -> str:
+    return f"[`{m.path}:{m.line}`]({prefix}{_source_page(m.path)}#__codelineno-0-{m.line})"
+
+
 def equations_page(mentions: list[Mention], *, prefix: str = "") -> str:
     """The Markdown of ``equations.md`` (links relative to the docs root, with ``prefix``)."""
     numbers = sorted(set(EQUATIONS) | {m.equation for m in mentions}, key=lambda n: tuple(map(int, n.split("."))))
@@ -140,31 +144,51 @@ def equations_page(mentions: list[Mention], *, prefix: str = "") -> str:
         "# The paper's equations in the code",
         "",
         "Each numbered equation of Kumar & Chaudhary (2025) with the lines of `fosmc` that implement it "
-        "(an equation-number comment on a line of code, as in `r = d_frac + e_dot + A @ e  # (3.1)`) and the "
-        "docstrings that derive or discuss it. The table is generated at every documentation build by "
-        "scanning the source (`tools/docs_hooks.py`), so the links follow the code when it moves.",
+        "(a line of code marked with the equation number in a comment, as in "
+        "`r = d_frac + e_dot + A @ e  # (3.1)`) and the docstrings that derive or discuss it. This page is "
+        "generated at every documentation build by scanning the source (`tools/docs_hooks.py`), so the links "
+        "follow the code when it moves. Equations without code are steps of a derivation or of the stability "
+        "proof (Section 4), which the implementation does not need.",
         "",
-        "| eq. | what it is | implemented at (a line marked with the number) | derived or discussed in |",
-        "|---|---|---|---|",
+        "| eq. | what it is | implemented at |",
+        "|---|---|---|",
     ]
+    sections = []
     for n in numbers:
         code = [m for m in mentions if m.equation == n and m.kind == "code"]
         doc = [m for m in mentions if m.equation == n and m.kind == "doc"]
-        cell_code = "<br>".join(
-            f"[`{m.path}:{m.line}`]({prefix}{_source_page(m.path)}#__codelineno-0-{m.line})"
-            + (f" in `{m.obj}`" if m.obj else "") for m in code) or "—"
-        seen, cell_doc = set(), []
+        title = EQUATIONS.get(n, "")
+        anchor = "eq-" + n.replace(".", "-")
+        if not code and not doc:
+            lines.append(f"| ({n}) | {_md_escape(title)} | — |")
+            continue
+        first = "<br>".join(_code_link(m, prefix) for m in code) or "(see the docstrings)"
+        lines.append(f"| [({n})](#{anchor}) | {_md_escape(title)} | {first} |")
+        sections += [f"## ({n}) {_md_escape(title)} {{ #{anchor} }}", ""]
+        if code:
+            sections += ["Implemented at:", ""]
+            sections += [f"- {_code_link(m, prefix)}" + (f" in `{m.obj}`" if m.obj else "")
+                         + f" — `{_md_escape(m.text)}`" for m in code]
+            sections.append("")
+        seen, items = set(), []
         for m in doc:
             label = f"{m.module}.{m.obj}" if m.obj else m.module
             if label in seen:
                 continue
             seen.add(label)
-            cell_doc.append(f"[`{label}`]({prefix}{_source_page(m.path)}#__codelineno-0-{m.line})")
-        title = EQUATIONS.get(n, "")
-        lines.append(f"| ({n}) | {_md_escape(title)} | {cell_code} | {', '.join(cell_doc) or '—'} |")
-    lines += ["", "Equations without code are steps of the derivation or of the stability proof "
-              "(Section 4), which the implementation does not need.", ""]
-    return "\n".join(lines)
+            items.append(f"[`{label}`]({prefix}{_source_page(m.path)}#__codelineno-0-{m.line})")
+        if items:
+            sections += ["Derived or discussed in: " + ", ".join(items) + ".", ""]
+    return "\n".join(lines + [""] + sections)
+
+
+_SPHINX_ROLE = re.compile(r":(?:class|func|meth|mod|data|attr|exc|obj|ref):(<code>)")
+
+
+def on_page_content(html, page, config, files):
+    """Docstrings use a few Sphinx roles (``:class:`X```): show them as plain code."""
+    html = _SPHINX_ROLE.sub(r"\1", html)
+    return html.replace("::</p>", ":</p>")
 
 
 def source_page(path: str) -> str:
