@@ -85,4 +85,5 @@ nav:
       - "API: references and disturbances": reference/api/signals.md
       - "API: metrics, plots, reports": reference/api/analysis.md
       - "API: studies": reference/api/studies.md
+      - "API: more modules": reference/api/more.md
   - Changelog: changelog.md

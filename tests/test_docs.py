@@ -121,3 +121,10 @@ def test_python_code_on_the_page_runs(page, tmp_path, monkeypatch):
     namespace: dict = {"__name__": "__docs__"}
     for block in blocks:
         exec(compile(block, page, "exec"), namespace)  # noqa: S102
+
+
+def test_every_public_module_reaches_an_api_page():
+    hooks = _load("docs_hooks")
+    page = hooks.more_api_page(ROOT / "docs")
+    assert "Every public module is on one of the API pages above." in page, page
+    assert "fosmc.simulate" in hooks.public_modules() and "fosmc._version" not in hooks.public_modules()

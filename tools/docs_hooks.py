@@ -6,6 +6,7 @@
   follows the code wherever it moves (the compiled kernels included).
 * ``source/<module>.md`` — each module's source with line anchors, the targets of those links.
 * ``reference/cli.md`` — ``fosmc <command> --help`` of every command.
+* ``reference/api/more.md`` — the API of every public module no hand-written API page names.
 * ``howto/real-robot.md`` — a placeholder only while the physics work's page is absent.
 
 The functions are importable (``tests/test_docs.py`` checks the scanner on its own).
@@ -230,12 +231,44 @@ MuJoCo plant). Until it lands, see [the controller in your own 1 kHz loop](own-l
 """
 
 
+#: Modules the API pages leave out on purpose: the package's lazy index, the command line (it has its own page).
+NOT_IN_API = {"fosmc", "fosmc.cli", "fosmc.experiments"}
+
+
+def public_modules(root: Path = SOURCE) -> list[str]:
+    """Every public module of the package (no part of its dotted name starts with ``_``)."""
+    out = []
+    for file in sorted(root.rglob("*.py")):
+        parts = file.relative_to(root).with_suffix("").parts
+        if parts[-1] == "__init__":
+            parts = parts[:-1]
+        if parts and not any(p.startswith("_") for p in parts):
+            out.append(".".join(parts))
+    return out
+
+
+def more_api_page(docs_dir: Path) -> str:
+    """``reference/api/more.md``: the modules no hand-written API page renders (new ones land here)."""
+    shown = set()
+    for page in sorted((docs_dir / "reference" / "api").glob("*.md")):
+        shown.update(re.findall(r"^::: ([\w.]+)", page.read_text(encoding="utf-8"), flags=re.M))
+    missing = [m for m in public_modules() if m not in shown and m not in NOT_IN_API]
+    lines = ["# API: more modules", ""]
+    if not missing:
+        lines.append("Every public module is on one of the API pages above.")
+    else:
+        lines += ["Modules not yet placed on one of the API pages above (generated at build time).", ""]
+        lines += [f"::: {m}\n" for m in missing]
+    return "\n".join(lines) + "\n"
+
+
 # ---------------------------------------------------------------------------- MkDocs events
 def on_files(files, config):
     from mkdocs.structure.files import File
 
     mentions = scan()
-    generated = {"equations.md": equations_page(mentions), "reference/cli.md": cli_page()}
+    generated = {"equations.md": equations_page(mentions), "reference/cli.md": cli_page(),
+                 "reference/api/more.md": more_api_page(Path(config["docs_dir"]))}
     for path in sorted({m.path for m in mentions} | {p.relative_to(SOURCE).as_posix()
                                                       for p in SOURCE.rglob("*.py")}):
         generated[_source_page(path)] = source_page(path)
