@@ -123,8 +123,20 @@ def test_python_code_on_the_page_runs(page, tmp_path, monkeypatch):
         exec(compile(block, page, "exec"), namespace)  # noqa: S102
 
 
-def test_every_public_module_reaches_an_api_page():
+def test_every_public_module_reaches_an_api_page(tmp_path):
     hooks = _load("docs_hooks")
-    page = hooks.more_api_page(ROOT / "docs")
-    assert "Every public module is on one of the API pages above." in page, page
-    assert "fosmc.simulate" in hooks.public_modules() and "fosmc._version" not in hooks.public_modules()
+    modules = hooks.public_modules()
+    assert "fosmc.simulate" in modules and "fosmc._version" not in modules
+    api = tmp_path / "reference" / "api"
+    api.mkdir(parents=True)
+    (api / "one.md").write_text("# one\n\n::: fosmc.simulate\n\n::: fosmc.config\n", encoding="utf-8")
+    page = hooks.more_api_page(tmp_path)
+    assert "::: fosmc.rbf" in page and "::: fosmc.simulate" not in page and "::: fosmc.cli" not in page
+    # the real pages: whatever they leave out is rendered on the generated page
+    real = hooks.more_api_page(ROOT / "docs")
+    for module in modules:
+        if module in hooks.NOT_IN_API:
+            continue
+        named = any(f"::: {module}\n" in p.read_text(encoding="utf-8") + "\n"
+                    for p in (ROOT / "docs" / "reference" / "api").glob("*.md"))
+        assert named or f"::: {module}" in real, module
