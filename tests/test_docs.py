@@ -140,3 +140,19 @@ def test_every_public_module_reaches_an_api_page(tmp_path):
         named = any(f"::: {module}\n" in p.read_text(encoding="utf-8") + "\n"
                     for p in (ROOT / "docs" / "reference" / "api").glob("*.md"))
         assert named or f"::: {module}" in real, module
+
+
+def test_report_snapshot_links_to_missing_files_become_text():
+    from types import SimpleNamespace
+
+    hooks = _load("docs_hooks")
+    present = {"report/figure1.png", "reproduction.md"}
+    files = SimpleNamespace(get_file_from_path=lambda p: p if p in present else None)
+    page = SimpleNamespace(file=SimpleNamespace(src_uri="report/report.md"))
+    md = "![f1](figure1.png) [doc](../reproduction.md) [runs](runs/proposed.npz) [web](https://x.org) [a](#b)"
+    out = hooks.on_page_markdown(md, page, {}, files)
+    assert "![f1](figure1.png)" in out and "[doc](../reproduction.md)" in out
+    assert "runs (`runs/proposed.npz` in the results folder)" in out
+    assert "[web](https://x.org)" in out and "[a](#b)" in out
+    other = SimpleNamespace(file=SimpleNamespace(src_uri="howto/x.md"))
+    assert hooks.on_page_markdown(md, other, {}, files) == md  # hand-written pages stay strict

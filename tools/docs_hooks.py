@@ -183,6 +183,34 @@ def equations_page(mentions: list[Mention], *, prefix: str = "") -> str:
     return "\n".join(lines + [""] + sections)
 
 
+_LINK = re.compile(r"(!?)\[([^\]]*)\]\(([^)\s]+)\)")
+
+
+def on_page_markdown(markdown, page, config, files):
+    """The report snapshot (docs/report/) is fosmc's output, written for its results folder: a link there
+    to a file the site does not have (a run's .npz, report.html) becomes plain text instead of a broken link."""
+    if not page.file.src_uri.startswith("report/"):
+        return markdown
+    base = Path(page.file.src_uri).parent
+
+    def fix(match):
+        bang, text, target = match.groups()
+        if re.match(r"^[a-z]+:|^#", target):
+            return match.group(0)
+        path = (base / target.split("#")[0]).as_posix()
+        parts = []
+        for part in path.split("/"):
+            if part == "..":
+                parts = parts[:-1]
+            elif part not in ("", "."):
+                parts.append(part)
+        if files.get_file_from_path("/".join(parts)) is not None:
+            return match.group(0)
+        return f"{text} (`{target}` in the results folder)" if not bang else f"*[figure {target}: in the results folder]*"
+
+    return _LINK.sub(fix, markdown)
+
+
 _SPHINX_ROLE = re.compile(r":(?:class|func|meth|mod|data|attr|exc|obj|ref):(<code>)")
 
 

@@ -5,6 +5,12 @@ derivatives (the sliding variable (3.1) uses ė and the RBF input uses χ̇_d, �
 reference here gives all three analytically, cheaply enough to be sampled once per step of
 a 1 kHz loop.
 
+**The protocol.** A reference is anything with ``sample(t)`` and ``sample_grid(ts)``
+returning a :class:`ReferenceSample` (χ_d, χ̇_d, χ̈_d): :class:`ReferenceTrajectory`. Write
+your own by subclassing :class:`Reference` and implementing one of the two; the shipped
+kinds are sums of sinusoids, polynomials, set-points and waypoint splines
+(:class:`WaypointReference`, ``[reference] kind = "waypoints"`` in a scenario).
+
 Two facts of the chart shape this module:
 
 * the chart is singular at sin Θ = 0 (DESIGN §3), so a usable reference keeps Θ_d well away
@@ -28,6 +34,7 @@ References
    error estimate).
 .. [3] R. P. Brent, *Algorithms for Minimization without Derivatives*, Prentice-Hall, 1973,
    ch. 5 (the bounded scalar minimiser behind :func:`scipy.optimize.minimize_scalar`).
+.. [4] C. de Boor, *A Practical Guide to Splines*, revised ed., Springer, 2001, ch. IV.
 """
 
 from __future__ import annotations
