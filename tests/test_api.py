@@ -20,8 +20,18 @@ def test_api_objects_are_the_modules_objects():
     from fosmc.result import Result
     from fosmc.simulate import simulate
 
-    assert fosmc.simulate is simulate and fosmc.load_scenario is load_scenario
+    assert fosmc.load_scenario is load_scenario
     assert fosmc.Result is Result and fosmc.metrics is metrics
+    # the submodule fosmc.simulate shares the function's name: it is callable as the function
+    assert callable(fosmc.simulate) and fosmc.simulate.simulate is simulate
+
+
+def test_simulate_is_callable_whatever_the_import_order():
+    code = ("import fosmc.simulate as m, fosmc; from fosmc.simulate import simulate; "
+            "s = fosmc.load_scenario('nominal').replace({'time.final': 0.05}); "
+            "a = fosmc.simulate(s, 'ntsmc'); b = simulate(s, 'ntsmc'); c = m.simulate(s, 'ntsmc'); "
+            "import numpy as np; assert np.array_equal(a.error, b.error) and np.array_equal(b.error, c.error)")
+    subprocess.run([sys.executable, "-W", "error", "-c", code], check=True)
 
 
 def test_unknown_name_is_an_attribute_error():

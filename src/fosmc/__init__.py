@@ -31,7 +31,8 @@ _API: dict[str, tuple[str, str | None]] = {
     "parse_scenario": ("fosmc.config", "parse_scenario"),
     "shipped_scenarios": ("fosmc.config", "shipped_scenarios"),
     # running
-    "simulate": ("fosmc.simulate", "simulate"),
+    # the module fosmc.simulate, callable as its function simulate() (the two share the name)
+    "simulate": ("fosmc.simulate", None),
     "SimulationError": ("fosmc.simulate", "SimulationError"),
     "Problem": ("fosmc.problem", "Problem"),
     "Result": ("fosmc.result", "Result"),

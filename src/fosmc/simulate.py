@@ -302,3 +302,13 @@ def _derive(names, buffers, t_grid, problem: Problem) -> dict[str, np.ndarray]:
     if "x" not in names:
         series.pop("x", None)
     return series
+
+
+# `import fosmc; fosmc.simulate(...)`: the package's `simulate` is this module (importing it
+# binds the name, whatever the import order), so the module is made callable as the function.
+class _CallableModule(__import__("types").ModuleType):
+    def __call__(self, *args, **kwargs):
+        return simulate(*args, **kwargs)
+
+
+__import__("sys").modules[__name__].__class__ = _CallableModule
