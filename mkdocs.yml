@@ -80,7 +80,7 @@ nav:
       - "API: running": reference/api/running.md
       - "API: scenarios": reference/api/scenarios.md
       - "API: controllers": reference/api/controllers.md
-      - "API: model": reference/api/model.md
+      - "API: robot and plants": reference/api/model.md
       - "API: fractional operators and RBF": reference/api/operators.md
       - "API: references and disturbances": reference/api/signals.md
       - "API: metrics, plots, reports": reference/api/analysis.md

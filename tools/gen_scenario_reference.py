@@ -126,7 +126,8 @@ def _unit(path: str, description: str) -> tuple[str, str]:
                 return unit, text[len(unit):].strip(" ;,")
         if text.endswith(", " + unit):
             return unit, text[: -len(unit) - 2]
-        if text.endswith(" in " + unit) or f", {unit} (" in text:
+    for unit in _UNITS:  # "MuJoCo time step in s; ...", "..., m/s: traction lost", "..., kg·m²; none = ..."
+        if re.search(rf"(?:, | in ){re.escape(unit)}(?=$|[;:,) ])", text):
             return unit, text
     return "—", text
 

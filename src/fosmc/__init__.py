@@ -51,6 +51,8 @@ _API: dict[str, tuple[str, str | None]] = {
     "WaypointReference": ("fosmc.trajectories", "WaypointReference"),
     # robot
     "RobotParams": ("fosmc.robot", "RobotParams"),
+    # your own loop: measurement in, wheel torques out (MuJoCo, a real robot)
+    "Tracker": ("fosmc.tracker", "Tracker"),
 }
 
 __all__ = ["__version__", *_API]
@@ -63,6 +65,7 @@ if _TYPE_CHECKING:  # pragma: no cover - for type checkers and IDEs
     from fosmc.result import Result
     from fosmc.robot import RobotParams
     from fosmc.simulate import SimulationError, simulate
+    from fosmc.tracker import Tracker
     from fosmc.trajectories import Reference, ReferenceSample, ReferenceTrajectory, WaypointReference
 
 
