@@ -35,6 +35,7 @@ plugins:
 
 markdown_extensions:
   - admonition
+  - def_list
   - attr_list
   - md_in_html
   - tables

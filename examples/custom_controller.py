@@ -19,7 +19,7 @@ from fosmc.controllers import Controller, ControllerSpec, ControllerState, regis
 
 
 class PDState(ControllerState):
-    """Nothing to remember between samples but the last sliding-free error (for diagnostics)."""
+    """A PD law needs no memory; the state keeps the last tracking error χ̄ for the recorder."""
 
     def __init__(self, batch):
         self.e = np.zeros((batch, 2))
