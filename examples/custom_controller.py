@@ -60,15 +60,16 @@ def build(scenarios):
                             inertia=[s.robot.inertia for s in scenarios])
 
 
-if "computed_torque_pd" not in fosmc.CONTROLLERS:
-    register(ControllerSpec("computed_torque_pd", "computed-torque PD in the χ-chart (examples/custom_controller.py)",
-                            build))
+#: The registry entry; an installed package may name it as an entry point (see the how-to).
+SPEC = ControllerSpec("computed_torque_pd", "computed-torque PD in the χ-chart (examples/custom_controller.py)", build)
 
 
 def main(argv=None):
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--final", type=float, default=20.0, help="horizon in s")
     args = parser.parse_args(argv)
+    if SPEC.name not in fosmc.CONTROLLERS:  # registered once per process (an entry point does it for you)
+        register(SPEC)
 
     scenario = fosmc.load_scenario("paper").replace({"time.final": args.final})
     for name in ("computed_torque_pd", "proposed"):
