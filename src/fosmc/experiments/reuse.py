@@ -122,7 +122,12 @@ def expand(job: "ChunkJob", output: "ChunkOutput") -> tuple["ChunkJob", "ChunkOu
                 series[name] = value[:, order]
     new_output = replace(output, metrics=[output.metrics[i] for i in order], success=[output.success[i] for i in order],
                          message=[output.message[i] for i in order], series=series)
-    return replace(job, keys=keys, scenarios=scenarios, copies=()), new_output
+    changes = {"keys": keys, "scenarios": scenarios, "copies": ()}
+    labels = getattr(job, "labels", ())
+    if labels:  # the study's name of each run, for messages: a copy is named as itself
+        grid = "grid point" in labels[0]
+        changes["labels"] = tuple(f"run {r} of grid point {p}" if grid else f"run {r}" for p, r in keys)
+    return replace(job, **changes), new_output
 
 
 def describe(plan: "Plan") -> list[str]:
