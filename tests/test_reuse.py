@@ -93,3 +93,17 @@ def test_monte_carlo_runs_are_never_merged_wrongly(runs):
     study = Study(kind="montecarlo", scenario=BASE.replace({"sensor.noise_chi": [1e-3, 1e-3]}), runs=runs)
     plan = plan_study(study)
     assert all(len(j.keys) == runs and not j.copies for j in make_chunks(plan, 100))
+
+
+def test_the_sweep_command_says_which_controllers_are_shared(tmp_path):
+    from typer.testing import CliRunner
+
+    from fosmc.cli import app
+
+    path = tmp_path / "s.toml"
+    path.write_text(BASE.to_toml())
+    res = CliRunner().invoke(app, ["sweep", str(path), "-g", "ntsmc.gain.0=1,2", "--executor", "serial", "--no-plot",
+                                   "-o", str(tmp_path / "out")])
+    assert res.exit_code == 0, res.output
+    text = " ".join(res.output.split())  # the console wraps long lines
+    assert "proposed: 1 of 2 runs simulated — it reads [controller]" in text

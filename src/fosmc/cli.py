@@ -396,7 +396,7 @@ def _run_study_command(study_kwargs: dict, scenario: str, grid: list[str], out: 
     from fosmc.experiments.reuse import describe as describe_reuse
 
     for line in describe_reuse(plan):  # controllers the swept fields cannot affect run once per group
-        console.print(f"  {line}", highlight=False)
+        console.print(f"  {line}", highlight=False, markup=False)
     try:
         with progress_bar() as bar:
             task = bar.add_task(f"{study.kind:10s}", total=plan.n_tasks)
