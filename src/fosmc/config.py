@@ -165,10 +165,11 @@ class ReferenceSettings(_Settings):
     kind: Literal["paper", "aggressive", "sinusoid", "constant", "waypoints"] = "paper"
     y: HarmonicsSettings | None = Field(None, description="for kind = 'sinusoid' / 'constant'")
     theta: HarmonicsSettings | None = Field(None, description="for kind = 'sinusoid' / 'constant'")
-    waypoints: WaypointSettings | None = Field(None, description="for kind = 'waypoints'")
     min_abs_sin: Annotated[float, _rule(lambda v: 0 < v < 1, "must lie in (0, 1)")] = Field(
         0.2, description="reject a reference whose |sin Θ_d| comes below this (the chart is singular at 0)"
     )
+
+    waypoints: WaypointSettings | None = Field(None, description="for kind = 'waypoints'")
 
     @model_validator(mode="after")
     def _needs_harmonics(self):
