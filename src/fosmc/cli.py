@@ -54,6 +54,11 @@ def _load(scenario: str):
         fail(str(exc))
 
 
+#: ``--quiet`` of the long commands: no progress bar (it is off anyway when stderr is not a terminal).
+_Quiet = Annotated[bool, typer.Option("--quiet", "-q", help="No progress bar on stderr (none is drawn when stderr "
+                                      "is not a terminal either).")]
+
+
 def progress_bar():
     """A rich progress bar with ETA, quiet when the output is not a terminal."""
     from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn, TimeRemainingColumn
@@ -168,6 +173,7 @@ def tune_command(
     seed: int = typer.Option(0, help="Seed of the Sobol scrambling."),
     digits: int = typer.Option(3, min=0, help="Significant digits of the printed gains (0: full precision)."),
     sets: _Sets = None,
+    quiet: _Quiet = False,
 ) -> None:
     """Tune gains by the documented procedure (fosmc.experiments.tuning) and print them as TOML.
 
@@ -175,6 +181,7 @@ def tune_command(
     """
     from fosmc.experiments.tuning import SEARCH_SPACES, tune
     from fosmc.overrides import tuned_toml
+    from fosmc.progress import progress_bar as bar_for
 
     scn = _load_with_sets(scenario, sets)
     names = list(controller) if controller else list(SEARCH_SPACES)
@@ -182,11 +189,19 @@ def tune_command(
         if name not in SEARCH_SPACES:
             fail(f"`--controller` must be one of {', '.join(SEARCH_SPACES)}, got {name!r}")
     for name in names:
-        result = tune(scn, name, budget=budget, rounds=rounds, shrink=shrink, seed=seed,
-                      progress=lambda line: console.print(line, highlight=False))
+        with bar_for(console, quiet=quiet) as advance:
+            result = tune(scn, name, budget=budget, rounds=rounds, shrink=shrink, seed=seed,
+                          progress=lambda line: console.print(line, highlight=False), on_progress=advance)
         typer.echo(f"# {name}: J = {result.score:.6g} (start {result.initial_score:.6g}), "
                    f"{result.evaluations} simulations")
         typer.echo(tuned_toml(scn, result.best, digits=digits or None))
+
+
+def _metric_units(values: dict) -> dict:
+    """SI unit of each metric in ``values`` (:data:`fosmc.metrics.METRICS`), for metrics.json."""
+    from fosmc.metrics import METRICS
+
+    return {k: METRICS[k].unit for k in values if k in METRICS}
 
 
 def _with_plant(scn, plant: Optional[str]):
@@ -234,12 +249,14 @@ def simulate_command(
             metrics[name] = {k: float(v[0]) for k, v in summary(res).items()}
             metrics[name]["success"] = bool(res.success[0])
             metrics[name]["message"] = res.message[0]
+            metrics[name]["units"] = _metric_units(metrics[name])
             res.save(out / name)
     atomic_write_text(out / "metrics.json", json.dumps(metrics, indent=2))
     if plot:
         from fosmc.plots import quicklook, save_figure
 
-        save_figure(quicklook(results), out / "quicklook", formats=("png",))
+        save_figure(quicklook(results, title=f"{scn.name}: quick look, {scn.time.final:g} s "
+                              "(errors, tracking, wheel torques)"), out / "quicklook", formats=("png",))
     table = Table(title=f"{scn.name}: L² norm (5.1) and torque", header_style="bold")
     for col in ("controller", "L²[χ̄₁] (m)", "L²[χ̄₂] (rad)", "peak |τ| (N·m)", "status"):
         table.add_column(col)
@@ -252,6 +269,33 @@ def simulate_command(
         raise typer.Exit(1)
 
 
+# ============================================================================ animate
+@app.command("animate")
+def animate_command(
+    result: Path = typer.Argument(..., help="A saved result: PATH, PATH.npz or PATH.json (e.g. results/simulate/proposed)."),
+    out: Optional[Path] = typer.Option(None, "--out", "-o", help="Output file, .gif or .mp4 (default RESULT.gif)."),
+    run: int = typer.Option(0, "--run", min=0, help="Which run of a batched result."),
+    fps: float = typer.Option(10.0, "--fps", min=0.1, help="Frames per second of the file."),
+    speed: float = typer.Option(1.0, "--speed", min=0.01, help="Simulated seconds per second of the file."),
+) -> None:
+    """Animate a saved run: the robot from above with its footprint (chassis, wheels, heading) following its reference."""
+    from fosmc.animation import animate
+    from fosmc.result import Result
+
+    stem = result.with_suffix("") if result.suffix in (".npz", ".json") else result
+    if not (stem.with_suffix(".npz").is_file() and stem.with_suffix(".json").is_file()):
+        fail(f"`RESULT` must name a saved result (both {stem}.npz and {stem}.json), got {str(result)!r}")
+    res = Result.load(stem)
+    if run >= res.batch_size:
+        fail(f"`--run` must be below the result's {res.batch_size} run(s), got {run}")
+    target = out if out is not None else stem.with_suffix(".gif")
+    try:
+        path = animate(res, target, run=run, fps=fps, speed=speed)
+    except ValueError as exc:
+        fail(str(exc))
+    console.print(f"wrote {path}", highlight=False)
+
+
 # ============================================================================ reproduce (begin)
 # The paper's Table 1 and Figures 1–5: fosmc.experiments.reproduce and fosmc.report.
 @app.command("reproduce")
@@ -260,6 +304,8 @@ def reproduce_command(
     quick: bool = typer.Option(False, "--quick", help="A short horizon and fewer checks (≤ 10 s), labelled QUICK everywhere."),
     scenario: str = typer.Option("paper", "--scenario", "-s", help="Scenario TOML file or shipped name."),
     workers: int = typer.Option(2, "--workers", "-j", min=1, help="Worker processes (the numbers do not depend on it)."),
+    animation: bool = typer.Option(True, "--animation/--no-animation", help="Write animation.gif (the robot from above)."),
+    quiet: _Quiet = False,
     sets: _Sets = None,
 ) -> None:
     """Reproduce the paper's Table 1 and Figures 1–5, with a report that tests its claims.
@@ -274,6 +320,7 @@ def reproduce_command(
 
     from fosmc.config import ScenarioError
     from fosmc.experiments.reproduce import reproduce
+    from fosmc.progress import progress_bar as bar_for
 
     def terminated(signum, frame):  # SIGTERM cleans up like Ctrl-C: no half-written folder stays
         raise KeyboardInterrupt
@@ -281,20 +328,10 @@ def reproduce_command(
     in_main_thread = threading.current_thread() is threading.main_thread()
     settings = _parsed_sets(sets)
     previous = signal.signal(signal.SIGTERM, terminated) if in_main_thread else None
-    tasks: dict = {}
     try:
-        with progress_bar() as bar:
-
-            def on_plan(specs, base) -> None:
-                for spec in specs:
-                    tasks[spec.key] = bar.add_task(f"{spec.key:26s}", total=spec.scenario(base).time.n_steps)
-
-            def on_progress(key: str, done: int, total: int) -> None:
-                if key in tasks:
-                    bar.update(tasks[key], completed=done, total=total)
-
-            rep = reproduce(out, scenario=scenario, quick=quick, workers=workers, progress=on_progress,
-                            on_plan=on_plan, **({"settings": settings} if settings else {}))
+        with bar_for(console, quiet=quiet) as advance:
+            rep = reproduce(out, scenario=scenario, quick=quick, workers=workers, progress=advance,
+                            animation=animation, **({"settings": settings} if settings else {}))
     except ScenarioError as exc:
         fail(str(exc))
     except KeyboardInterrupt:
@@ -366,7 +403,7 @@ def _study_executor(executor: Optional[str], workers: Optional[int], scheduler: 
 
 
 def _run_study_command(study_kwargs: dict, scenario: str, grid: list[str], out: Optional[Path], default_out: str,
-                       chunk_size: Optional[int], executor, force: bool, plot: bool,
+                       chunk_size: Optional[int], executor, force: bool, plot: bool, quiet: bool = False,
                        sets: Optional[List[str]] = None) -> None:
     from concurrent.futures.process import BrokenProcessPool
 
@@ -398,11 +435,12 @@ def _run_study_command(study_kwargs: dict, scenario: str, grid: list[str], out: 
     for line in describe_reuse(plan):  # controllers the swept fields cannot affect run once per group
         console.print(f"  {line}", highlight=False, markup=False)
     try:
-        with progress_bar() as bar:
-            task = bar.add_task(f"{study.kind:10s}", total=plan.n_tasks)
+        from fosmc.progress import progress_bar as bar_for
+
+        with bar_for(console, quiet=quiet, units="simulations") as advance:
             result = run_study(study, folder, executor, chunk_size=chunk_size, force=force, plot=plot,
                                command=command_line(), plan=plan,
-                               progress=lambda done, total: bar.update(task, completed=done))
+                               progress=lambda done, total: advance(done, total, f"{study.kind}: simulations"))
     except StudyInterrupted as exc:
         fail(str(exc), code=130)
     except StudyFolderError as exc:
@@ -477,6 +515,7 @@ def montecarlo_command(
     plot: _Plot = True,
     force: _Force = False,
     sets: _Sets = None,
+    quiet: _Quiet = False,
 ) -> None:
     """Monte Carlo: RUNS draws from the scenario's uncertainty table, every controller on each.
 
@@ -489,7 +528,7 @@ def montecarlo_command(
     ex = _study_executor(executor, workers, scheduler, dask_workers)
     _run_study_command(dict(kind="montecarlo", controllers=tuple(controller or ()), runs=runs, seed=seed,
                             save_series=save_series), scenario, [], out, "montecarlo", chunk_size, ex, force, plot,
-                      sets)
+                       quiet, sets)
 
 
 @app.command("sweep")
@@ -510,6 +549,7 @@ def sweep_command(
     plot: _Plot = True,
     force: _Force = False,
     sets: _Sets = None,
+    quiet: _Quiet = False,
 ) -> None:
     """Parameter sweep: every combination of the --grid values, each validated before anything runs.
 
@@ -520,7 +560,7 @@ def sweep_command(
     ex = _study_executor(executor, workers, scheduler, dask_workers)
     _run_study_command(dict(kind="sweep", controllers=tuple(controller or ()), runs=runs, seed=seed,
                             save_series=save_series), scenario, list(grid), out, "sweep", chunk_size, ex, force, plot,
-                      sets)
+                       quiet, sets)
 # ============================================================================ end of scale section
 
 
