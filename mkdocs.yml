@@ -86,5 +86,6 @@ nav:
       - "API: references and disturbances": reference/api/signals.md
       - "API: metrics, plots, reports": reference/api/analysis.md
       - "API: studies": reference/api/studies.md
+      - "API: compiled kernels": reference/api/kernels.md
       - "API: more modules": reference/api/more.md
   - Changelog: changelog.md
