@@ -37,3 +37,33 @@ def test_example_runs_headless(name, tmp_path):
         assert (tmp_path / "mc" / "runs.csv").exists()
     if name in ("custom_controller.py", "custom_trajectory.py", "batch.py"):
         assert "reached the final time" in proc.stdout or "True" in proc.stdout
+
+
+def test_the_example_controller_as_an_entry_point(tmp_path):
+    """The how-to's entry point: the one-file controller by name from the CLI and in spawned study workers."""
+    dist = tmp_path / "site" / "my_controllers-0.1.dist-info"
+    dist.mkdir(parents=True)
+    (dist / "METADATA").write_text("Metadata-Version: 2.1\nName: my-controllers\nVersion: 0.1\n", encoding="utf-8")
+    (dist / "entry_points.txt").write_text("[fosmc.controllers]\ncomputed_torque_pd = custom_controller:SPEC\n",
+                                           encoding="utf-8")
+    env = {**os.environ, "MPLBACKEND": "Agg",
+           "PYTHONPATH": os.pathsep.join([str(tmp_path / "site"), str(EXAMPLES), os.environ.get("PYTHONPATH", "")])}
+    scenario = tmp_path / "s.toml"
+    scenario.write_text('controllers = ["computed_torque_pd", "ntsmc"]\n[time]\nfinal = 0.1\n', encoding="utf-8")
+
+    def fosmc(*args):
+        proc = subprocess.run([sys.executable, "-m", "fosmc.cli", *args], capture_output=True, text=True, env=env,
+                              cwd=tmp_path, timeout=300)
+        assert proc.returncode == 0, proc.stdout + proc.stderr
+        return proc.stdout + proc.stderr
+
+    assert "computed_torque_pd" in fosmc("controllers")
+    fosmc("simulate", str(scenario), "--no-plot", "-o", str(tmp_path / "sim"))
+    assert (tmp_path / "sim" / "computed_torque_pd.npz").exists()
+    fosmc("montecarlo", str(scenario), "-n", "2", "--executor", "local", "--workers", "1", "--no-plot",
+          "-o", str(tmp_path / "mc"))
+    import pandas as pd
+
+    runs = pd.read_csv(tmp_path / "mc" / "runs.csv")
+    ours = runs[runs.controller == "computed_torque_pd"]
+    assert len(ours) == 2 and ours["success"].all(), ours["message"].tolist()  # the spawned worker knew it
