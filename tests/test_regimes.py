@@ -1,0 +1,194 @@
+"""Issue 11: gain-matched ablations, regime maps, claims over distributions, sensitivity."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from fosmc.config import apply_overrides, load_scenario
+from fosmc.controllers import Measurement, build_controller
+from fosmc.metrics import l2_norm
+from fosmc.simulate import simulate
+
+
+@pytest.fixture(scope="module")
+def short():
+    """The paper scenario on a 0.3 s horizon: every piece of the controller is active."""
+    return apply_overrides(load_scenario("paper"), {"time.final": 0.3})
+
+
+# ------------------------------------------------------------------ 11.1 matched ablation
+def test_matched_ablation_differs_from_proposed_by_exactly_q_chi_bar(short):
+    """u_proposed − u_matched = Qχ̄ at every sample of a recorded closed loop.
+
+    Both controllers see the same measurements; their states (GL memory, Ĥ) do not depend
+    on u, so the only difference is the Qχ̄ of Δ — i.e. the two coincide when Q = 0.
+    """
+    run = simulate(short, "proposed", record=("chi", "chi_dot", "chi_d", "chi_d_dot", "chi_d_ddot"))
+    from fosmc.problem import Problem
+
+    reference = Problem.from_scenarios(short).reference
+    ctrls = {name: build_controller(name, short) for name in ("proposed", "proposed_delta0_matched", "proposed_delta0")}
+    states = {}
+    Q = np.array(short.controller.Q)
+    worst, gap_delta0 = 0.0, 0.0
+    for n, t in enumerate(run.t):
+        m = Measurement(run["chi"][n].copy(), run["chi_dot"][n].copy())
+        ref = reference.sample(float(t))
+        u = {}
+        for name, c in ctrls.items():
+            if name not in states:
+                states[name] = c.init(1, m, ref)
+            u[name], states[name] = c.step(float(t), m, ref, states[name])
+        e = run["chi_d"][n] - run["chi"][n]
+        worst = max(worst, float(np.max(np.abs(u["proposed"] - u["proposed_delta0_matched"] - Q * e))))
+        gap_delta0 = max(gap_delta0, float(np.max(np.abs(u["proposed_delta0_matched"] - u["proposed_delta0"]))))
+    scale = float(np.max(np.abs(run["chi_d"] - run["chi"]))) * float(Q.max())
+    assert worst <= 1e-9 * max(scale, 1.0)
+    assert gap_delta0 > 1e-3  # the matched ablation is not the paper's Δ = 0: it keeps r/(2π²)
+
+
+def test_matched_ablation_equals_proposed_when_q_is_zero(short):
+    """Closed loop: proposed with Q = 0 and the matched ablation are the same run, bit for bit.
+
+    Q > 0 is required by the schema (Theorem 4.1 needs QA = 2P > 0), so Q is zeroed on the
+    built controller; the matched ablation ignores Q altogether.
+    """
+    proposed = build_controller("proposed", short)
+    proposed.Q = np.zeros_like(proposed.Q)
+    a = simulate(short, proposed, record=("error", "u"))
+    b = simulate(short, "proposed_delta0_matched", record=("error", "u"))
+    np.testing.assert_array_equal(a["u"], b["u"])
+    np.testing.assert_array_equal(l2_norm(a, "error"), l2_norm(b, "error"))
+    c = simulate(short, "proposed", record=("u",))
+    assert np.max(np.abs(c["u"] - a["u"])) > 0  # with the shipped Q the two differ
+
+
+# ------------------------------------------------------------------ 11.2 regime maps
+def test_regime_map_cell_equals_the_point_simulated_alone(short):
+    """A map cell (batched with its neighbours, per-run gains) equals that point run alone, bit for bit."""
+    from fosmc.experiments.regimes import AXES, axis_values, point_overrides, regime_maps
+
+    maps = regime_maps(short, ("delta",), n=3, final=0.2)
+    m = maps["delta"]
+    assert m.x.tolist() == axis_values(AXES["attenuation"], short, 3).tolist()
+    assert float(short.controller.attenuation) in m.x and 1.0 in m.y  # the shipped gains are a cell
+    i, j = 0, 2  # P₁ × 0.01, π = 5: not the shipped point, so the per-run gains matter
+    base = apply_overrides(short, {"time.final": 0.2})
+    point = apply_overrides(base, point_overrides(base, {"attenuation": m.x[j], "p1_scale": m.y[i]}))
+    assert point.controller.P1[0] == pytest.approx(0.01 * short.controller.P1[0])
+    alone = {name: l2_norm(simulate(point, name, record=("error",)), "error")[0]
+             for name in ("proposed", "proposed_delta0", "proposed_delta0_matched")}
+    for name, value in alone.items():
+        np.testing.assert_array_equal(m.l2[name][i, j], value)
+    np.testing.assert_array_equal(m.ratio("proposed_delta0")[i, j], alone["proposed_delta0"] / alone["proposed"])
+    # NTSMC ignores the proposed family's gains: one run, the same in every cell.
+    assert np.all(m.l2["ntsmc"] == m.l2["ntsmc"][0, 0])
+
+
+# ------------------------------------------------------------------ 11.3 bootstrap
+def test_bootstrap_interval_covers_a_known_median_at_about_the_nominal_rate():
+    """Lognormal ratios with median 0.52: one interval covers it, and ~95 % of 200 intervals do."""
+    from fosmc.experiments.claims import bootstrap_median
+
+    true = 0.52
+    rng = np.random.default_rng(11)
+    med, lo, hi = bootstrap_median(true * np.exp(0.2 * rng.standard_normal(200)), seed=1)
+    assert lo < true < hi and lo < med < hi and hi - lo < 0.05
+    covered = 0
+    reps = 200
+    for k in range(reps):
+        x = true * np.exp(0.2 * rng.standard_normal(100))
+        _, lo, hi = bootstrap_median(x, n_resamples=400, seed=k)
+        covered += lo <= true <= hi
+    # Binomial(200, 0.95) lies in [181, 199] with probability > 0.999.
+    assert 181 <= covered <= 199, covered
+    # Same seed, same interval; the level is honoured.
+    assert bootstrap_median(x, seed=3) == bootstrap_median(x, seed=3)
+    assert np.ptp(bootstrap_median(x, seed=3, level=0.5)[1:]) < np.ptp(bootstrap_median(x, seed=3, level=0.99)[1:])
+
+
+def test_bootstrap_interval_agrees_with_scipy_percentile_bootstrap():
+    from scipy.stats import bootstrap
+
+    from fosmc.experiments.claims import bootstrap_median
+
+    x = np.random.default_rng(5).gamma(3.0, size=150)
+    _, lo, hi = bootstrap_median(x, n_resamples=20000, seed=2)
+    ref = bootstrap((x,), np.median, n_resamples=20000, method="percentile", random_state=np.random.default_rng(9))
+    assert lo == pytest.approx(ref.confidence_interval.low, rel=0.03)
+    assert hi == pytest.approx(ref.confidence_interval.high, rel=0.03)
+
+
+# ------------------------------------------------------------------ 11.4 sensitivity
+def test_sensitivity_ranks_a_synthetic_case_including_a_non_monotone_input():
+    """Y = 3 x₁ + 2 x₂² + 0.3 x₃ + noise, x uniform on [−1, 1]: order x₁, x₂, x₃, then x₄ ≈ 0."""
+    from fosmc.experiments.claims import sensitivity
+
+    rng = np.random.default_rng(4)
+    x = {f"x{i}": rng.uniform(-1, 1, 200) for i in range(1, 5)}
+    y = 3 * x["x1"] + 2 * x["x2"] ** 2 + 0.3 * x["x3"] + 0.1 * rng.standard_normal(200)
+    rows = sensitivity(x, y)
+    assert [r["name"] for r in rows] == ["x1", "x2", "x3", "x4"]
+    s = {r["name"]: r for r in rows}
+    # Analytic first-order indices: Var(3x₁) = 3, Var(2x₂²) = 4·(1/5 − 1/9) = 16/45, Var(0.3x₃) = 0.03.
+    total = 3 + 16 / 45 + 0.03 + 0.01
+    assert s["x1"]["first_order"] == pytest.approx(3 / total, abs=0.05)
+    assert s["x2"]["first_order"] == pytest.approx(16 / 45 / total, abs=0.05)
+    assert abs(s["x4"]["first_order"]) < 0.03
+    assert s["x1"]["rho"] > 0.9 and abs(s["x2"]["rho"]) < 0.2  # rank correlation misses x₂; the index does not
+
+
+# ------------------------------------------------------------------ 11.5 the section
+def test_section_writes_its_figures_and_the_markdown_renders_as_report_blocks(tmp_path):
+    """A tiny section (2 × 2 grids, 6 draws, 0.1 s): every figure exists, the text names each part."""
+    from fosmc.experiments.regimes_report import section
+    from fosmc.report import parse_markdown, render_html, render_markdown
+
+    md, figs = section({"folder": tmp_path, "scenario": "paper", "grid": 2, "draws": 6, "final": 0.1, "workers": 1,
+                        "n_resamples": 200})
+    assert md.startswith("## Where the paper's pieces matter")
+    names = {p.name for p in figs}
+    assert {"regimes_paper_delta.png", "regimes_paper_fractional.png", "regimes_claims_paper.png",
+            "regimes_sensitivity_paper.png"} <= names
+    assert all(p.is_file() and p.stat().st_size > 10_000 for p in figs)
+    assert "Horizon shortened to 0.1 s" in md and "holds in" in md and "(3.9) left / right" in md
+    assert (tmp_path / "regimes.json").is_file()
+    blocks = parse_markdown(md)
+    kinds = [b.kind for b in blocks]
+    assert kinds.count("figure") == len(figs) and "table" in kinds
+    table = next(b for b in blocks if b.kind == "table" and "claim" in b.headers)
+    assert all(len(r) == len(table.headers) for r in table.rows)  # escaped pipes did not split cells
+    html = render_html(blocks, tmp_path, "t")
+    assert "missing" not in html and html.count("<img") == len(figs)
+    assert "Where the paper's pieces matter" in render_markdown(blocks)
+    assert section({"folder": tmp_path, "quick": True}) == ("", [])
+
+
+def test_section_survives_runs_that_stop_early(tmp_path):
+    """Every map run stops at t = 0 (|χ̄(0)| = 0.3 m > 0.29 m); some draws do not: no warning, NaN shown as n/a."""
+    from fosmc.experiments.regimes_report import section
+
+    scn = apply_overrides(load_scenario("paper"), {"time.final": 0.05, "stop.max_error": [0.29, 3.0]})
+    md, figs = section({"folder": tmp_path, "scenarios": [scn], "grid": 2, "draws": 4, "workers": 1,
+                        "n_resamples": 100})
+    assert "no cell of 4" in md and len(figs) >= 4
+
+
+def test_regimes_command_writes_its_folder_and_refuses_a_users_folder(tmp_path):
+    from typer.testing import CliRunner
+
+    from fosmc.cli import app
+
+    out = tmp_path / "reg"
+    args = ["regimes", "--out", str(out), "-s", "paper", "--grid", "2", "--draws", "0", "--final", "0.05", "-j", "1"]
+    result = CliRunner().invoke(app, args)
+    assert result.exit_code == 0, result.output
+    assert {"regimes.md", "regimes.json", "regimes_paper_delta.png"} <= {p.name for p in out.iterdir()}
+    assert CliRunner().invoke(app, args).exit_code == 0  # its own folder is replaced
+    mine = tmp_path / "mine"
+    mine.mkdir()
+    (mine / "data.txt").write_text("keep")
+    result = CliRunner().invoke(app, ["regimes", "--out", str(mine), "--grid", "2", "--draws", "0", "--final", "0.05"])
+    assert result.exit_code == 2 and "did not make" in result.output and (mine / "data.txt").read_text() == "keep"
+    assert CliRunner().invoke(app, args[:-4] + ["--final", "-1"]).exit_code == 2
