@@ -75,6 +75,7 @@ nav:
   - Findings:
       - Reproducing the paper: reproduction.md
       - The report (snapshot): report/report.md
+      - "Where the paper's pieces matter": regimes.md
   - Reference:
       - Scenario keys: reference/scenario.md
       - Command line: reference/cli.md
