@@ -188,13 +188,18 @@ def _schema_numeric_fields():
     return found
 
 
+# The waypoint reference's numbers (a reference kind FULL cannot hold at the same time).
+FULL_WAYPOINTS = {"time": {"final": 1.0}, "reference": {"kind": "waypoints", "waypoints": {
+    "times": [0.0, 0.5, 1.0], "y": [0.0, 0.1, 0.0], "theta": [1.5, 1.4, 1.6]}}}
+
+
 def test_every_numeric_field_is_strict():
     """A bool or a string where a number belongs is an error naming the field; ints for floats stay accepted."""
-    full = parse_scenario(FULL)
-    leaves = list(_numeric_leaves(full))
-    covered = {(cls, name) for _, cls, name in leaves}
+    fulls = [parse_scenario(FULL), parse_scenario(FULL_WAYPOINTS)]
+    leaves = [(full, leaf) for full in fulls for leaf in _numeric_leaves(full)]
+    covered = {(cls, name) for _, (_, cls, name) in leaves}
     assert _schema_numeric_fields() <= covered, _schema_numeric_fields() - covered  # no numeric field left out
-    for path, _, _ in leaves:
+    for full, (path, _, _) in leaves:
         for bad in (True, "0.5"):
             with pytest.raises(ScenarioError) as info:
                 apply_overrides(full, {path: bad})

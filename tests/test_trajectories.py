@@ -387,3 +387,14 @@ def test_x_position_memo_returns_equal_independent_copies():
     import pickle
 
     assert "_x_memo" not in pickle.loads(pickle.dumps(ref)).__dict__
+
+
+def test_x_position_of_a_user_reference_is_not_memoised():
+    class Mutable(SinusoidalReference):  # inherits the flag's value, not the permission
+        pass
+
+    ref = Mutable(y_amplitudes=[1.0], y_frequencies=[0.05], theta_offset=1.0)
+    t = np.linspace(0.0, 2.0, 201)
+    ref.x_position(t)
+    assert "_x_memo" not in ref.__dict__
+    assert paper_reference()._x_memoisable

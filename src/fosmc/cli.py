@@ -111,13 +111,77 @@ def list_controllers() -> None:
     _stdout().print(table)
 
 
-@app.command("scenarios")
-def list_scenarios() -> None:
-    """List the scenarios shipped with the package (usable by name)."""
+# ============================================================================ scenarios: list, show, --set
+scenarios_app = typer.Typer(help="List the shipped scenarios; `fosmc scenarios show NAME` prints one.",
+                            no_args_is_help=False)
+app.add_typer(scenarios_app, name="scenarios")
+
+
+@scenarios_app.callback(invoke_without_command=True)
+def list_scenarios(ctx: typer.Context) -> None:
+    """List the scenarios shipped with the package (usable by name); `show NAME` prints one."""
+    if ctx.invoked_subcommand is not None:
+        return
     from fosmc.config import load_scenario, shipped_scenarios
 
     for name in shipped_scenarios():
         typer.echo(f"{name:12s} {load_scenario(name).description}")
+
+
+@scenarios_app.command("show")
+def show_scenario(
+    name: str = typer.Argument(..., help="Name of a shipped scenario (see `fosmc scenarios`)."),
+    resolved: bool = typer.Option(False, "--resolved", help="Print every field, defaults filled in, "
+                                  "as validated (no comments) instead of the file as shipped."),
+    sets: Optional[List[str]] = typer.Option(None, "--set", help="PATH=VALUE applied before printing "
+                                             "(implies --resolved; repeatable)."),
+) -> None:
+    """Print the TOML of a shipped scenario with its comments: copy it, edit it, pass the file."""
+    from fosmc.config import ScenarioError
+    from fosmc.overrides import shipped_text
+
+    try:
+        text = shipped_text(name)
+    except ScenarioError as exc:
+        fail(str(exc))
+    if resolved or sets:
+        text = _load_with_sets(name, sets).to_toml()
+    typer.echo(text, nl=not text.endswith("\n"))
+
+
+_SET_HELP = ("Override one scenario field, PATH=VALUE with VALUE a TOML value (repeatable), e.g. "
+             "--set controller.alpha=0.5 --set 'controller.A=[40, 30]' --set time.integrator=rk45.")
+_Sets = Annotated[Optional[List[str]], typer.Option("--set", help=_SET_HELP)]
+
+
+def _load_with_sets(scenario: str, sets: Optional[List[str]]):
+    """The scenario (file or shipped name) with every ``--set`` applied; exit 2 naming the path on error."""
+    from fosmc.config import ScenarioError
+    from fosmc.overrides import apply_sets
+
+    scn = _load(scenario)
+    try:
+        return apply_sets(scn, sets or ())
+    except ScenarioError as exc:
+        fail(str(exc))
+
+
+def _parsed_sets(sets: Optional[List[str]]) -> dict:
+    """``--set`` options as a {path: value} dict (for commands that load the scenario themselves)."""
+    from fosmc.config import ScenarioError
+    from fosmc.overrides import parse_set
+
+    out: dict = {}
+    try:
+        for spec in sets or ():
+            path, value = parse_set(spec)
+            if path in out:
+                raise ScenarioError(f"`--set {path}` is given more than once")
+            out[path] = value
+    except ScenarioError as exc:
+        fail(str(exc))
+    return out
+# ============================================================================ scenarios (end)
 
 
 @app.command("tune")
@@ -130,17 +194,23 @@ def tune_command(
     rounds: int = typer.Option(3, min=1, help="Rounds per structural option."),
     shrink: float = typer.Option(0.5, help="Box shrink factor per round, in (0, 1]."),
     seed: int = typer.Option(0, min=0, help="Seed of the Sobol scrambling."),
+    digits: int = typer.Option(3, min=0, help="Significant digits of the printed gains (0: full precision)."),
+    sets: _Sets = None,
     quiet: _Quiet = False,
 ) -> None:
-    """Tune gains by the documented procedure (fosmc.experiments.tuning) and print them as TOML."""
+    """Tune gains by the documented procedure (fosmc.experiments.tuning) and print them as TOML.
+
+    The output is TOML a scenario file accepts as is: paste its tables into the scenario.
+    """
     import math
 
     from fosmc import memory
     from fosmc.config import ScenarioError
     from fosmc.experiments.tuning import SEARCH_SPACES, tune
+    from fosmc.overrides import tuned_toml
     from fosmc.progress import progress_bar as bar_for
 
-    scn = _load(scenario)
+    scn = _load_with_sets(scenario, sets)
     names = list(controller) if controller else list(SEARCH_SPACES)
     for name in names:
         if name not in SEARCH_SPACES:
@@ -163,8 +233,7 @@ def tune_command(
             fail(str(exc))
         typer.echo(f"# {name}: J = {result.score:.6g} (start {result.initial_score:.6g}), "
                    f"{result.evaluations} simulations")
-        for path, value in result.best.items():
-            typer.echo(f"{path} = {value:.3g}" if isinstance(value, float) else f"{path} = {value}")
+        typer.echo(tuned_toml(scn, result.best, digits=digits or None))
 
 
 def _metric_units(values: dict) -> dict:
@@ -228,6 +297,7 @@ def simulate_command(
     plant: Optional[str] = typer.Option(
         None, "--plant", help="model (fosmc's plant) or mujoco (the robot on MuJoCo); default: the scenario's `plant.kind`."
     ),
+    sets: _Sets = None,
 ) -> None:
     """Simulate a scenario: writes each result (.npz + .json), metrics.json and quicklook.png."""
     import shutil
@@ -239,7 +309,7 @@ def simulate_command(
     from fosmc.result import atomic_write_text
     from fosmc.simulate import simulate
 
-    scn = _with_plant(_load(scenario), plant)
+    scn = _with_plant(_load_with_sets(scenario, sets), plant)
     names = list(controller) if controller else list(scn.controllers)
     for name in names:
         if name not in CONTROLLERS:
@@ -331,6 +401,7 @@ def reproduce_command(
     quiet: _Quiet = False,
     force: bool = typer.Option(False, "--force", help="Replace fosmc output of another kind at --out (never a folder "
                                "fosmc did not make)."),
+    sets: _Sets = None,
 ) -> None:
     """Reproduce the paper's Table 1 and Figures 1–5, with a report that tests its claims.
 
@@ -352,11 +423,12 @@ def reproduce_command(
         raise KeyboardInterrupt
 
     in_main_thread = threading.current_thread() is threading.main_thread()
+    settings = _parsed_sets(sets)
     previous = signal.signal(signal.SIGTERM, terminated) if in_main_thread else None
     try:
         with bar_for(console, quiet=quiet) as advance:
             rep = reproduce(out, scenario=scenario, quick=quick, workers=workers, progress=advance,
-                            animation=animation, force=force)
+                            animation=animation, force=force, **({"settings": settings} if settings else {}))
     except (ScenarioError, OutputFolderError, MemoryRefused) as exc:
         fail(str(exc))
     except KeyboardInterrupt:
@@ -427,7 +499,8 @@ def _study_executor(executor: Optional[str], workers: Optional[int], scheduler: 
 
 
 def _run_study_command(study_kwargs: dict, scenario: str, grid: list[str], out: Optional[Path], default_out: str,
-                       chunk_size: Optional[int], executor, force: bool, plot: bool, quiet: bool = False) -> None:
+                       chunk_size: Optional[int], executor, force: bool, plot: bool, quiet: bool = False,
+                       sets: Optional[List[str]] = None) -> None:
     from concurrent.futures.process import BrokenProcessPool
 
     import re
@@ -439,7 +512,7 @@ def _run_study_command(study_kwargs: dict, scenario: str, grid: list[str], out: 
     from fosmc.experiments.sweep import parse_grid
     from fosmc.memory import MemoryRefused
 
-    scn = _load(scenario)
+    scn = _load_with_sets(scenario, sets)
     if chunk_size is not None and chunk_size < 1:
         fail(f"`--chunk-size` must be >= 1, got {chunk_size}")
     try:
@@ -461,6 +534,10 @@ def _run_study_command(study_kwargs: dict, scenario: str, grid: list[str], out: 
     what = (f"{study.runs} runs" if study.kind == "montecarlo" else f"{n_points} grid points × {max(study.runs, 1)} run(s)")
     say(f"{study.kind} of {scn.name!r}: {what} × {len(study.controllers)} controller(s) "
         f"= {plan.n_tasks} simulations on {executor.name} → {folder}/")
+    from fosmc.experiments.reuse import describe as describe_reuse
+
+    for line in describe_reuse(plan):  # controllers the swept fields cannot affect run once per group
+        say(f"  {line}")
     try:
         from fosmc.progress import progress_bar as bar_for
 
@@ -541,6 +618,7 @@ def montecarlo_command(
     save_series: _SaveSeries = False,
     plot: _Plot = True,
     force: _Force = False,
+    sets: _Sets = None,
     quiet: _Quiet = False,
 ) -> None:
     """Monte Carlo: RUNS draws from the scenario's uncertainty table, every controller on each.
@@ -554,7 +632,7 @@ def montecarlo_command(
     ex = _study_executor(executor, workers, scheduler, dask_workers)
     _run_study_command(dict(kind="montecarlo", controllers=tuple(controller or ()), runs=runs, seed=seed,
                             save_series=save_series), scenario, [], out, "montecarlo", chunk_size, ex, force, plot,
-                       quiet)
+                       quiet, sets)
 
 
 @app.command("sweep")
@@ -574,6 +652,7 @@ def sweep_command(
     save_series: _SaveSeries = False,
     plot: _Plot = True,
     force: _Force = False,
+    sets: _Sets = None,
     quiet: _Quiet = False,
 ) -> None:
     """Parameter sweep: every combination of the --grid values, each validated before anything runs.
@@ -585,7 +664,7 @@ def sweep_command(
     ex = _study_executor(executor, workers, scheduler, dask_workers)
     _run_study_command(dict(kind="sweep", controllers=tuple(controller or ()), runs=runs, seed=seed,
                             save_series=save_series), scenario, list(grid), out, "sweep", chunk_size, ex, force, plot,
-                       quiet)
+                       quiet, sets)
 # ============================================================================ end of scale section
 
 

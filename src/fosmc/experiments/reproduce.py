@@ -52,7 +52,7 @@ import shutil
 import time
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Callable, Sequence, Union
+from typing import Any, Callable, Mapping, Sequence, Union
 
 from fosmc import outdir
 from fosmc._json import jsonable as _jsonable
@@ -238,6 +238,7 @@ def reproduce(
     sections: Sequence[Union[str, Callable]] | None = None,
     animation: bool = True,
     force: bool = False,
+    settings: Mapping[str, Any] | None = None,
 ) -> Reproduction:
     """Run the reproduction and write the result folder ``out`` atomically.
 
@@ -275,6 +276,8 @@ def reproduce(
     force : bool
         Replace fosmc output of another kind at ``out`` (a folder fosmc did not make is
         refused whatever ``force`` says; see :mod:`fosmc.outdir`).
+    settings : mapping, optional
+        Dotted path -> value applied to the scenario first (``fosmc reproduce --set``).
 
     Returns
     -------
@@ -285,6 +288,8 @@ def reproduce(
     t0 = time.perf_counter()
     out = Path(out)
     base = load_scenario(scenario)
+    if settings:  # --set PATH=VALUE on the command line
+        base = apply_overrides(base, dict(settings))
     overrides = {"time.final": QUICK_FINAL} if quick and base.time.final > QUICK_FINAL else {}
     if overrides:
         base = apply_overrides(base, overrides)
