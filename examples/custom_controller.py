@@ -13,9 +13,11 @@ M̄₀ = diag(m / sin²Θ, I) and V̄₀ χ̇ = [−m Θ̇ cos Θ / sin³Θ · �
 import argparse
 
 import numpy as np
+from pydantic import BaseModel, ConfigDict
 
 import fosmc
-from fosmc.controllers import Controller, ControllerSpec, ControllerState, register
+from fosmc.config import PositivePair
+from fosmc.controllers import Controller, ControllerSpec, ControllerState, per_run, register
 
 
 class PDState(ControllerState):
@@ -54,14 +56,24 @@ class ComputedTorquePD(Controller):
         return {"name": self.name, "kp": self.kp.tolist(), "kd": self.kd.tolist()}
 
 
+class PDGains(BaseModel):
+    """The scenario's ``[computed_torque_pd]`` table: strict positive numbers, unknown keys are errors."""
+
+    model_config = ConfigDict(extra="forbid", frozen=True)
+    kp: PositivePair = (25.0, 25.0)
+    kd: PositivePair = (10.0, 10.0)
+
+
 def build(scenarios):
-    """Registry builder: one controller for a batch of scenarios (the nominal robot per run)."""
+    """Registry builder: one controller for a batch of scenarios (the nominal robot and the gains per run)."""
     return ComputedTorquePD(scenarios[0].time.step, mass=[s.robot.mass for s in scenarios],
-                            inertia=[s.robot.inertia for s in scenarios])
+                            inertia=[s.robot.inertia for s in scenarios],
+                            kp=per_run(scenarios, "computed_torque_pd.kp"), kd=per_run(scenarios, "computed_torque_pd.kd"))
 
 
 #: The registry entry; an installed package may name it as an entry point (see the how-to).
-SPEC = ControllerSpec("computed_torque_pd", "computed-torque PD in the χ-chart (examples/custom_controller.py)", build)
+SPEC = ControllerSpec("computed_torque_pd", "computed-torque PD in the χ-chart (examples/custom_controller.py)", build,
+                      section="computed_torque_pd", gains=PDGains)
 
 
 def main(argv=None):
@@ -71,7 +83,7 @@ def main(argv=None):
     if SPEC.name not in fosmc.CONTROLLERS:  # registered once per process (an entry point does it for you)
         register(SPEC)
 
-    scenario = fosmc.load_scenario("paper").replace({"time.final": args.final})
+    scenario = fosmc.load_scenario("paper").replace({"time.final": args.final, "computed_torque_pd.kp": [30.0, 30.0]})
     for name in ("computed_torque_pd", "proposed"):
         res = fosmc.simulate(scenario, name)
         l2 = fosmc.metrics.l2_norm(res)[0]

@@ -10,6 +10,13 @@ names the field by its dotted path and shows the bad value::
 
 Shipped scenarios live in ``fosmc/scenarios/*.toml`` and are reachable by name
 (``load_scenario("paper")``).
+
+A registered controller may declare its own gain section (``ControllerSpec(section=...,
+gains=Model)``): :func:`register_gain_section` adds it to a small table here, and a scenario
+may then carry that top-level table (``[my_controller]``), validated by ``Model`` with errors
+naming the field like the rest of the schema. Read it with :meth:`Scenario.gains` or a dotted
+path (``get_path(s, "my_controller.gain")``). The table is filled by the controller registry;
+this module does not import it at import time (only, lazily, when a scenario is validated).
 """
 
 from __future__ import annotations
@@ -21,7 +28,8 @@ from importlib import resources
 from pathlib import Path
 from typing import Annotated, Any, Literal, Union
 
-from pydantic import AfterValidator, BaseModel, BeforeValidator, ConfigDict, Field, Strict, ValidationError, model_validator
+from pydantic import (AfterValidator, BaseModel, BeforeValidator, ConfigDict, Field, PrivateAttr, Strict,
+                      ValidationError, model_validator)
 
 __all__ = [
     "Scenario",
@@ -31,6 +39,8 @@ __all__ = [
     "shipped_scenarios",
     "apply_overrides",
     "get_path",
+    "gain_sections",
+    "register_gain_section",
 ]
 
 
@@ -517,8 +527,50 @@ class UncertaintySettings(_Settings):
         return self
 
 
+# ---------------------------------------------------------------------------- plug-in gain sections
+#: Gain sections declared by registered controllers: top-level table name -> pydantic model.
+_GAIN_SECTIONS: dict[str, type[BaseModel]] = {}
+
+
+def register_gain_section(name: str, model: type[BaseModel]) -> None:
+    """Let scenarios carry a top-level table ``[name]`` validated by ``model`` (a pydantic model).
+
+    Called by :func:`fosmc.controllers.register` for a :class:`~fosmc.controllers.ControllerSpec`
+    that declares ``section`` and ``gains``. A name of the fixed schema, or one declared already
+    with another model, is an error.
+    """
+    if not isinstance(name, str) or not name.isidentifier():
+        raise ValueError(f"a gain section name must be an identifier, got {name!r}")
+    if name in Scenario.model_fields:
+        raise ValueError(f"`{name}` is a section of the scenario schema already; choose another gain section name")
+    if not (isinstance(model, type) and issubclass(model, BaseModel)):
+        raise TypeError(f"the gains of section {name!r} must be a pydantic model class, got {model!r}")
+    if _GAIN_SECTIONS.get(name, model) is not model:
+        raise ValueError(f"a gain section named {name!r} is declared already")
+    _GAIN_SECTIONS[name] = model
+
+
+def gain_sections() -> dict[str, type[BaseModel]]:
+    """The declared plug-in gain sections (loading the controller plug-ins first)."""
+    import fosmc.controllers  # noqa: F401  (registers the shipped and entry-point controllers)
+
+    return dict(_GAIN_SECTIONS)
+
+
+def _error_details(errors, prefix: tuple = ()) -> list[dict]:
+    out = []
+    for e in errors:
+        d = {"type": e["type"], "loc": prefix + tuple(e["loc"]), "input": e.get("input")}
+        if "ctx" in e:
+            d["ctx"] = e["ctx"]
+        out.append(d)
+    return out
+
+
 class Scenario(_Settings):
     """A complete, validated simulation scenario (see the module docstring)."""
+
+    _gains: dict = PrivateAttr(default_factory=dict)
 
     name: str = "custom"
     description: str = ""
@@ -573,13 +625,59 @@ class Scenario(_Settings):
         _check_waypoint_horizon(self)
         return self
 
+    @model_validator(mode="wrap")
+    @classmethod
+    def _plugin_gain_sections(cls, data, handler):
+        # Top-level tables declared by registered controllers are validated by their own model;
+        # any other unknown key stays an `extra_forbidden` error of the fixed schema.
+        if not isinstance(data, dict):
+            return handler(data)
+        declared = gain_sections()
+        rest = {k: v for k, v in data.items() if k not in declared}
+        errors, gains, scenario = [], {}, None
+        try:
+            scenario = handler(rest)
+        except ValidationError as exc:
+            errors.append((exc, ()))
+        for name, model in declared.items():
+            value = data.get(name, {})
+            try:
+                gains[name] = model.model_validate(value)
+            except ValidationError as exc:
+                if name in data:
+                    errors.append((exc, (name,)))
+        if errors:
+            if len(errors) == 1 and not errors[0][1]:
+                raise errors[0][0]
+            details = [d for exc, prefix in errors for d in _error_details(exc.errors(), prefix)]
+            raise ValidationError.from_exception_data(cls.__name__, details)
+        scenario.__pydantic_private__["_gains"] = gains
+        return scenario
+
+    def gains(self, section: str) -> BaseModel:
+        """The validated gains of a plug-in controller's declared section (``[section]`` in TOML)."""
+        if section not in self._gains:
+            known = ", ".join(self._gains) or "none"
+            if section in gain_sections():
+                model = _GAIN_SECTIONS[section]
+                try:
+                    model.model_validate({})
+                except ValidationError as exc:
+                    _raise(ValidationError.from_exception_data(
+                        "Scenario", _error_details(exc.errors(), (section,))), Scenario, "")
+            raise ScenarioError(f"`{section}` is not a declared gain section (declared: {known})")
+        return self._gains[section]
+
     def replace(self, overrides: dict[str, Any]) -> "Scenario":
         """A copy with dotted-path fields changed, validated again (see :func:`apply_overrides`)."""
         return apply_overrides(self, overrides)
 
     def to_dict(self) -> dict:
         """JSON-compatible dict of every field (the form stored in result metadata)."""
-        return self.model_dump(mode="json")
+        data = self.model_dump(mode="json")
+        for name, gains in self._gains.items():
+            data[name] = gains.model_dump(mode="json")
+        return data
 
     def to_toml(self) -> str:
         """The scenario as TOML text that :func:`parse_scenario` reads back to an equal scenario."""
@@ -602,6 +700,10 @@ def _path(loc) -> str:
 def _known_keys(model: type[BaseModel], loc: tuple) -> list[str]:
     """Field names valid at the parent of ``loc`` (for 'did you mean' hints)."""
     current: Any = model
+    if model is Scenario and len(loc) > 1 and loc[0] in _GAIN_SECTIONS:
+        current, loc = _GAIN_SECTIONS[loc[0]], loc[1:]
+    elif model is Scenario and len(loc) == 1:
+        return list(Scenario.model_fields) + list(_GAIN_SECTIONS)
     for item in loc[:-1]:
         if isinstance(item, int) or current is None:
             continue
@@ -763,7 +865,9 @@ def get_path(scenario: Scenario, path: str) -> Any:
     """
     node: Any = scenario
     for part in path.split("."):
-        if isinstance(node, BaseModel):
+        if node is scenario and part in scenario._gains:
+            node = scenario._gains[part]
+        elif isinstance(node, BaseModel):
             fields = type(node).model_fields
             if part not in fields:
                 hint = difflib.get_close_matches(part, list(fields), n=1)

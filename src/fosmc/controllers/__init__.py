@@ -54,11 +54,21 @@ __all__ = [
 
 @dataclass(frozen=True)
 class ControllerSpec:
-    """A registry entry: a name, a one-line summary and a builder from scenarios."""
+    """A registry entry: a name, a one-line summary and a builder from scenarios.
+
+    A controller with gains of its own declares them as ``section`` (the top-level scenario
+    table, e.g. ``"my_controller"``) and ``gains`` (a pydantic model validating it; use the
+    strict number types of :mod:`fosmc.config` such as ``Positive`` for the schema's error
+    messages). Scenarios may then carry ``[my_controller]``; the builder reads the validated
+    values with ``runs[0].gains("my_controller")`` or, run by run,
+    ``per_run(runs, "my_controller.gain")``.
+    """
 
     name: str
     summary: str
     build: Callable[[Sequence["Scenario"]], Controller]
+    section: str | None = None
+    gains: type | None = None
 
 
 CONTROLLERS: dict[str, ControllerSpec] = {}
@@ -68,6 +78,12 @@ def register(spec: ControllerSpec) -> ControllerSpec:
     """Add a controller to the registry (names are unique)."""
     if spec.name in CONTROLLERS:
         raise ValueError(f"a controller named {spec.name!r} is already registered")
+    if (spec.section is None) != (spec.gains is None):
+        raise ValueError(f"controller {spec.name!r}: `section` and `gains` are declared together (both or neither)")
+    if spec.section is not None:
+        from fosmc.config import register_gain_section
+
+        register_gain_section(spec.section, spec.gains)
     CONTROLLERS[spec.name] = spec
     return spec
 
