@@ -615,8 +615,10 @@ class Scenario(_Settings):
 
     @model_validator(mode="after")
     def _known_controllers(self):
-        from fosmc.controllers import CONTROLLERS
+        from fosmc.controllers import CONTROLLERS, load_plugins
 
+        if any(name not in CONTROLLERS for name in self.controllers):
+            load_plugins()
         for name in self.controllers:
             if name not in CONTROLLERS:
                 raise ValueError(f"`controllers` names an unknown controller {name!r}; known: {', '.join(CONTROLLERS)}")
@@ -633,6 +635,11 @@ class Scenario(_Settings):
         if not isinstance(data, dict):
             return handler(data)
         declared = gain_sections()
+        if any(k not in cls.model_fields and k not in declared for k in data):
+            from fosmc.controllers import load_plugins
+
+            load_plugins()  # a plug-in whose module was mid-import at first may declare it now
+            declared = gain_sections()
         rest = {k: v for k, v in data.items() if k not in declared}
         errors, gains, scenario = [], {}, None
         try:

@@ -92,6 +92,8 @@ def build_controller(name: str, scenarios) -> Controller:
     """Build the registered controller ``name`` for one scenario, a batch of them, or a
     :class:`~fosmc.problem.Problem` (its scenarios)."""
     if name not in CONTROLLERS:
+        load_plugins()  # a plug-in whose module was mid-import when this module loaded registers now
+    if name not in CONTROLLERS:
         raise ValueError(f"`controller` must be one of {', '.join(CONTROLLERS)}, got {name!r}")
     from fosmc.config import Scenario
     from fosmc.problem import Problem
@@ -279,6 +281,7 @@ def load_plugins() -> list[str]:
     is already registered is an error. Called once when this module is imported; returns the
     names it registered.
     """
+    import sys
     import warnings
     from importlib.metadata import entry_points
 
@@ -286,6 +289,11 @@ def load_plugins() -> list[str]:
     for ep in entry_points(group=ENTRY_POINT_GROUP):
         if ep.name in CONTROLLERS and CONTROLLERS[ep.name].__dict__.get("_plugin") == ep.value:
             continue  # loaded already
+        module = sys.modules.get(ep.module)
+        if module is not None and getattr(getattr(module, "__spec__", None), "_initializing", False):
+            # The plug-in's module is being imported right now and imported fosmc.controllers on its
+            # way (e.g. a worker unpickling its gain model): it registers on the next call, once loaded.
+            continue
         try:
             obj = ep.load()
         except Exception as exc:  # a broken plug-in must not break fosmc
