@@ -2,7 +2,8 @@
 
 It follows the controller protocol (``init`` and ``step``, batch axis first), registers
 under a name, and is then simulated like a shipped one — by name, on batches, with the
-scenario's plant, disturbance, noise and torque limit.
+scenario's plant, disturbance, noise and torque limit. Its gains are a section of its own
+in the scenario (``[computed_torque_pd]`` with ``kp``, ``kd``), validated like the rest.
 
     python examples/custom_controller.py --final 2
 
@@ -83,7 +84,7 @@ def main(argv=None):
     if SPEC.name not in fosmc.CONTROLLERS:  # registered once per process (an entry point does it for you)
         register(SPEC)
 
-    scenario = fosmc.load_scenario("paper").replace({"time.final": args.final, "computed_torque_pd.kp": [30.0, 30.0]})
+    scenario = fosmc.load_scenario("paper").replace({"time.final": args.final})
     for name in ("computed_torque_pd", "proposed"):
         res = fosmc.simulate(scenario, name)
         l2 = fosmc.metrics.l2_norm(res)[0]
