@@ -190,7 +190,8 @@ def test_sweep_and_montecarlo_of_a_plugin_gain_on_two_local_workers(tmp_path):
     runs = pd.read_csv(tmp_path / "sw" / "runs.csv")
     ours = runs[runs.controller == "my_controller"]
     assert len(ours) == 3 and ours["success"].all(), ours["message"].tolist()
-    assert ours["rms_y"].nunique() == 3 if "rms_y" in ours else True  # each gain simulated
+    assert sorted(ours["grid.my_controller.gain"]) == [1.0, 2.0, 4.0]
+    assert ours["l2_y"].nunique() == 3  # each worker built the controller with its run's gain
     fosmc("montecarlo", str(scenario), "-n", "2", "-c", "my_controller", "--executor", "local", "--workers", "2",
           "--no-plot", "-o", str(tmp_path / "mc"))
     runs = pd.read_csv(tmp_path / "mc" / "runs.csv")
