@@ -197,3 +197,21 @@ def test_sweep_and_montecarlo_of_a_plugin_gain_on_two_local_workers(tmp_path):
     runs = pd.read_csv(tmp_path / "mc" / "runs.csv")
     ours = runs[runs.controller == "my_controller"]
     assert len(ours) == 2 and ours["success"].all(), ours["message"].tolist()
+
+
+def test_a_required_gain_without_its_table_is_named_when_read():
+    class Required(BaseModel):
+        model_config = ConfigDict(extra="forbid", frozen=True)
+        k: Positive
+
+    register(ControllerSpec("req_ctl", "x", _build, section="req_ctl", gains=Required))
+    try:
+        s = parse_scenario({})
+        with pytest.raises(ScenarioError, match=r"`req_ctl\.k` is required"):
+            s.gains("req_ctl")
+        assert parse_scenario({"req_ctl": {"k": 2}}).gains("req_ctl").k == 2.0
+        with pytest.raises(ScenarioError, match="not a declared gain section"):
+            s.gains("nope")
+    finally:
+        del CONTROLLERS["req_ctl"]
+        del config._GAIN_SECTIONS["req_ctl"]

@@ -662,18 +662,21 @@ class Scenario(_Settings):
         return scenario
 
     def gains(self, section: str) -> BaseModel:
-        """The validated gains of a plug-in controller's declared section (``[section]`` in TOML)."""
-        if section not in self._gains:
-            known = ", ".join(self._gains) or "none"
-            if section in gain_sections():
-                model = _GAIN_SECTIONS[section]
-                try:
-                    model.model_validate({})
-                except ValidationError as exc:
-                    _raise(ValidationError.from_exception_data(
-                        "Scenario", _error_details(exc.errors(), (section,))), Scenario, "")
-            raise ScenarioError(f"`{section}` is not a declared gain section (declared: {known})")
-        return self._gains[section]
+        """The validated gains of a plug-in controller's declared section (``[section]`` in TOML).
+
+        A section declared after this scenario was built gives its model's defaults.
+        """
+        if section in self._gains:
+            return self._gains[section]
+        declared = gain_sections()
+        if section not in declared:
+            raise ScenarioError(f"`{section}` is not a declared gain section (declared: {', '.join(declared) or 'none'})")
+        try:
+            return declared[section].model_validate({})
+        except ValidationError as exc:
+            _raise(ValidationError.from_exception_data("Scenario", _error_details(exc.errors(), (section,))),
+                   Scenario, "")
+            raise  # unreachable
 
     def replace(self, overrides: dict[str, Any]) -> "Scenario":
         """A copy with dotted-path fields changed, validated again (see :func:`apply_overrides`)."""

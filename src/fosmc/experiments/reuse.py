@@ -16,8 +16,8 @@ runs; :func:`fosmc.experiments.study.make_chunks` simulates one run per group an
 :func:`expand` writes its row (and series) for every run of the group, so the table is
 exactly what rerunning would have given, only cheaper.
 
-A controller's gain sections come from its registry entry when it declares them (a
-``sections`` or ``section`` attribute of its :class:`~fosmc.controllers.ControllerSpec`),
+A controller's gain sections come from its registry entry when it declares them (the
+``section`` of its :class:`~fosmc.controllers.ControllerSpec`, or a ``sections`` attribute),
 else from the shipped names. A controller that declares nothing (one registered by a user
 without a section) is assumed to read every field and is rerun at every grid point;
 :func:`describe` says so.
