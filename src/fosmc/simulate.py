@@ -247,17 +247,29 @@ def simulate(
 
     t_grid = np.arange(n_rec) * (h * every)
     series = _derive(names, buffers, t_grid, problem)
+    return finish_result(problem, ctrl, t_grid, series, alive, stop_index, messages, every, wall,
+                         integrator=problem.integrator.describe(), driver="compiled" if compiled else "python")
+
+
+def finish_result(problem: Problem, ctrl, t_grid, series, alive, stop_index, messages, every, wall, *,
+                  integrator, **extra) -> Result:
+    """The Result of a finished loop, for every driver (this module's two and the MuJoCo one).
+
+    Each stopped run's series hold NaN from its first recorded sample at or after the stop
+    (``stop_index``); the metadata names the version, controller, integrator, h, ``every``,
+    the wall time, ``extra`` (e.g. the driver or plant), the seeds and the scenarios.
+    """
     for b in np.flatnonzero(~alive):
         for values in series.values():
             values[stop_index[b]:, b] = np.nan
     metadata = {
         "fosmc_version": __version__,
         "controller": ctrl.describe(),
-        "integrator": problem.integrator.describe(),
-        "h": h,
+        "integrator": integrator,
+        "h": problem.h,
         "every": every,
         "wall_time_s": wall,
-        "driver": "compiled" if compiled else "python",
+        **extra,
         "seeds": [s.seed for s in problem.scenarios],
         "runs": [s.to_dict() for s in problem.scenarios],
     }

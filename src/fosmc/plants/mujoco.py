@@ -459,9 +459,7 @@ def simulate_mujoco(problem, controller, *, record: Sequence[str] | None = None,
     record, every, throw, progress
         As in :func:`fosmc.simulate.simulate`.
     """
-    from fosmc._version import __version__
-    from fosmc.result import Result
-    from fosmc.simulate import DEFAULT_SERIES, SimulationError
+    from fosmc.simulate import DEFAULT_SERIES, SimulationError, finish_result
     from fosmc.tracker import Tracker
 
     substeps = _check_timestep(problem)
@@ -593,23 +591,10 @@ def simulate_mujoco(problem, controller, *, record: Sequence[str] | None = None,
 
     t_grid = np.arange(n_rec) * (h * every)
     series = _derive(names, rec, diag, t_grid, problem)
-    for b in np.flatnonzero(~alive):
-        for values in series.values():
-            values[stop_index[b]:, b] = np.nan
-    metadata = {
-        "fosmc_version": __version__,
-        "controller": ctrl.describe(),
-        "integrator": {"name": "mujoco", "timestep": dt, "substeps": substeps, "mujoco": _mujoco_version(),
-                       "options": plant_settings.model_dump(mode="json")},
-        "plant": "mujoco",
-        "h": h,
-        "every": every,
-        "wall_time_s": wall,
-        "seeds": [s.seed for s in problem.scenarios],
-        "runs": [s.to_dict() for s in problem.scenarios],
-    }
-    return Result(t=t_grid, series=series, success=alive, message=tuple(messages), controller=ctrl.name,
-                  metadata=metadata)
+    integrator = {"name": "mujoco", "timestep": dt, "substeps": substeps, "mujoco": _mujoco_version(),
+                  "options": plant_settings.model_dump(mode="json")}
+    return finish_result(problem, ctrl, t_grid, series, alive, stop_index, messages, every, wall,
+                         integrator=integrator, plant="mujoco")
 
 
 def _mujoco_version() -> str:
