@@ -567,7 +567,9 @@ def _gauss_legendre(f, lo: np.ndarray, hi: np.ndarray, nodes: np.ndarray = _GL_N
         sl = slice(start, start + block)
         pts = centre[sl, None] + half[sl, None] * nodes
         values[sl] = f(pts.ravel()).reshape(pts.shape)
-    return (values @ weights) * half, (np.abs(values) @ weights) * np.abs(half)
+    # einsum, not @: BLAS rounds a row's dot product differently with its thread count (see _grid)
+    return (np.einsum("nk,k->n", values, weights) * half,
+            np.einsum("nk,k->n", np.abs(values), weights) * np.abs(half))
 
 
 # ---------------------------------------------------------------------- sinusoids
@@ -656,18 +658,21 @@ class SinusoidalReference(Reference):
     def sample(self, t: float) -> ReferenceSample:
         """χ_d, χ̇_d, χ̈_d at time ``t`` (s), each a (1, 2) array [y, Θ]."""
         s = np.sin(self._omega * t + self._phase)
-        r = np.dot(self._W, s).reshape(3, 1, 2)
+        r = np.einsum("rk,k->r", self._W, s).reshape(3, 1, 2)
         return ReferenceSample(r[0], r[1], r[2])
 
     __call__ = sample
 
     def _grid(self, t: np.ndarray) -> np.ndarray:
         s = np.sin(np.multiply.outer(t, self._omega) + self._phase)
-        return s @ self._W.T
+        # einsum, not @: a BLAS product rounds differently with its thread count and the grid's
+        # length, and the same sample must not differ between a worker (one BLAS thread) and
+        # the main process, nor between a block of the loop and the recorded series.
+        return np.einsum("tk,rk->tr", s, self._W)
 
     def _x_rate_parts(self, t: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         s = np.sin(np.multiply.outer(t, self._omega) + self._phase)
-        r = s @ self._W_rate.T
+        r = np.einsum("tk,rk->tr", s, self._W_rate)  # einsum, not @: as in _grid
         return r[:, 0], r[:, 1]
 
     def _time_scale(self) -> float:
@@ -724,13 +729,13 @@ class PolynomialReference(Reference):
 
     def sample(self, t: float) -> ReferenceSample:
         """χ_d, χ̇_d, χ̈_d at time ``t`` (s), each a (1, 2) array [y, Θ]."""
-        r = np.dot(self._W, float(t) ** self._powers).reshape(3, 1, 2)
+        r = np.einsum("rk,k->r", self._W, float(t) ** self._powers).reshape(3, 1, 2)
         return ReferenceSample(r[0], r[1], r[2])
 
     __call__ = sample
 
     def _grid(self, t: np.ndarray) -> np.ndarray:
-        return np.power.outer(t, self._powers) @ self._W.T
+        return np.einsum("tk,rk->tr", np.power.outer(t, self._powers), self._W)  # einsum, not @: as in the sinusoids
 
     def _time_scale(self) -> float:
         # A polynomial has no intrinsic time scale; grids adapt to Θ̇_d through min_abs_sin.

@@ -11,6 +11,7 @@ import numpy as np
 from fosmc.fractional._common import _EPS, _check_int, _check_order, _check_tol
 from fosmc.fractional.weights import _gl_weight_at, gl_weights
 from fosmc.fractional.short_memory import _partial_sum_abs, short_memory_bound
+from fosmc._blas import one_blas_thread
 
 @dataclass(frozen=True)
 class SOETail:
@@ -77,7 +78,8 @@ class SOETail:
         k = np.asarray(k, dtype=np.float64)
         if self.p == 0:
             return np.zeros_like(k)
-        return np.exp(np.multiply.outer(k - self.L, np.log(self.lam))) @ self.coef
+        # einsum, not @: BLAS rounds a dot product differently with its thread count
+        return np.einsum("...j,j->...", np.exp(np.multiply.outer(k - self.L, np.log(self.lam))), self.coef)
 
 
 def _l1_grid(L: int, H: int, dense: int = 2048, per_decade: int = 100):
@@ -112,6 +114,14 @@ def _exact_tail_weights(order: float, k: np.ndarray) -> np.ndarray:
 
 @lru_cache(maxsize=64)
 def _soe_tail_cached(order: float, L: int, tol: float, horizon: int) -> SOETail:
+    # The eigendecompositions below go through LAPACK/BLAS, whose last bits depend on the BLAS
+    # thread count: one thread, so a worker process (BLAS pinned to one thread) and the main
+    # process build the same tail, bit for bit.
+    with one_blas_thread():
+        return _build_soe_tail(order, L, tol, horizon)
+
+
+def _build_soe_tail(order: float, L: int, tol: float, horizon: int) -> SOETail:
     grid_k, grid_q = _l1_grid(L, horizon)
     w_grid = _exact_tail_weights(order, grid_k)
     sum_abs_w = 2.0 * max(1.0, order)  # sum_k |w_k| = 2 (order <= 1) or 2 order (order > 1)

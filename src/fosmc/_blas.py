@@ -1,0 +1,26 @@
+"""BLAS pinned to one thread where results must not depend on the process's thread count.
+
+LAPACK and multi-threaded BLAS split their sums by thread, so the last bits of an
+eigendecomposition or a large product change with the thread count. Worker processes run
+with one BLAS thread (:data:`fosmc.experiments.executors.WORKER_ENV`); wherever fosmc builds
+numbers that feed a simulation with LAPACK, it pins the calling process to one thread for the
+duration, so a run in the main process equals the same run in a worker bit for bit.
+``threadpoolctl`` is the dependency for this: it finds the BLAS libraries numpy and scipy
+loaded (OpenBLAS, MKL, BLIS) and sets their thread counts through their own APIs.
+"""
+
+from __future__ import annotations
+
+import contextlib
+from typing import Iterator
+
+__all__ = ["one_blas_thread"]
+
+
+@contextlib.contextmanager
+def one_blas_thread() -> Iterator[None]:
+    """Run the block with every loaded BLAS library limited to one thread (restored after)."""
+    from threadpoolctl import threadpool_limits
+
+    with threadpool_limits(limits=1, user_api="blas"):
+        yield
