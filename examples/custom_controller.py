@@ -65,11 +65,11 @@ class PDGains(BaseModel):
     kd: PositivePair = (10.0, 10.0)
 
 
-def build(scenarios):
-    """Registry builder: one controller for a batch of scenarios (the nominal robot and the gains per run)."""
-    return ComputedTorquePD(scenarios[0].time.step, mass=[s.robot.mass for s in scenarios],
-                            inertia=[s.robot.inertia for s in scenarios],
-                            kp=per_run(scenarios, "computed_torque_pd.kp"), kd=per_run(scenarios, "computed_torque_pd.kd"))
+def build(problem):
+    """Registry builder: one controller for a batch of runs (the problem's nominal robot, the gains per run)."""
+    runs = problem.scenarios
+    return ComputedTorquePD(problem.h, mass=problem.nominal.mass, inertia=problem.nominal.inertia,
+                            kp=per_run(runs, "computed_torque_pd.kp"), kd=per_run(runs, "computed_torque_pd.kd"))
 
 
 #: The registry entry; an installed package may name it as an entry point (see the how-to).

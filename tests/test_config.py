@@ -8,6 +8,7 @@ from fosmc.config import (
     Scenario,
     ScenarioError,
     apply_overrides,
+    gain_sections,
     get_path,
     load_scenario,
     parse_scenario,
@@ -149,7 +150,8 @@ def _numeric_leaves(node, path=""):
     from pydantic import BaseModel
 
     if isinstance(node, BaseModel):
-        for name in type(node).model_fields:
+        names = list(type(node).model_fields) + (list(gain_sections()) if isinstance(node, Scenario) else [])
+        for name in names:
             value = getattr(node, name)
             where = f"{path}.{name}" if path else name
             if isinstance(value, (int, float)) and not isinstance(value, bool):
@@ -170,7 +172,7 @@ def _schema_numeric_fields():
 
     from pydantic import BaseModel
 
-    found, seen, todo = set(), set(), [Scenario]
+    found, seen, todo = set(), set(), [Scenario, *gain_sections().values()]
     while todo:
         model = todo.pop()
         if model in seen:
@@ -273,3 +275,37 @@ def test_engine_substeps_are_bounded():
                                             r"`time.step`, got 0.001 / 2.5e-12 = 4e\+08"):
         parse_scenario({"plant": {"kind": "mujoco", "timestep": 2.5e-12}})
     assert parse_scenario({"plant": {"timestep": 2.5e-12}}).plant.kind == "model"  # only the engine's steps matter
+
+
+# ---------------------------------------------------------------------------- batch structure
+def test_one_declaration_says_what_a_batch_must_share():
+    """Issue 9.4: the structural marks on the schema and the gain sections are the only list of batch keys."""
+    from fosmc.config import structural_paths
+    from fosmc.problem import STRUCTURAL_PATHS, batch_key
+
+    paths = structural_paths()
+    assert STRUCTURAL_PATHS == paths
+    assert set(paths) == {
+        "time", "reference", "stop.min_abs_sin", "controllers", "friction.smoothing", "plant.kind",
+        "controller.alpha", "controller.derivative", "controller.network.nodes", "controller.network.layout",
+        "controller.network.width", "controller.network.error_range", "controller.network.error_rate_range",
+        "controller.switching.kind", "ntsmc.p", "ntsmc.q", "ntsmc.switching.kind"}
+    s = load_scenario("paper")
+    for path in paths:  # each is a real path, and changing it changes the batch key
+        assert get_path(s, path) is not None or path == "controller.network.width"
+    assert batch_key(s) != batch_key(s.replace({"controller.alpha": 0.5}))
+    assert batch_key(s) != batch_key(s.replace({"ntsmc.p": 5, "ntsmc.q": 3}))
+    assert batch_key(s) == batch_key(s.replace({"controller.A.0": 1.0, "ntsmc.gain.1": 3.0, "robot.mass": 12.0}))
+
+
+def test_the_shipped_gain_sections_keep_their_place_in_toml():
+    """[controller] and [ntsmc] are declared sections, yet read, write and override as before."""
+    s = load_scenario("paper")
+    import tomllib
+
+    data = tomllib.loads(s.to_toml())
+    assert data["controller"]["alpha"] == s.controller.alpha and data["ntsmc"]["p"] == s.ntsmc.p
+    assert parse_scenario(data) == s
+    assert s != s.replace({"controller.A.0": 1.0})  # the sections take part in equality
+    with pytest.raises(AttributeError, match="nope"):
+        s.nope

@@ -131,7 +131,7 @@ def test_no_nn_matched_is_integral_action_of_equal_gain():
     proposed = build_controller("proposed", s)
     from fosmc.controllers import matched_integral_network
 
-    _, gain = matched_integral_network(proposed.network, [s])
+    _, gain = matched_integral_network(proposed.network, Problem.from_scenarios(s))
     k_i = s.controller.network.learning_rate * gain
     assert ctrl.learning_rate == pytest.approx(k_i, rel=1e-15) and 0.0 < gain < proposed.network.n_nodes
     # Ĥᵀξ(t_n) = k_I h Σ_{k<n} r_k: forward-Euler integral of r
@@ -225,7 +225,7 @@ class PD(Controller):
         return 40.0 * e + 10.0 * e_dot, state
 
 
-SPEC = ControllerSpec("user_pd", "PD on the chart (a plug-in)", lambda runs: PD(runs[0].time.step))
+SPEC = ControllerSpec("user_pd", "PD on the chart (a plug-in)", lambda problem: PD(problem.h))
 '''
 
 

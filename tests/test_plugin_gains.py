@@ -10,9 +10,12 @@ import numpy as np
 import pytest
 from pydantic import BaseModel, ConfigDict
 
-from fosmc import config
-from fosmc.config import Positive, ScenarioError, parse_scenario
+from pydantic import Field
+
+from fosmc import config, registry
+from fosmc.config import STRUCTURAL, Positive, ScenarioError, parse_scenario
 from fosmc.controllers import CONTROLLERS, ControllerSpec, per_run, register, same_in_batch
+from fosmc.problem import batch_key
 
 PLUGIN = textwrap.dedent('''
     """A one-file plug-in controller with its own gain section `[my_controller]`."""
@@ -52,9 +55,9 @@ PLUGIN = textwrap.dedent('''
             return u, state
 
 
-    def build(runs):
-        return MyController(runs[0].time.step, per_run(runs, "my_controller.gain"),
-                            per_run(runs, "my_controller.damping"))
+    def build(problem):
+        return MyController(problem.h, per_run(problem.scenarios, "my_controller.gain"),
+                            per_run(problem.scenarios, "my_controller.damping"))
 
 
     SPEC = ControllerSpec("my_controller", "a PD plug-in with its own gains", build, section="my_controller",
@@ -65,14 +68,16 @@ PLUGIN = textwrap.dedent('''
 class Gains(BaseModel):
     model_config = ConfigDict(extra="forbid", frozen=True)
     gain: Positive = 1.0
+    order: int = Field(3, json_schema_extra=STRUCTURAL)
 
 
 seen: list = []
 
 
-def _build(runs):
+def _build(problem):
+    runs = problem.scenarios
     seen.append((per_run(runs, "my_controller.gain"), runs[0].gains("my_controller")))
-    return CONTROLLERS["ntsmc"].build(runs)
+    return CONTROLLERS["ntsmc"].build(problem)
 
 
 @pytest.fixture
@@ -81,7 +86,7 @@ def plugin():
     seen.clear()
     yield spec
     del CONTROLLERS["my_controller"]
-    del config._GAIN_SECTIONS["my_controller"]
+    del registry.GAIN_SECTIONS["my_controller"]
 
 
 def test_gains_load_from_a_toml_scenario(plugin, tmp_path):
@@ -91,7 +96,8 @@ def test_gains_load_from_a_toml_scenario(plugin, tmp_path):
     s = config.load_scenario(path)
     assert s.gains("my_controller").gain == 3.5
     assert config.get_path(s, "my_controller.gain") == 3.5
-    assert s.to_dict()["my_controller"] == {"gain": 3.5}
+    assert s.to_dict()["my_controller"] == {"gain": 3.5, "order": 3}
+    assert s.my_controller.gain == 3.5  # a declared section reads like a field
     assert parse_scenario(tomllib.loads(s.to_toml())) == s
     assert s.replace({"my_controller.gain": 2.0}).gains("my_controller").gain == 2.0
     assert parse_scenario({}).gains("my_controller").gain == 1.0  # the model's defaults when the table is absent
@@ -133,6 +139,8 @@ def test_without_the_plugin_the_table_is_an_error():
 
 def test_a_section_cannot_shadow_the_schema_or_come_half_declared():
     with pytest.raises(ValueError, match="section of the scenario schema"):
+        register(ControllerSpec("x_ctl", "x", _build, section="time", gains=Gains))
+    with pytest.raises(ValueError, match="gain section named 'ntsmc' is declared already"):
         register(ControllerSpec("x_ctl", "x", _build, section="ntsmc", gains=Gains))
     with pytest.raises(ValueError, match="both or neither"):
         register(ControllerSpec("x_ctl", "x", _build, section="x_ctl"))
@@ -214,4 +222,38 @@ def test_a_required_gain_without_its_table_is_named_when_read():
             s.gains("nope")
     finally:
         del CONTROLLERS["req_ctl"]
-        del config._GAIN_SECTIONS["req_ctl"]
+        del registry.GAIN_SECTIONS["req_ctl"]
+
+
+def test_the_shipped_controllers_declare_their_sections_like_a_plugin():
+    from fosmc.controllers.gains import NTSMCSettings, ProposedSettings
+
+    assert {name: CONTROLLERS[name].section for name in ("proposed", "proposed_no_nn_matched", "ntsmc")} == {
+        "proposed": "controller", "proposed_no_nn_matched": "controller", "ntsmc": "ntsmc"}
+    assert config.gain_sections()["controller"] is ProposedSettings
+    assert config.gain_sections()["ntsmc"] is NTSMCSettings
+    assert "controller" not in config.Scenario.model_fields  # not a fixed part of the schema
+    s = parse_scenario({"controller": {"alpha": 0.5}})
+    assert s.controller is s.gains("controller") and s.controller.alpha == 0.5
+
+
+def test_a_plugins_structural_field_keeps_runs_apart(plugin):
+    assert "my_controller.order" in config.structural_paths()
+    assert "my_controller.gain" not in config.structural_paths()
+    base = parse_scenario({})
+    assert batch_key(base) == batch_key(base.replace({"my_controller.gain": 2.0}))
+    assert batch_key(base) != batch_key(base.replace({"my_controller.order": 5}))
+    with pytest.raises(ValueError, match="`my_controller.order` must be the same in every run of a batch"):
+        import fosmc
+
+        fosmc.build_controller("my_controller", [base, base.replace({"my_controller.order": 5})])
+
+
+def test_the_schema_does_not_import_the_controllers():
+    """Issue 9.4: config ↔ controllers is no circle; config knows the controllers only through fosmc.registry."""
+    code = ("import sys, fosmc.config\n"
+            "assert not [m for m in sys.modules if m.startswith('fosmc.controllers')], sorted(sys.modules)\n"
+            "s = fosmc.config.parse_scenario({'controllers': ['proposed'], 'controller': {'alpha': 0.5}})\n"
+            "assert s.controller.alpha == 0.5 and 'fosmc.kernels' not in sys.modules\n")
+    proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
+    assert proc.returncode == 0, proc.stderr

@@ -2,8 +2,9 @@
 
 Every key of a scenario TOML with its type, unit, default and bounds, one table per
 ``[section]``, read from the models themselves (field annotations, ``Field`` bounds, the
-value rules' messages, the descriptions and the model docstrings). Run it after changing
-the schema::
+value rules' messages, the descriptions and the model docstrings, the structural marks).
+The controllers' gain sections (``[controller]``, ``[ntsmc]``) come from the registry, as
+each controller declares them. Run it after changing the schema::
 
     python tools/gen_scenario_reference.py          # rewrite the page
     python tools/gen_scenario_reference.py --check  # exit 1 if the page is stale
@@ -164,9 +165,10 @@ def _doc(model: type[BaseModel]) -> str:
     return inspect.cleandoc(model.__doc__ or "").split("\n\n")[0].replace("\n", " ")
 
 
-def _section(model: type[BaseModel], path: str, heading: str, lines: list[str], tables: list) -> None:
+def _section(model: type[BaseModel], path: str, heading: str, lines: list[str], tables: list,
+             fields: dict[str, FieldInfo] | None = None) -> None:
     rows = []
-    for name, field in model.model_fields.items():
+    for name, field in (model.model_fields if fields is None else fields).items():
         key = f"{path}.{name}" if path else name
         models = _models_of(field.annotation)
         unit, text = _unit(key, field.description or "")
@@ -185,12 +187,30 @@ def _section(model: type[BaseModel], path: str, heading: str, lines: list[str], 
             text = (text + "; " if text else "") + f"see [{models[0].__name__}](#{_anchor(models[0].__name__)})"
             if models[0] not in [t[0] for t in tables]:
                 tables.append((models[0], models[0].__name__))
+        if (field.json_schema_extra or {}).get("structural"):
+            text = (text + "; " if text else "") + STRUCTURAL_NOTE
         bounds = "; ".join(dict.fromkeys(rules)) or "—"
         cells = [f"`{name}`", type_name, unit, _default(field), bounds, text.replace("|", r"\|")]
         rows.append("| " + " | ".join(cells) + " |")
     intro = [_doc(model), ""] if _doc(model) else []
     lines += [heading, "", *intro, "| key | type | unit | default | bounds | meaning |",
               "|---|---|---|---|---|---|", *rows, ""]
+
+
+#: What the meaning column says of a field marked fosmc.config.STRUCTURAL.
+STRUCTURAL_NOTE = "*structural*"
+
+
+def _gain_section_fields() -> dict[str, FieldInfo]:
+    """The top-level rows of the declared gain sections, each naming the controllers that declare it."""
+    from fosmc.config import gain_sections
+    from fosmc.controllers import CONTROLLERS
+
+    rows = {}
+    for section, model in gain_sections().items():
+        owners = ", ".join(f"`{spec.name}`" for spec in CONTROLLERS.values() if spec.section == section)
+        rows[section] = FieldInfo(annotation=model, default_factory=model, description=f"gains of {owners}")
+    return rows
 
 
 def _anchor(path: str) -> str:
@@ -214,9 +234,15 @@ def render() -> str:
         "Pairs such as `[m, rad]` hold one value per channel of χ = [y, Θ]; triples `[N, N, N·m]` one per "
         "coordinate of q = [x, y, Θ].",
         "",
+        "A key marked *structural* shapes the computation, so every run of a batch must give it the same value "
+        "(runs that differ in one are simulated in separate batches); every other value may differ run by run. "
+        "The controllers' gain sections (`[controller]`, `[ntsmc]`, a plug-in's) are declared by the controllers "
+        "themselves.",
+        "",
     ]
     tables: list = []
-    _section(Scenario, "", "## Top level { #top-level }", lines, tables)
+    top = {**Scenario.model_fields, **_gain_section_fields()}
+    _section(Scenario, "", "## Top level { #top-level }", lines, tables, top)
     done = set()
     while tables:
         model, key = tables.pop(0)

@@ -11,12 +11,18 @@ names the field by its dotted path and shows the bad value::
 Shipped scenarios live in ``fosmc/scenarios/*.toml`` and are reachable by name
 (``load_scenario("paper")``).
 
-A registered controller may declare its own gain section (``ControllerSpec(section=...,
-gains=Model)``): :func:`register_gain_section` adds it to a small table here, and a scenario
-may then carry that top-level table (``[my_controller]``), validated by ``Model`` with errors
-naming the field like the rest of the schema. Read it with :meth:`Scenario.gains` or a dotted
-path (``get_path(s, "my_controller.gain")``). The table is filled by the controller registry;
-this module does not import it at import time (only, lazily, when a scenario is validated).
+The controllers' gains are not part of this schema: every controller, shipped or plug-in,
+declares its own gain section with its registry entry (``ControllerSpec(section=...,
+gains=Model)``, kept by the leaf module :mod:`fosmc.registry`), and a scenario may carry that
+top-level table (``[controller]`` for the proposed family, ``[ntsmc]``, ``[my_controller]``),
+validated by ``Model`` with errors naming the field like the rest of the schema. Read it as
+an attribute (``scenario.controller``), with :meth:`Scenario.gains` or a dotted path
+(``get_path(s, "controller.alpha")``). This module never imports the controllers: it asks the
+registry, which loads them when a scenario is first validated.
+
+Fields marked :data:`STRUCTURAL` fix the structure of a batch: every run of a batch must agree
+on them (:func:`structural_paths` lists them, for the fixed schema and every declared gain
+section); every other value may differ run by run.
 """
 
 from __future__ import annotations
@@ -24,12 +30,17 @@ from __future__ import annotations
 import difflib
 import math
 import tomllib
+import types
+import typing
 from importlib import resources
 from pathlib import Path
 from typing import Annotated, Any, Literal, Union
 
 from pydantic import (AfterValidator, BaseModel, BeforeValidator, ConfigDict, Field, PrivateAttr, Strict,
                       ValidationError, model_validator)
+
+from fosmc import registry
+from fosmc.registry import register_gain_section
 
 __all__ = [
     "Scenario",
@@ -41,6 +52,9 @@ __all__ = [
     "get_path",
     "gain_sections",
     "register_gain_section",
+    "STRUCTURAL",
+    "structural_fields",
+    "structural_paths",
 ]
 
 
@@ -87,6 +101,10 @@ MAX_STEPS = 10**9
 MAX_ENGINE_SUBSTEPS = 10_000
 #: Deepest nesting of tables and arrays a scenario file may have (the schema needs 4).
 MAX_DEPTH = 32
+
+#: ``Field(..., json_schema_extra=STRUCTURAL)`` marks a field every run of a batch must share:
+#: it shapes the computation (a time grid, a network layout), so it cannot vary along the batch axis.
+STRUCTURAL = {"structural": True}
 
 
 class _Settings(BaseModel):
@@ -140,7 +158,8 @@ class FrictionSettings(_Settings):
     viscous_omega: NonNegative = Field(0.0, description="N·m·s/rad")
     coulomb_v: NonNegative = Field(0.0, description="N")
     coulomb_omega: NonNegative = Field(0.0, description="N·m")
-    smoothing: Positive = Field(0.01, description="velocity scale of the tanh-smoothed Coulomb law")
+    smoothing: Positive = Field(0.01, description="velocity scale of the tanh-smoothed Coulomb law",
+                                json_schema_extra=STRUCTURAL)
 
 
 class MismatchSettings(_Settings):
@@ -267,8 +286,8 @@ class SinusoidTerm(_Settings):
 class StepTerm(_Settings):
     kind: Literal["step"]
     amplitude: FiniteTriple
-    start: NonNegative = 0.0
-    stop: NonNegative | None = None
+    start: NonNegative = Field(0.0, json_schema_extra=STRUCTURAL)
+    stop: NonNegative | None = Field(None, json_schema_extra=STRUCTURAL)
 
     @model_validator(mode="after")
     def _order(self):
@@ -280,8 +299,8 @@ class StepTerm(_Settings):
 class NoiseTerm(_Settings):
     kind: Literal["noise"]
     std: NonNegativeTriple = Field(description="RMS per channel [N, N, N·m]")
-    cutoff: Positive = Field(description="band limit, Hz")
-    components: Annotated[Integer, Field(ge=1, le=1024)] = 32
+    cutoff: Positive = Field(description="band limit, Hz", json_schema_extra=STRUCTURAL)
+    components: Annotated[Integer, Field(ge=1, le=1024)] = Field(32, json_schema_extra=STRUCTURAL)
 
 
 class DecayingTerm(_Settings):
@@ -319,77 +338,9 @@ class StopSettings(_Settings):
 
     max_error: PositivePair = Field((5.0, 3.0), description="|χ̄| bound [m, rad]")
     min_abs_sin: Annotated[Number, _rule(lambda v: 0 < v < 1, "must lie in (0, 1)")] = Field(
-        0.05, description="stop when the heading's |sin Θ| falls below this (the chart's singular band)"
+        0.05, description="stop when the heading's |sin Θ| falls below this (the chart's singular band)",
+        json_schema_extra=STRUCTURAL,
     )
-
-
-class DerivativeSettings(_Settings):
-    """How D^{α+1} χ̄ is computed (Grünwald–Letnikov on the control grid)."""
-
-    method: Literal["full", "short", "fast"] = "fast"
-    initial: Literal["none", "caputo"] = Field(
-        "none", description="'none' = raw GL as the paper states; 'caputo' = initial-condition corrected"
-    )
-    tol: Annotated[Number, _rule(lambda v: 1e-12 <= v < 1, "must lie in [1e-12, 1)")] | None = Field(
-        None, description="error bound for 'short'/'fast' (units of h^-γ max|f|)"
-    )
-
-
-class NetworkSettings(_Settings):
-    """The RBF network (3.6)–(3.7) and its update law (4.1)."""
-
-    nodes: Annotated[Integer, Field(ge=1, le=4096)] = 9
-    layout: Literal["diagonal", "random", "grid"] = "diagonal"
-    width: Positive | None = Field(None, description="Gaussian width in normalised input units; default from spacing")
-    learning_rate: Positive = Field(1.36, description="Λ_H = λ I")
-    leakage: NonNegative = Field(0.0, description="σ-modification; 0 = the paper's law")
-    error_range: PositivePair = Field((0.5, 0.5), description="expected |χ̄| [m, rad] for input normalisation")
-    error_rate_range: PositivePair = Field((1.0, 1.0), description="expected |χ̄̇| [m/s, rad/s]")
-
-
-class SwitchingSettings(_Settings):
-    """The switching function of the sliding-mode term."""
-
-    kind: Literal["sign", "sat", "tanh"] = "sign"
-    boundary: Positive = Field(0.05, description="boundary-layer width φ for 'sat' and 'tanh'")
-
-
-class ProposedSettings(_Settings):
-    """Gains of the proposed H∞-based adaptive FOSMC (3.1), (3.10), (4.1) and its ablations.
-
-    The defaults are the gains tuned for the ``paper`` scenario (see fosmc.experiments.tuning).
-    """
-
-    alpha: Fraction = Field(0.25, description="fractional order α of (3.1): r = D^{α+1}χ̄ + χ̄̇ + Aχ̄")
-    A: PositivePair = Field((46.5, 35.3), description="A = diag(A₁, A₂) of (3.1)")
-    P1: PositivePair = Field((112.0, 253.0), description="P₁ of (3.10)")
-    P2: NonNegativePair = Field((0.0523, 1.05), description="P₂ of (3.10), switching gain")
-    Q: PositivePair = Field((5.64, 166.0), description="Q of Δ = Qχ̄ + r/(2π²)")
-    attenuation: Positive = Field(1.17, description="attenuation level π of Δ")
-    network: NetworkSettings = Field(default_factory=NetworkSettings)
-    derivative: DerivativeSettings = Field(default_factory=DerivativeSettings)
-    switching: SwitchingSettings = Field(default_factory=SwitchingSettings)
-
-
-class NTSMCSettings(_Settings):
-    """Gains of the nonsingular terminal sliding mode baseline (Feng, Yu, Man 2002).
-
-    The defaults are the gains tuned for the ``paper`` scenario (see fosmc.experiments.tuning).
-    """
-
-    beta: PositivePair = Field((1.0, 1.0), description="β of s = χ̄ + β⁻¹ sig(χ̄̇)^{p/q}")
-    p: Annotated[Integer, Field(ge=1)] = 7
-    q: Annotated[Integer, Field(ge=1)] = 5
-    gain: PositivePair = Field((1.0, 1.0), description="switching gain η + ℓ per channel")
-    switching: SwitchingSettings = Field(default_factory=SwitchingSettings)
-
-    @model_validator(mode="after")
-    def _exponent(self):
-        if self.p % 2 == 0 or self.q % 2 == 0:
-            raise ValueError(f"`ntsmc.p` and `ntsmc.q` must be odd (Feng et al. 2002), got p = {self.p}, q = {self.q}")
-        if not 1 < self.p / self.q < 2:
-            raise ValueError(f"`ntsmc.p / ntsmc.q` must lie in (1, 2) (nonsingular condition), got {self.p}/{self.q}")
-        return self
 
 
 class PlantSettings(_Settings):
@@ -401,7 +352,8 @@ class PlantSettings(_Settings):
     :mod:`fosmc.plants.mujoco`.
     """
 
-    kind: Literal["model", "mujoco"] = Field("model", description="the plant: fosmc's model or MuJoCo")
+    kind: Literal["model", "mujoco"] = Field("model", description="the plant: fosmc's model or MuJoCo",
+                                             json_schema_extra=STRUCTURAL)
     wheel_friction: Annotated[Number, _rule(lambda v: _finite(v) and 0 < v <= 100, "must lie in (0, 100]")] = Field(
         20.0, description="sliding friction μ of the wheel tread on the floor (the floor carries 0: MuJoCo takes the max)"
     )
@@ -527,34 +479,11 @@ class UncertaintySettings(_Settings):
         return self
 
 
-# ---------------------------------------------------------------------------- plug-in gain sections
-#: Gain sections declared by registered controllers: top-level table name -> pydantic model.
-_GAIN_SECTIONS: dict[str, type[BaseModel]] = {}
-
-
-def register_gain_section(name: str, model: type[BaseModel]) -> None:
-    """Let scenarios carry a top-level table ``[name]`` validated by ``model`` (a pydantic model).
-
-    Called by :func:`fosmc.controllers.register` for a :class:`~fosmc.controllers.ControllerSpec`
-    that declares ``section`` and ``gains``. A name of the fixed schema, or one declared already
-    with another model, is an error.
-    """
-    if not isinstance(name, str) or not name.isidentifier():
-        raise ValueError(f"a gain section name must be an identifier, got {name!r}")
-    if name in Scenario.model_fields:
-        raise ValueError(f"`{name}` is a section of the scenario schema already; choose another gain section name")
-    if not (isinstance(model, type) and issubclass(model, BaseModel)):
-        raise TypeError(f"the gains of section {name!r} must be a pydantic model class, got {model!r}")
-    if _GAIN_SECTIONS.get(name, model) is not model:
-        raise ValueError(f"a gain section named {name!r} is declared already")
-    _GAIN_SECTIONS[name] = model
-
-
+# ---------------------------------------------------------------------------- gain sections
 def gain_sections() -> dict[str, type[BaseModel]]:
-    """The declared plug-in gain sections (loading the controller plug-ins first)."""
-    import fosmc.controllers  # noqa: F401  (registers the shipped and entry-point controllers)
-
-    return dict(_GAIN_SECTIONS)
+    """The gain sections the registered controllers declare: table name -> pydantic model."""
+    registry.load()
+    return dict(registry.GAIN_SECTIONS)
 
 
 def _error_details(errors, prefix: tuple = ()) -> list[dict]:
@@ -575,19 +504,18 @@ class Scenario(_Settings):
     name: str = "custom"
     description: str = ""
     seed: Annotated[Integer, Field(ge=0)] = 0
-    controllers: list[str] = Field(default_factory=lambda: ["ntsmc", "proposed_delta0", "proposed"])
-    time: TimeSettings = Field(default_factory=TimeSettings)
+    controllers: list[str] = Field(default_factory=lambda: ["ntsmc", "proposed_delta0", "proposed"],
+                                   json_schema_extra=STRUCTURAL)
+    time: TimeSettings = Field(default_factory=TimeSettings, json_schema_extra=STRUCTURAL)
     robot: RobotSettings = Field(default_factory=RobotSettings)
     friction: FrictionSettings = Field(default_factory=FrictionSettings)
     mismatch: MismatchSettings = Field(default_factory=MismatchSettings)
-    reference: ReferenceSettings = Field(default_factory=ReferenceSettings)
+    reference: ReferenceSettings = Field(default_factory=ReferenceSettings, json_schema_extra=STRUCTURAL)
     initial: InitialSettings = Field(default_factory=InitialSettings)
     disturbance: DisturbanceSettings = Field(default_factory=DisturbanceSettings)
     sensor: SensorSettings = Field(default_factory=SensorSettings)
     actuator: ActuatorSettings = Field(default_factory=ActuatorSettings)
     stop: StopSettings = Field(default_factory=StopSettings)
-    controller: ProposedSettings = Field(default_factory=ProposedSettings)
-    ntsmc: NTSMCSettings = Field(default_factory=NTSMCSettings)
     plant: PlantSettings = Field(default_factory=PlantSettings)
     uncertainty: UncertaintySettings | None = Field(None, description="Monte Carlo distributions (fosmc montecarlo)")
 
@@ -615,13 +543,13 @@ class Scenario(_Settings):
 
     @model_validator(mode="after")
     def _known_controllers(self):
-        from fosmc.controllers import CONTROLLERS, load_plugins
-
-        if any(name not in CONTROLLERS for name in self.controllers):
-            load_plugins()
+        registry.load()
+        known = registry.CONTROLLERS
+        if any(name not in known for name in self.controllers):
+            registry.load_plugins()  # a plug-in whose module was mid-import at first may register now
         for name in self.controllers:
-            if name not in CONTROLLERS:
-                raise ValueError(f"`controllers` names an unknown controller {name!r}; known: {', '.join(CONTROLLERS)}")
+            if name not in known:
+                raise ValueError(f"`controllers` names an unknown controller {name!r}; known: {', '.join(known)}")
         if not self.controllers:
             raise ValueError("`controllers` must name at least one controller")
         _check_waypoint_horizon(self)
@@ -636,9 +564,7 @@ class Scenario(_Settings):
             return handler(data)
         declared = gain_sections()
         if any(k not in cls.model_fields and k not in declared for k in data):
-            from fosmc.controllers import load_plugins
-
-            load_plugins()  # a plug-in whose module was mid-import at first may declare it now
+            registry.load_plugins()  # a plug-in whose module was mid-import at first may declare it now
             declared = gain_sections()
         rest = {k: v for k, v in data.items() if k not in declared}
         errors, gains, scenario = [], {}, None
@@ -661,8 +587,20 @@ class Scenario(_Settings):
         scenario.__pydantic_private__["_gains"] = gains
         return scenario
 
+    def __getattr__(self, name: str):
+        # A declared gain section reads like a field of the schema: scenario.controller.alpha.
+        try:
+            sections = object.__getattribute__(self, "__pydantic_private__")["_gains"]
+        except (AttributeError, KeyError, TypeError):  # mid-construction: no private attributes yet
+            sections = {}
+        if name in sections:
+            return sections[name]
+        if not name.startswith("_") and name in registry.GAIN_SECTIONS:
+            return self.gains(name)
+        return super().__getattr__(name)
+
     def gains(self, section: str) -> BaseModel:
-        """The validated gains of a plug-in controller's declared section (``[section]`` in TOML).
+        """The validated gains of a controller's declared section (``[section]`` in TOML).
 
         A section declared after this scenario was built gives its model's defaults.
         """
@@ -694,6 +632,52 @@ class Scenario(_Settings):
         return _to_toml(self.to_dict())
 
 
+registry.reserve_sections(Scenario.model_fields)
+
+
+# ---------------------------------------------------------------------------- batch structure
+def structural_fields(model: type[BaseModel]) -> tuple[str, ...]:
+    """Names of the fields of ``model`` marked :data:`STRUCTURAL`."""
+    return tuple(name for name, info in model.model_fields.items()
+                 if (info.json_schema_extra or {}).get("structural"))
+
+
+def _table_model(annotation) -> type[BaseModel] | None:
+    """The model of a field holding one table (``Model`` or ``Model | None``), else None (lists, values)."""
+    if isinstance(annotation, type) and issubclass(annotation, BaseModel):
+        return annotation
+    if typing.get_origin(annotation) in (Union, types.UnionType):
+        args = [a for a in typing.get_args(annotation) if a is not type(None)]
+        if len(args) == 1:  # Model | None
+            return _table_model(args[0])
+    return None
+
+
+def _structural_paths_of(model: type[BaseModel], prefix: str) -> list[str]:
+    marked = set(structural_fields(model))
+    paths = []
+    for name, info in model.model_fields.items():
+        path = f"{prefix}{name}"
+        if name in marked:
+            paths.append(path)
+        elif (table := _table_model(info.annotation)) is not None:
+            paths += _structural_paths_of(table, path + ".")
+    return paths
+
+
+def structural_paths() -> tuple[str, ...]:
+    """Dotted paths of every field that must be equal across a batch, in schema order.
+
+    The fields marked :data:`STRUCTURAL` in the fixed schema, then in each declared gain
+    section (those of the registered controllers, shipped and plug-in). What lies in lists
+    (the disturbance terms) is compared term by term by :func:`fosmc.problem.batch_key`.
+    """
+    paths = _structural_paths_of(Scenario, "")
+    for name, model in gain_sections().items():
+        paths += _structural_paths_of(model, name + ".")
+    return tuple(paths)
+
+
 # ---------------------------------------------------------------------------- errors
 def _path(loc) -> str:
     parts = []
@@ -710,10 +694,11 @@ def _path(loc) -> str:
 def _known_keys(model: type[BaseModel], loc: tuple) -> list[str]:
     """Field names valid at the parent of ``loc`` (for 'did you mean' hints)."""
     current: Any = model
-    if model is Scenario and len(loc) > 1 and loc[0] in _GAIN_SECTIONS:
-        current, loc = _GAIN_SECTIONS[loc[0]], loc[1:]
+    sections = registry.GAIN_SECTIONS
+    if model is Scenario and len(loc) > 1 and loc[0] in sections:
+        current, loc = sections[loc[0]], loc[1:]
     elif model is Scenario and len(loc) == 1:
-        return list(Scenario.model_fields) + list(_GAIN_SECTIONS)
+        return list(Scenario.model_fields) + list(sections)
     for item in loc[:-1]:
         if isinstance(item, int) or current is None:
             continue

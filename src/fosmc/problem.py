@@ -4,8 +4,9 @@ One scenario is one run; a list of B scenarios is one batch, simulated together 
 batch axis. Numeric values (robot parameters, mismatch, friction, gains, disturbance
 amplitudes, initial errors, noise levels, torque limits, seeds) may differ run by run.
 What fixes the structure of the computation must be the same in every run of a batch: the
-time grid and integrator, the reference, the kinds of disturbance terms, and the
-controllers' structural options; :func:`batch_key` groups scenarios accordingly.
+fields the schema marks structural (:func:`fosmc.config.structural_paths`: the time grid and
+integrator, the reference, the controllers' structural options, ...) and the kinds of
+disturbance terms; :func:`batch_key` groups scenarios accordingly.
 
 Randomness is seeded per run from ``scenario.seed`` and a fixed stream number, so a run
 sees the same noise whichever batch, chunk or worker it lands in.
@@ -18,7 +19,7 @@ from typing import Sequence
 
 import numpy as np
 
-from fosmc.config import Scenario, get_path
+from fosmc.config import Scenario, get_path, structural_fields, structural_paths
 from fosmc.disturbances import (
     BandLimitedNoise,
     Decaying,
@@ -33,28 +34,15 @@ from fosmc.integrators import Integrator, make_integrator
 from fosmc.robot import ChartY, DifferentialDrive, RobotParams
 from fosmc.trajectories import PRESETS, ConstantReference, Reference, SinusoidalReference, WaypointReference
 
-__all__ = ["Problem", "build_reference", "batch_key", "STRUCTURAL_PATHS", "run_seed"]
+__all__ = ["Problem", "build_reference", "batch_key", "robots", "run_seed", "STRUCTURAL_PATHS"]
 
-#: Scenario fields that must be equal across a batch (they shape the computation).
-STRUCTURAL_PATHS = (
-    "time",
-    "reference",
-    "stop.min_abs_sin",
-    "controllers",
-    "controller.alpha",
-    "controller.derivative",
-    "controller.network.nodes",
-    "controller.network.layout",
-    "controller.network.width",
-    "controller.network.error_range",
-    "controller.network.error_rate_range",
-    "controller.switching.kind",
-    "ntsmc.p",
-    "ntsmc.q",
-    "ntsmc.switching.kind",
-    "friction.smoothing",
-    "plant.kind",
-)
+
+def __getattr__(name: str):
+    # STRUCTURAL_PATHS stays importable; it is computed, since plug-in gain sections add to it.
+    if name == "STRUCTURAL_PATHS":
+        return structural_paths()
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+
 
 # Stream numbers of the per-run random generators.
 _STREAM_SENSOR = 1
@@ -69,14 +57,43 @@ def run_seed(seed: int, stream: int, index: int = 0) -> int:
 def batch_key(scenario: Scenario) -> tuple:
     """Scenarios with equal keys can be simulated in one batch (the structure agrees)."""
     # Per term: its kind and the fields a batch must share (step times, noise band and size).
-    shared = {"step": ("start", "stop"), "noise": ("cutoff", "components")}
     terms = tuple(
-        (term.kind,) + tuple(getattr(term, field) for field in shared.get(term.kind, ()))
+        (term.kind,) + tuple(getattr(term, field) for field in structural_fields(type(term)))
         for term in scenario.disturbance.terms
     )
-    values = tuple(repr(get_path(scenario, p)) for p in STRUCTURAL_PATHS)
+    values = tuple(repr(get_path(scenario, p)) for p in structural_paths())
     random_centres = scenario.seed if scenario.controller.network.layout == "random" else None
     return values + (terms, scenario.actuator.torque_limit is None, random_centres)
+
+
+def robots(scenarios: Sequence[Scenario]) -> tuple[RobotParams, RobotParams]:
+    """The nominal robot the controllers know and the true robot of the plant, batched over runs.
+
+    Parameters
+    ----------
+    scenarios : sequence of Scenario
+        B runs; they must share ``friction.smoothing`` (structural).
+
+    Returns
+    -------
+    nominal : RobotParams
+        ``[robot]``, each field a (B,) array.
+    true : RobotParams
+        The nominal robot × (1 + ``[mismatch]``), with the friction of ``[friction]``.
+    """
+    col = lambda path: np.array([get_path(r, path) for r in scenarios], dtype=float)  # noqa: E731
+    nominal = RobotParams(
+        mass=col("robot.mass"), inertia=col("robot.inertia"), wheel_radius=col("robot.wheel_radius"),
+        half_axle=col("robot.half_axle"), com_offset=col("robot.com_offset"),
+    )
+    mismatch = Mismatch(mass=col("mismatch.mass"), inertia=col("mismatch.inertia"),
+                        wheel_radius=col("mismatch.wheel_radius"))
+    true = mismatch.apply(nominal).replace(
+        viscous_v=col("friction.viscous_v"), viscous_omega=col("friction.viscous_omega"),
+        coulomb_v=col("friction.coulomb_v"), coulomb_omega=col("friction.coulomb_omega"),
+        coulomb_smoothing=scenarios[0].friction.smoothing,
+    )
+    return nominal, true
 
 
 def build_reference(settings) -> Reference:
@@ -193,7 +210,7 @@ class Problem:
         keys = {batch_key(r) for r in runs}
         if len(keys) > 1:
             first = runs[0]
-            for path in STRUCTURAL_PATHS:
+            for path in structural_paths():
                 for i, r in enumerate(runs):
                     if get_path(r, path) != get_path(first, path):
                         raise ValueError(
@@ -206,17 +223,7 @@ class Problem:
         first = runs[0]
         col = lambda path: np.array([get_path(r, path) for r in runs], dtype=float)  # noqa: E731
 
-        nominal = RobotParams(
-            mass=col("robot.mass"), inertia=col("robot.inertia"), wheel_radius=col("robot.wheel_radius"),
-            half_axle=col("robot.half_axle"), com_offset=col("robot.com_offset"),
-        )
-        mismatch = Mismatch(mass=col("mismatch.mass"), inertia=col("mismatch.inertia"),
-                            wheel_radius=col("mismatch.wheel_radius"))
-        true = mismatch.apply(nominal).replace(
-            viscous_v=col("friction.viscous_v"), viscous_omega=col("friction.viscous_omega"),
-            coulomb_v=col("friction.coulomb_v"), coulomb_omega=col("friction.coulomb_omega"),
-            coulomb_smoothing=first.friction.smoothing,
-        )
+        nominal, true = robots(runs)
         reference = build_reference(first.reference) if reference is None else reference
         reference.check_chart(first.time.final, min_abs_sin=first.reference.min_abs_sin)
 

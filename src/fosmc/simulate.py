@@ -199,7 +199,7 @@ def simulate(
     problem = scenario if isinstance(scenario, Problem) else Problem.from_scenarios(scenario)
     if controller is None:
         controller = problem.scenarios[0].controllers[0]
-    ctrl = build_controller(controller, problem.scenarios) if isinstance(controller, str) else controller
+    ctrl = build_controller(controller, problem) if isinstance(controller, str) else controller
     if not isinstance(ctrl, Controller):
         raise TypeError(f"`controller` must be a registry name or a Controller, got {type(controller).__name__}")
     if problem.scenarios[0].plant.kind == "mujoco":  # the robot on a physics engine: fosmc.plants.mujoco

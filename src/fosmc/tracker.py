@@ -131,7 +131,7 @@ class Tracker:
         """A Tracker for a compiled :class:`~fosmc.problem.Problem` (what ``simulate`` runs)."""
         if controller is None:
             controller = problem.scenarios[0].controllers[0]
-        ctrl = build_controller(controller, problem.scenarios) if isinstance(controller, str) else controller
+        ctrl = build_controller(controller, problem) if isinstance(controller, str) else controller
         limit = None if problem.torque_limit is None else problem.torque_limit[:, 0]
         options.setdefault("min_abs_sin", problem.min_abs_sin)
         return cls(ctrl, problem.nominal, problem.reference, problem.h, torque_limit=limit, **options)

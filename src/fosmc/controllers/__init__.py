@@ -23,94 +23,77 @@ action, with ‖ξ‖² averaged along the reference at zero error (z = [0, 0, �
 (ξ ≡ 1) and whose rate is λ ‖ξ‖². A difference from ``proposed`` is then what the
 state-dependent basis adds beyond integral action.
 
-:func:`build_controller` makes a controller for one scenario or a batch of scenarios; in a
-batch, gains may differ run by run, but the structure (α, derivative method, network
-layout, switching kind, time step, reference) must be the same.
+Each shipped controller declares its gain section with its registry entry, as a plug-in does:
+the proposed family ``[controller]`` (:class:`~fosmc.controllers.gains.ProposedSettings`),
+NTSMC ``[ntsmc]`` (:class:`~fosmc.controllers.gains.NTSMCSettings`). The registry itself is
+the leaf module :mod:`fosmc.registry`, re-exported here.
+
+:func:`build_controller` makes a controller for a :class:`~fosmc.problem.Problem` (the
+nominal robot, the reference and the control period come from it, the gains from its
+scenarios), or for one scenario or a batch of them; in a batch, gains may differ run by run,
+but the fields marked structural (α, derivative method, network layout, switching kind,
+time grid, reference; :func:`fosmc.config.structural_paths`) must be the same, which
+:meth:`~fosmc.problem.Problem.from_scenarios` checks.
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass
-from typing import TYPE_CHECKING, Callable, Sequence
+from typing import TYPE_CHECKING, Sequence
 
 import numpy as np
 
+from fosmc.config import Scenario, get_path
 from fosmc.controllers.base import Controller, ControllerState, Measurement, switching_function
+from fosmc.controllers.gains import NTSMCSettings, ProposedSettings
+from fosmc.registry import CONTROLLERS, ENTRY_POINT_GROUP, ControllerSpec, load_plugins, register
 
-if TYPE_CHECKING:
-    from fosmc.config import Scenario
+if TYPE_CHECKING:  # imported when a controller is built: validating a scenario loads no kernels
+    from fosmc.problem import Problem
 
 __all__ = [
     "CONTROLLERS",
     "Controller",
     "ControllerSpec",
     "ControllerState",
+    "ENTRY_POINT_GROUP",
     "Measurement",
     "build_controller",
+    "load_plugins",
+    "per_run",
     "register",
+    "same_in_batch",
     "switching_function",
 ]
 
 
-@dataclass(frozen=True)
-class ControllerSpec:
-    """A registry entry: a name, a one-line summary and a builder from scenarios.
+def build_controller(name: str, problem) -> Controller:
+    """Build the registered controller ``name`` for a :class:`~fosmc.problem.Problem`.
 
-    A controller with gains of its own declares them as ``section`` (the top-level scenario
-    table, e.g. ``"my_controller"``) and ``gains`` (a pydantic model validating it; use the
-    strict number types of :mod:`fosmc.config` such as ``Positive`` for the schema's error
-    messages). Scenarios may then carry ``[my_controller]``; the builder reads the validated
-    values with ``runs[0].gains("my_controller")`` or, run by run,
-    ``per_run(runs, "my_controller.gain")``.
+    Parameters
+    ----------
+    name : str
+        A registered controller.
+    problem : Problem, Scenario or sequence of Scenario
+        The batch the controller is for; scenarios are compiled into a Problem first.
     """
-
-    name: str
-    summary: str
-    build: Callable[[Sequence["Scenario"]], Controller]
-    section: str | None = None
-    gains: type | None = None
-
-
-CONTROLLERS: dict[str, ControllerSpec] = {}
-
-
-def register(spec: ControllerSpec) -> ControllerSpec:
-    """Add a controller to the registry (names are unique)."""
-    if spec.name in CONTROLLERS:
-        raise ValueError(f"a controller named {spec.name!r} is already registered")
-    if (spec.section is None) != (spec.gains is None):
-        raise ValueError(f"controller {spec.name!r}: `section` and `gains` are declared together (both or neither)")
-    if spec.section is not None:
-        from fosmc.config import register_gain_section
-
-        register_gain_section(spec.section, spec.gains)
-    CONTROLLERS[spec.name] = spec
-    return spec
-
-
-def build_controller(name: str, scenarios) -> Controller:
-    """Build the registered controller ``name`` for one scenario, a batch of them, or a
-    :class:`~fosmc.problem.Problem` (its scenarios)."""
     if name not in CONTROLLERS:
         load_plugins()  # a plug-in whose module was mid-import when this module loaded registers now
     if name not in CONTROLLERS:
         raise ValueError(f"`controller` must be one of {', '.join(CONTROLLERS)}, got {name!r}")
-    from fosmc.config import Scenario
     from fosmc.problem import Problem
 
-    if isinstance(scenarios, Problem):
-        scenarios = scenarios.scenarios
-    runs = [scenarios] if isinstance(scenarios, Scenario) else list(scenarios)
-    if not runs:
-        raise ValueError("`scenarios` must hold at least one scenario")
-    return CONTROLLERS[name].build(runs)
+    if not isinstance(problem, Problem):
+        problem = Problem.from_scenarios(problem)
+    return CONTROLLERS[name].build(problem)
 
 
 # ---------------------------------------------------------------------------- builders
-def same_in_batch(runs: Sequence["Scenario"], path: str):
-    """The value at ``path``, which must be equal in every scenario of a batch."""
-    from fosmc.config import get_path
+def same_in_batch(runs: Sequence[Scenario], path: str):
+    """The value at ``path``, which must be equal in every scenario of a batch.
 
+    A builder needs it only for a rule of its own: a field marked
+    :data:`~fosmc.config.STRUCTURAL` is checked when the :class:`~fosmc.problem.Problem` is built.
+    """
     first = get_path(runs[0], path)
     for i, run in enumerate(runs[1:], start=1):
         other = get_path(run, path)
@@ -122,30 +105,28 @@ def same_in_batch(runs: Sequence["Scenario"], path: str):
     return first
 
 
-def per_run(runs: Sequence["Scenario"], path: str) -> np.ndarray:
+def per_run(runs: Sequence[Scenario], path: str) -> np.ndarray:
     """The value at ``path`` of each scenario, stacked along a leading batch axis."""
-    from fosmc.config import get_path
-
     return np.array([get_path(run, path) for run in runs], dtype=float)
 
 
-def network_for(runs: Sequence["Scenario"]):
+def _reference_grid(problem: Problem):
+    """The problem's reference sampled at 4001 points over the horizon."""
+    return problem.reference.sample_grid(np.linspace(0.0, problem.scenarios[0].time.final, 4001))
+
+
+def network_for(problem: Problem):
     """The RBF network over z = [χ̄, χ̄̇, χ_d, χ̇_d, χ̈_d], normalised by expected ranges.
 
     χ̄ and χ̄̇ use the configured ranges; the reference signals use their own range over the
     horizon, widened by 10 % and at least ±0.1 wide (so a constant or narrow signal still
     gets a usable scale).
     """
-    from fosmc.problem import build_reference
     from fosmc.rbf import RBFNetwork
 
-    settings = runs[0].controller.network
-    for path in ("controller.network.nodes", "controller.network.layout", "controller.network.width",
-                 "controller.network.error_range", "controller.network.error_rate_range", "reference", "time.final",
-                 "seed" if settings.layout == "random" else "reference"):
-        same_in_batch(runs, path)
-    reference = build_reference(runs[0].reference)
-    grid = reference.sample_grid(np.linspace(0.0, runs[0].time.final, 4001))
+    first = problem.scenarios[0]
+    settings = first.controller.network
+    grid = _reference_grid(problem)
     lower, upper = [], []
     err, rate = np.array(settings.error_range), np.array(settings.error_rate_range)
     lower += list(-err) + list(-rate)
@@ -157,7 +138,7 @@ def network_for(runs: Sequence["Scenario"]):
         upper += list(mid + half)
     return RBFNetwork.from_ranges(
         np.array(lower), np.array(upper), nodes=settings.nodes, layout=settings.layout, width=settings.width,
-        seed=runs[0].seed,
+        seed=first.seed,
     )
 
 
@@ -166,18 +147,16 @@ def _shared_or_per_run(values: np.ndarray):
     return float(values[0]) if np.all(values == values[0]) else values
 
 
-def matched_integral_network(network, runs):
+def matched_integral_network(network, problem: Problem):
     """The flat one-node network of ``proposed_no_nn_matched`` and its rate factor ‖ξ‖².
 
     Returns ``(flat, gain)``: ``flat`` has one centre at the normalised origin with a width so
     large that ξ = exp(−d²/σ²) rounds to 1 exactly for any input in range, so (4.1) integrates
     r itself; ``gain`` is the mean of ‖ξ(z)‖² of ``network`` along the reference at zero error.
     """
-    from fosmc.problem import build_reference
     from fosmc.rbf import RBFNetwork
 
-    reference = build_reference(runs[0].reference)
-    grid = reference.sample_grid(np.linspace(0.0, runs[0].time.final, 4001))
+    grid = _reference_grid(problem)
     n_t = grid.chi.shape[0]
     z = np.concatenate([np.zeros((n_t, 4)), grid.chi[:, 0], grid.chi_dot[:, 0], grid.chi_ddot[:, 0]], axis=1)
     xi = network.features(z)
@@ -186,19 +165,20 @@ def matched_integral_network(network, runs):
     return flat, gain
 
 
-def _build_fosmc(runs, *, name, fractional=True, delta=True, network=True):
+# The builders need no batch checks of their own: Problem.from_scenarios has checked that the
+# runs agree on every structural field, the gain sections' included.
+def _build_fosmc(problem: Problem, *, name, fractional=True, delta=True, network=True):
     from fosmc.controllers.proposed import FOSMC
 
-    for path in ("controller.alpha", "controller.derivative", "controller.switching.kind", "time.step"):
-        same_in_batch(runs, path)
+    runs = problem.scenarios
     c = runs[0].controller
-    net = network_for(runs) if network else None
+    net = network_for(problem) if network else None
     rate = per_run(runs, "controller.network.learning_rate")
     if network == "matched":
-        net, gain = matched_integral_network(net, runs)
+        net, gain = matched_integral_network(net, problem)
         rate = rate * gain
     return FOSMC(
-        runs[0].time.step,
+        problem.h,
         alpha=c.alpha,
         A=per_run(runs, "controller.A"),
         P1=per_run(runs, "controller.P1"),
@@ -219,20 +199,14 @@ def _build_fosmc(runs, *, name, fractional=True, delta=True, network=True):
     )
 
 
-def _build_ntsmc(runs):
+def _build_ntsmc(problem: Problem):
     from fosmc.controllers.ntsmc import NTSMC
-    from fosmc.robot import RobotParams
 
-    for path in ("ntsmc.p", "ntsmc.q", "ntsmc.switching.kind", "time.step"):
-        same_in_batch(runs, path)
-    nominal = RobotParams.stack(
-        [RobotParams(**{k: getattr(r.robot, k) for k in ("mass", "inertia", "wheel_radius", "half_axle", "com_offset")})
-         for r in runs]
-    )
+    runs = problem.scenarios
     n = runs[0].ntsmc
     return NTSMC(
-        runs[0].time.step,
-        nominal,
+        problem.h,
+        problem.nominal,
         beta=per_run(runs, "ntsmc.beta"),
         p=n.p,
         q=n.q,
@@ -242,77 +216,25 @@ def _build_ntsmc(runs):
     )
 
 
-register(ControllerSpec("proposed", "H∞-based adaptive FOSMC (3.1), (3.10), (4.1): the paper's method",
-                        lambda runs: _build_fosmc(runs, name="proposed")))
-register(ControllerSpec("proposed_delta0", "the proposed controller with Δ = 0 (no H∞ term): the paper's ablation",
-                        lambda runs: _build_fosmc(runs, name="proposed_delta0", delta=False)))
-register(ControllerSpec("proposed_integer", "the proposed controller with an integer-order surface r = χ̄̇ + Aχ̄",
-                        lambda runs: _build_fosmc(runs, name="proposed_integer", fractional=False)))
-register(ControllerSpec("proposed_no_nn", "the proposed controller without the RBF network (Ĥ ≡ 0)",
-                        lambda runs: _build_fosmc(runs, name="proposed_no_nn", network=False)))
-register(ControllerSpec("proposed_delta0_matched",
-                        "the proposed controller without Δ's Qχ̄ but with its r/(2π²): Δ = 0 at equal gain on r",
-                        lambda runs: _build_fosmc(runs, name="proposed_delta0_matched", delta="matched")))
-register(ControllerSpec("proposed_no_nn_matched",
-                        "the proposed controller with the network replaced by the integral action of equal gain",
-                        lambda runs: _build_fosmc(runs, name="proposed_no_nn_matched", network="matched")))
+def _proposed(name: str, summary: str, **ablation) -> ControllerSpec:
+    """A registry entry of the proposed family: all read the `[controller]` section."""
+    return ControllerSpec(name, summary, lambda problem: _build_fosmc(problem, name=name, **ablation),
+                          section="controller", gains=ProposedSettings)
+
+
+register(_proposed("proposed", "H∞-based adaptive FOSMC (3.1), (3.10), (4.1): the paper's method"))
+register(_proposed("proposed_delta0", "the proposed controller with Δ = 0 (no H∞ term): the paper's ablation",
+                   delta=False))
+register(_proposed("proposed_integer", "the proposed controller with an integer-order surface r = χ̄̇ + Aχ̄",
+                   fractional=False))
+register(_proposed("proposed_no_nn", "the proposed controller without the RBF network (Ĥ ≡ 0)", network=False))
+register(_proposed("proposed_delta0_matched",
+                   "the proposed controller without Δ's Qχ̄ but with its r/(2π²): Δ = 0 at equal gain on r",
+                   delta="matched"))
+register(_proposed("proposed_no_nn_matched",
+                   "the proposed controller with the network replaced by the integral action of equal gain",
+                   network="matched"))
 register(ControllerSpec("ntsmc", "nonsingular terminal SMC, Feng, Yu, Man 2002: the paper's 'existing controller'",
-                        _build_ntsmc))
-
-
-# ---------------------------------------------------------------------------- plug-ins
-#: Entry-point group through which an installed package registers controllers.
-ENTRY_POINT_GROUP = "fosmc.controllers"
-
-
-def load_plugins() -> list[str]:
-    """Register the controllers other packages declare in the ``fosmc.controllers`` entry-point group.
-
-    A one-file controller becomes usable by name from the CLI, scenario files and spawned or
-    Dask workers (each process imports this module, hence loads the plug-ins) once its
-    package declares, e.g. in ``pyproject.toml``::
-
-        [project.entry-points."fosmc.controllers"]
-        my_pid = "my_pid:SPEC"
-
-    The object named may be a :class:`ControllerSpec`, or a callable ``build(runs) ->
-    Controller`` (registered under the entry point's name, its docstring's first line as the
-    summary). A plug-in that fails to load is skipped with a warning naming it; a name that
-    is already registered is an error. Called once when this module is imported; returns the
-    names it registered.
-    """
-    import sys
-    import warnings
-    from importlib.metadata import entry_points
-
-    added = []
-    for ep in entry_points(group=ENTRY_POINT_GROUP):
-        if ep.name in CONTROLLERS and CONTROLLERS[ep.name].__dict__.get("_plugin") == ep.value:
-            continue  # loaded already
-        module = sys.modules.get(ep.module)
-        if module is not None and getattr(getattr(module, "__spec__", None), "_initializing", False):
-            # The plug-in's module is being imported right now and imported fosmc.controllers on its
-            # way (e.g. a worker unpickling its gain model): it registers on the next call, once loaded.
-            continue
-        try:
-            obj = ep.load()
-        except Exception as exc:  # a broken plug-in must not break fosmc
-            warnings.warn(f"controller plug-in {ep.name!r} ({ep.value}) failed to load: {exc}", RuntimeWarning,
-                          stacklevel=2)
-            continue
-        if isinstance(obj, ControllerSpec):
-            spec = obj
-        elif callable(obj):
-            doc = (getattr(obj, "__doc__", None) or "").strip().splitlines()
-            spec = ControllerSpec(ep.name, doc[0] if doc else f"plug-in {ep.value}", obj)
-        else:
-            warnings.warn(f"controller plug-in {ep.name!r} ({ep.value}) is neither a ControllerSpec nor callable",
-                          RuntimeWarning, stacklevel=2)
-            continue
-        register(spec)
-        object.__setattr__(spec, "_plugin", ep.value)
-        added.append(spec.name)
-    return added
-
+                        _build_ntsmc, section="ntsmc", gains=NTSMCSettings))
 
 load_plugins()

@@ -91,8 +91,8 @@ def hinf_inequality(result: Result, scenario: Scenario) -> dict[str, float]:
     Integrals by the trapezoidal rule on the recorded grid. Returns ``lhs``, ``rhs``, its three
     terms ``r_term``, ``chi_term``, ``disturbance_term``, ``ratio`` = lhs/rhs and ``holds``.
     """
-    from fosmc.disturbances import Mismatch
-    from fosmc.robot import ChartY, RobotParams
+    from fosmc.problem import robots
+    from fosmc.robot import ChartY
 
     c = scenario.controller
     Q, A = np.array(c.Q, dtype=float), np.array(c.A, dtype=float)
@@ -102,10 +102,7 @@ def hinf_inequality(result: Result, scenario: Scenario) -> dict[str, float]:
     lhs = float(trapezoid(np.sum(P * e * e, axis=-1), x=t))
     theta = np.asarray(result["chi"][:, 0, 1], dtype=float)
     # The true robot as the simulation builds it (fosmc.problem.Problem); friction does not enter M̄ or Tᵀτ_d.
-    rb, mm = scenario.robot, scenario.mismatch
-    nominal = RobotParams(mass=float(rb.mass), inertia=float(rb.inertia), wheel_radius=float(rb.wheel_radius),
-                          half_axle=float(rb.half_axle), com_offset=float(rb.com_offset))
-    true = Mismatch(mass=float(mm.mass), inertia=float(mm.inertia), wheel_radius=float(mm.wheel_radius)).apply(nominal)
+    _, true = robots([scenario])
     chart = ChartY(true, min_abs_sin=scenario.stop.min_abs_sin)
     M0 = chart.reduced_mass(theta[:1])[0]
     r0 = np.asarray(result["r"][0, 0], dtype=float)

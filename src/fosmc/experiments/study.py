@@ -396,7 +396,7 @@ def _simulate_batch(scenarios, controller: str, record):
 
     try:  # a run that cannot be built: initial heading in the singular band, gains out of range, ...
         problem = Problem.from_scenarios(list(scenarios))
-        ctrl = build_controller(controller, problem.scenarios)
+        ctrl = build_controller(controller, problem)
     except ValueError as exc:
         raise _RunFailed(_failure(exc)) from exc
     try:
