@@ -186,3 +186,31 @@ def test_fosmc_rejects_a_leakage_step_that_flips_the_weights():
     with pytest.raises(ValueError, match="`leakage` × `learning_rate` × h must be <= 1"):
         FOSMC(1e-3, learning_rate=100.0, leakage=20.0, network=None)
     FOSMC(1e-3, learning_rate=100.0, leakage=5.0, network=None)  # 0.5: fine
+
+
+# ---------------------------------------------------------------------------- built from the Problem
+def test_controllers_are_built_from_the_problem():
+    """Issue 9.4: the nominal robot, the reference and h come from the Problem, not from rebuilt scenarios."""
+    from fosmc.problem import Problem, robots
+    from fosmc.trajectories import ConstantReference
+
+    runs = [scenario(robot__mass=m) for m in (8.0, 12.0)]
+    problem = Problem.from_scenarios(runs)
+    ntsmc = build_controller("ntsmc", problem)
+    assert ntsmc.nominal is problem.nominal and ntsmc.h == problem.h
+    np.testing.assert_array_equal(robots(runs)[0].mass, [8.0, 12.0])
+    np.testing.assert_array_equal(robots(runs)[1].mass, problem.plant.params.mass)
+    # the old call form compiles the scenarios into the same problem
+    assert build_controller("proposed", runs).describe() == build_controller("proposed", problem).describe()
+    # a reference given to the Problem sets the network's input ranges
+    own = Problem.from_scenarios(runs[0], reference=ConstantReference(0.3, 1.2))
+    lower = build_controller("proposed", own).network.lower
+    np.testing.assert_allclose(lower[4:6], [0.3 - 0.1, 1.2 - 0.1])  # χ_d: the constant ± the minimum 0.1
+    assert not np.allclose(build_controller("proposed", runs[0]).network.lower[4:6], lower[4:6])
+
+
+def test_a_batch_that_disagrees_on_a_structural_gain_is_refused_naming_it():
+    with pytest.raises(ValueError, match="`controller.alpha` must be the same in every run of a batch"):
+        build_controller("proposed", [scenario(), scenario(controller__alpha=0.5)])
+    with pytest.raises(ValueError, match="`ntsmc.p` must be the same in every run of a batch"):
+        build_controller("ntsmc", [scenario(), scenario(ntsmc__p=5, ntsmc__q=3)])

@@ -251,7 +251,10 @@ def test_a_plugins_structural_field_keeps_runs_apart(plugin):
 
 def test_the_schema_does_not_import_the_controllers():
     """Issue 9.4: config ↔ controllers is no circle; config knows the controllers only through fosmc.registry."""
-    code = ("import sys, fosmc.config\n"
+    code = ("import sys, fosmc.registry\n"
+            "assert sorted(m for m in sys.modules if m.startswith('fosmc')) == ['fosmc', 'fosmc._version', "
+            "'fosmc.registry']\n"  # a leaf
+            "import fosmc.config\n"
             "assert not [m for m in sys.modules if m.startswith('fosmc.controllers')], sorted(sys.modules)\n"
             "s = fosmc.config.parse_scenario({'controllers': ['proposed'], 'controller': {'alpha': 0.5}})\n"
             "assert s.controller.alpha == 0.5 and 'fosmc.kernels' not in sys.modules\n")

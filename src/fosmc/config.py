@@ -28,6 +28,7 @@ section); every other value may differ run by run.
 from __future__ import annotations
 
 import difflib
+import functools
 import math
 import tomllib
 import types
@@ -557,7 +558,7 @@ class Scenario(_Settings):
 
     @model_validator(mode="wrap")
     @classmethod
-    def _plugin_gain_sections(cls, data, handler):
+    def _declared_gain_sections(cls, data, handler):
         # Top-level tables declared by registered controllers are validated by their own model;
         # any other unknown key stays an `extra_forbidden` error of the fixed schema.
         if not isinstance(data, dict):
@@ -636,6 +637,8 @@ registry.reserve_sections(Scenario.model_fields)
 
 
 # ---------------------------------------------------------------------------- batch structure
+# Cached: models are classes, fixed once defined, and batch_key asks for every run of a study.
+@functools.cache
 def structural_fields(model: type[BaseModel]) -> tuple[str, ...]:
     """Names of the fields of ``model`` marked :data:`STRUCTURAL`."""
     return tuple(name for name, info in model.model_fields.items()
@@ -653,13 +656,14 @@ def _table_model(annotation) -> type[BaseModel] | None:
     return None
 
 
-def _structural_paths_of(model: type[BaseModel], prefix: str) -> list[str]:
-    marked = set(structural_fields(model))
-    paths = []
+@functools.cache
+def _structural_paths_of(model: type[BaseModel], prefix: str) -> tuple[str, ...]:
+    marked = structural_fields(model)
+    paths: tuple[str, ...] = ()
     for name, info in model.model_fields.items():
         path = f"{prefix}{name}"
         if name in marked:
-            paths.append(path)
+            paths += (path,)
         elif (table := _table_model(info.annotation)) is not None:
             paths += _structural_paths_of(table, path + ".")
     return paths
@@ -675,7 +679,7 @@ def structural_paths() -> tuple[str, ...]:
     paths = _structural_paths_of(Scenario, "")
     for name, model in gain_sections().items():
         paths += _structural_paths_of(model, name + ".")
-    return tuple(paths)
+    return paths
 
 
 # ---------------------------------------------------------------------------- errors
