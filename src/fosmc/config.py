@@ -41,7 +41,7 @@ from pydantic import (AfterValidator, BaseModel, BeforeValidator, ConfigDict, Fi
                       ValidationError, model_validator)
 
 from fosmc import registry
-from fosmc.registry import register_gain_section
+from fosmc.registry import register_gain_section  # re-exported: its public home before fosmc.registry
 
 __all__ = [
     "Scenario",
