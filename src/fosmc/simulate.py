@@ -124,6 +124,12 @@ class _Tables:
         return ref, dist, noise
 
 
+def _max_threads() -> int:
+    import numba
+
+    return numba.config.NUMBA_NUM_THREADS
+
+
 def _why(problem: Problem, x_bad: np.ndarray, ref_chi: np.ndarray, b: int, t: float, code: int) -> str:
     """The message of a run that stopped at time t with reason ``code`` (fosmc.kernels.loop)."""
     if code == _kl.RK45_TOO_SMALL_STEP:
@@ -162,6 +168,7 @@ def simulate(
     every: int = 1,
     throw: bool = False,
     progress: Callable[[int, int], None] | None = None,
+    threads: int = 1,
 ) -> Result:
     """Simulate the closed loop for one scenario or a batch of scenarios.
 
@@ -181,6 +188,12 @@ def simulate(
         Raise :class:`SimulationError` at the first run that stops early.
     progress : callable, optional
         ``progress(done, total)`` called about a hundred times during the run.
+    threads : int
+        Threads the compiled loop shares the runs of a batch among (numba ``prange``; 1, the
+        default, runs them one after another in the calling thread). A run gives the same bits
+        whatever the thread count. At most ``numba.config.NUMBA_NUM_THREADS``; one parallel
+        loop runs at a time per process (calls from several Python threads take turns). The
+        Python-level driver and the MuJoCo plant ignore it.
 
     Returns
     -------
@@ -208,6 +221,10 @@ def simulate(
         return simulate_mujoco(problem, ctrl, record=record, every=every, throw=throw, progress=progress)
     if int(every) != every or every < 1:
         raise ValueError(f"`every` must be an integer >= 1, got {every!r}")
+    if isinstance(threads, bool) or not isinstance(threads, (int, np.integer)) or not 1 <= threads <= _max_threads():
+        raise ValueError(f"`threads` must be an integer from 1 to {_max_threads()} (numba's thread count), "
+                         f"got {threads!r}")
+    threads = int(threads)
     names = tuple(DEFAULT_SERIES + ctrl.diagnostics) if record is None else tuple(record)
     known = set(DEFAULT_SERIES) | set(ctrl.diagnostics)
     for name in names:
@@ -234,7 +251,7 @@ def simulate(
     with np.errstate(all="ignore"):  # failures are detected explicitly
         driver = _run_compiled if compiled else _run_python
         buffers, stop_n, stop_code, x_bad, stop_ref = driver(problem, ctrl, loop_names, every, n_rec, tables, throw,
-                                                             progress)
+                                                             progress, threads)
     if progress is not None:
         progress(N, N)
     wall = _time.perf_counter() - t0
@@ -327,13 +344,14 @@ def _first_state(problem, ctrl, ref, noise):
     return ctrl.init(B, Measurement(chi, chi_dot), sample)
 
 
-def _run_compiled(problem, ctrl, loop_names, every, n_rec, tables, throw, progress):
+def _run_compiled(problem, ctrl, loop_names, every, n_rec, tables, throw, progress, threads):
     """The whole loop in compiled blocks (shipped plant, RK4, a controller with ``run_block``)."""
     B, N, h = problem.batch_size, problem.n_steps, problem.h
     half_rw, inv_R, limit, has_limit, max_error = _common(problem)
     pp = problem.plant.kernel_constants(B)
     columns = ctrl.diagnostic_columns
     rec, rec_diag = _buffers(loop_names, n_rec, B, columns)
+    recording = (rec["x"], rec["u"], rec["tau"], rec["tau_command"], rec_diag)
     X = problem.x0.copy()
     STOP = np.zeros((B, 2), dtype=np.int64)
     XBAD = np.full((B, 5), np.nan)
@@ -355,9 +373,9 @@ def _run_compiled(problem, ctrl, loop_names, every, n_rec, tables, throw, progre
         if state is None:
             state = _first_state(problem, ctrl, ref, noise)
         running = STOP[:, 1] == _kl.RUNNING
-        ctrl.run_block(state, n0, nb, N, h, every, X, STOP, XBAD, ref, dist, has_d, noise, pp, substeps,
-                       half_rw, inv_R, limit, has_limit, problem.min_abs_sin, max_error, integ_args,
-                       rec["x"], rec["u"], rec["tau"], rec["tau_command"], rec_diag)
+        common = (X, n0, nb, N, h, every, STOP, XBAD, ref, dist, has_d, noise, pp, substeps, half_rw, inv_R, limit,
+                  has_limit, problem.min_abs_sin, max_error) + integ_args
+        ctrl.run_block(state, n0, nb, common, recording, threads)
         new = np.flatnonzero(running & (STOP[:, 1] != _kl.RUNNING))
         for b in new:
             k = STOP[b, 0] - n0
@@ -370,7 +388,7 @@ def _run_compiled(problem, ctrl, loop_names, every, n_rec, tables, throw, progre
     return _split(rec, rec_diag, loop_names, columns), STOP[:, 0], STOP[:, 1], XBAD, stop_ref
 
 
-def _run_python(problem, ctrl, loop_names, every, n_rec, tables, throw, progress):
+def _run_python(problem, ctrl, loop_names, every, n_rec, tables, throw, progress, threads):
     """One sample at a time in Python over the same compiled plant, chart and torque kernels:
     for a controller written in plain Python, or an integrator other than the built-in RK4."""
     B, N, h = problem.batch_size, problem.n_steps, problem.h

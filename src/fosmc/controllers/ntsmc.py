@@ -47,6 +47,7 @@ class NTSMCState(ControllerState):
         self.r = np.zeros((batch, 2))  # s, named r like every sliding variable here
         self.gains = gains  # the packed per-run gain rows (B, N_NTSMC) of the kernels
         self.kernel_args = kernel_args
+        self.placeholders = None  # the proposed controller's arguments of the shared loop kernel, unused here
 
     def copy(self):
         new = super().copy()
@@ -119,7 +120,7 @@ class NTSMC(Controller):
         self._has_offset = bool(np.any(self._md != 0))
 
     def kernel_gains(self, batch: int) -> np.ndarray:
-        """The per-run gain rows (B, N_NTSMC) of :func:`fosmc.kernels.controllers.ntsmc_step_run`."""
+        """The per-run gain rows (B, N_NTSMC) of :func:`fosmc.kernels.controllers.ntsmc_step`."""
         pair = lambda gain: np.broadcast_to(gain, (batch, 2))  # noqa: E731
         run = lambda value: np.broadcast_to(value, (batch,))  # noqa: E731
         g = np.zeros((batch, _kc.N_NTSMC))
@@ -152,12 +153,14 @@ class NTSMC(Controller):
     #: Where each diagnostic sits in the kernels' diagnostics row.
     diagnostic_columns = {"r": (0, 2)}
 
-    def run_block(self, state: NTSMCState, n0, nb, N, h, every, X, STOP, XBAD, REF, DIST, has_d, NOISE, PP, substeps,
-                  HALF_RW, INV_R, LIMIT, has_limit, min_abs_sin, MAX_ERR, integ_args, RX, RU, RTAU, RCMD, RDIAG) -> None:
-        """Samples n0 … n0 + nb − 1 of the closed loop, compiled (:func:`fosmc.kernels.loop.ntsmc_block`)."""
+    def run_block(self, state: NTSMCState, n0: int, nb: int, common: tuple, recording: tuple, threads: int = 1) -> None:
+        """Samples n0 … n0 + nb − 1 of the closed loop, compiled (:func:`fosmc.kernels.loop.run`
+        with this controller's arguments; ``common`` and ``recording`` come from :mod:`fosmc.simulate`)."""
         G, kind, ratio, has_offset = state.kernel_args
-        _kl.ntsmc_block(n0, nb, N, h, every, X, STOP, XBAD, REF, DIST, has_d, NOISE, PP, substeps, HALF_RW, INV_R,
-                        LIMIT, has_limit, min_abs_sin, MAX_ERR, *integ_args, G, kind, ratio, has_offset, RX, RU, RTAU, RCMD, RDIAG)
+        if state.placeholders is None or state.placeholders[1].shape[0] != G.shape[0]:
+            state.placeholders = _kl.fosmc_placeholders(G.shape[0])
+        own = (_kl.CTRL_NTSMC, G, kind) + state.placeholders + (ratio, has_offset)
+        _kl.run(common, own, recording, threads)
 
     def describe(self) -> dict[str, Any]:
         return {

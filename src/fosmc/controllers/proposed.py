@@ -233,7 +233,7 @@ class FOSMC(Controller):
 
     # ------------------------------------------------------------------ kernels
     def kernel_gains(self, batch: int) -> np.ndarray:
-        """The per-run gain rows (B, N_FOSMC) of :func:`fosmc.kernels.controllers.fosmc_step_run`.
+        """The per-run gain rows (B, N_FOSMC) of :func:`fosmc.kernels.controllers.fosmc_step`.
 
         With Δ, the r/(2π²) part of Δ joins P₁: (P₁ + 1/(2π²)) r + P₂ sign(r) + Q χ̄ is (3.10).
         ``delta=False`` (the paper's Δ = 0) drops both; ``delta="matched"`` keeps
@@ -319,19 +319,17 @@ class FOSMC(Controller):
     #: Where each diagnostic sits in the kernels' diagnostics row.
     diagnostic_columns = {"r": (0, 2), "frac": (2, 4), "h_hat": (4, 6), "weight_norm": 6}
 
-    def run_block(self, state: FOSMCState, n0, nb, N, h, every, X, STOP, XBAD, REF, DIST, has_d, NOISE, PP, substeps,
-                  HALF_RW, INV_R, LIMIT, has_limit, min_abs_sin, MAX_ERR, integ_args, RX, RU, RTAU, RCMD, RDIAG) -> None:
-        """Samples n0 … n0 + nb − 1 of the closed loop, compiled (:func:`fosmc.kernels.loop.fosmc_block`)."""
+    def run_block(self, state: FOSMCState, n0: int, nb: int, common: tuple, recording: tuple, threads: int = 1) -> None:
+        """Samples n0 … n0 + nb − 1 of the closed loop, compiled (:func:`fosmc.kernels.loop.run`
+        with this controller's arguments; ``common`` and ``recording`` come from :mod:`fosmc.simulate`)."""
         d = state.derivative
         if d is not None and d.method == "full" and n0 + nb > d._cap:
             d._grow(n0 + nb)
             state.kernel_args = _rebind(state)
-        (G, kind, method, BUF, p, L, w, T, E, muK, F0, HR, mode, use_net, mid, scale, centers, inv_s2, W,
-         h_ctrl) = state.kernel_args
+        G, kind, method, BUF, *rest = state.kernel_args
         m0 = d._m if d is not None and d.method == "fast" else 0
-        _kl.fosmc_block(n0, nb, N, h, every, X, STOP, XBAD, REF, DIST, has_d, NOISE, PP, substeps, HALF_RW, INV_R,
-                        LIMIT, has_limit, min_abs_sin, MAX_ERR, *integ_args, G, kind, method, BUF, m0, p, L, w, T, E, muK, F0, HR,
-                        mode, use_net, mid, scale, centers, inv_s2, W, h_ctrl, RX, RU, RTAU, RCMD, RDIAG)
+        own = (_kl.CTRL_FOSMC, G, kind, method, BUF, m0, *rest) + _kl.NTSMC_PLACEHOLDERS
+        _kl.run(common, own, recording, threads)
         if d is not None:
             d.n = n0 + nb
             if d.method == "fast":

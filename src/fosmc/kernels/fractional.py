@@ -24,7 +24,7 @@ from fosmc.kernels._jit import njit
 __all__ = ["shift", "full_push", "short_push", "fast_push"]
 
 
-@njit
+@njit(inline="always")
 def shift(f, f0, h_rate, n, mode):
     """The sample the GL sum is applied to: g_n = f_n (mode 0), f_n − f(0) (mode 1), or
     f_n − f(0) − t_n f'(0) with t_n f'(0) = n · (h f'(0)) (mode 2, the Caputo form, order > 1)."""
@@ -35,7 +35,7 @@ def shift(f, f0, h_rate, n, mode):
     return (f - f0) - n * h_rate
 
 
-@njit
+@njit(inline="always")
 def full_push(hist, n, f, f0, h_rate, mode, w, out):
     """Full memory: store g_n of every channel at column n of ``hist`` (C, capacity) and
     return out_c = Σ_{k=0}^{n} w_k g_{n−k}, summed from the oldest sample to the newest."""
@@ -47,7 +47,7 @@ def full_push(hist, n, f, f0, h_rate, mode, w, out):
         out[c] = y
 
 
-@njit
+@njit(inline="always")
 def short_push(ring, n, f, f0, h_rate, mode, w, out):
     """Short memory (Podlubny §7.3): only the last W = len(w) samples, in the ring buffer
     ``ring`` (C, W) at position n mod W; out_c = Σ_{k=0}^{min(n, W−1)} w_k g_{n−k}."""
@@ -70,7 +70,7 @@ def short_push(ring, n, f, f0, h_rate, mode, w, out):
         out[c] = y
 
 
-@njit
+@njit(inline="always")
 def fast_push(Z, n, m, p, L, T, E, muK, f, f0, h_rate, mode, out):
     """Fast: lags 0 … L−1+m exact, older lags through p decaying modes S_j (one row each).
 

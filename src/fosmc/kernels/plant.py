@@ -22,8 +22,6 @@ from __future__ import annotations
 
 import math
 
-import numpy as np
-
 from fosmc.kernels._jit import njit
 
 # Columns of the plant constants row pp.
@@ -36,14 +34,10 @@ P_INV_EPS = 10  # 1/ε of the Coulomb smoothing
 N_PLANT = 11
 
 
-@njit
-def rhs_run(x, a_tau_v, a_tau_w, pp, d, has_d, out):
-    """ẋ of one run with the torque's accelerations [a_tau_v, a_tau_w] held; d = τ_d (3,)."""
-    theta, v, omega = x[2], x[3], x[4]
-    cos, sin = math.cos(theta), math.sin(theta)
-    out[0] = v * cos  # ẋ = v cos Θ
-    out[1] = v * sin  # ẏ = v sin Θ
-    out[2] = omega  # Θ̇ = ω
+@njit(inline="always")
+def rhs(sin_theta, cos_theta, v, omega, a_tau_v, a_tau_w, pp, d0, d1, d2, has_d):
+    """ẋ = (ẋ, ẏ, Θ̇, v̇, ω̇) of one run at heading Θ (given by its sine and cosine), speeds v, ω,
+    with the torque's accelerations [a_tau_v, a_tau_w] held; τ_d = [d0, d1, d2]."""
     # friction f = b ν + c tanh(ν/ε), per unit mass / inertia
     acc_v = a_tau_v - pp[P_VISC_V] * v
     acc_w = a_tau_w - pp[P_VISC_W] * omega
@@ -54,58 +48,80 @@ def rhs_run(x, a_tau_v, a_tau_w, pp, d, has_d, out):
     acc_w -= pp[P_MD_I] * omega * v
     if has_d:
         # Sᵀ τ_d = [cos Θ d₁ + sin Θ d₂, d₃]
-        along = cos * d[0]
-        along += sin * d[1]
+        along = cos_theta * d0
+        along += sin_theta * d1
         along *= pp[P_INV_M]
         acc_v -= along
-        acc_w -= d[2] * pp[P_INV_I]
-    out[3] = acc_v
-    out[4] = acc_w
+        acc_w -= d2 * pp[P_INV_I]
+    return v * cos_theta, v * sin_theta, omega, acc_v, acc_w  # ẋ = v cos Θ, ẏ = v sin Θ, Θ̇ = ω
 
 
 @njit
-def rk4_period(x, tau, pp, dist, has_d, h, substeps, k1, k2, k3, k4, xs):
-    """Advance x (5,) in place over one control period h with the torque τ held (zero-order
-    hold), by ``substeps`` classical RK4 steps. ``dist`` (3 substeps, 3) holds τ_d at the
-    stage times t_i, t_i + dt/2, t_i + dt of each substep i."""
-    a_v = (tau[0] + tau[1]) * pp[P_TORQUE_V]  # (τ_R + τ_L)/(r_w m)
-    a_w = (tau[0] - tau[1]) * pp[P_TORQUE_W]  # R (τ_R − τ_L)/(r_w I)
+def rhs_run(x, a_tau_v, a_tau_w, pp, d, has_d, out):
+    """``rhs`` of the state x (5,) into out (5,); d = τ_d (3,)."""
+    theta = x[2]
+    k = rhs(math.sin(theta), math.cos(theta), x[3], x[4], a_tau_v, a_tau_w, pp, d[0], d[1], d[2], has_d)
+    for j in range(5):
+        out[j] = k[j]
+
+
+@njit(inline="always")
+def _axpy(x, a, k):
+    """x + a k for 5-tuples."""
+    return x[0] + a * k[0], x[1] + a * k[1], x[2] + a * k[2], x[3] + a * k[3], x[4] + a * k[4]
+
+
+@njit(inline="always")
+def rk4_period(x, sin_theta, cos_theta, tau0, tau1, pp, dist, row, has_d, h, substeps):
+    """x (a 5-tuple) after one control period h with the torque τ = [tau0, tau1] held (zero-order
+    hold), by ``substeps`` classical RK4 steps; sin_theta, cos_theta are those of x[2].
+    ``dist[row]`` (3 substeps, 3) holds τ_d at the stage times t_i, t_i + dt/2, t_i + dt of each
+    substep i (the table and its row, not a view of the row: no array is made per period)."""
+    a_v = (tau0 + tau1) * pp[P_TORQUE_V]  # (τ_R + τ_L)/(r_w m)
+    a_w = (tau0 - tau1) * pp[P_TORQUE_W]  # R (τ_R − τ_L)/(r_w I)
     dt = h / substeps
     half, sixth = 0.5 * dt, dt / 6.0
+    s, c = sin_theta, cos_theta
     for i in range(substeps):
-        rhs_run(x, a_v, a_w, pp, dist[3 * i], has_d, k1)
-        for j in range(5):
-            xs[j] = x[j] + half * k1[j]
-        rhs_run(xs, a_v, a_w, pp, dist[3 * i + 1], has_d, k2)
-        for j in range(5):
-            xs[j] = x[j] + half * k2[j]
-        rhs_run(xs, a_v, a_w, pp, dist[3 * i + 1], has_d, k3)
-        for j in range(5):
-            xs[j] = x[j] + dt * k3[j]
-        rhs_run(xs, a_v, a_w, pp, dist[3 * i + 2], has_d, k4)
-        for j in range(5):
-            x[j] = x[j] + ((2.0 * (k2[j] + k3[j]) + k1[j]) + k4[j]) * sixth
+        if i > 0:
+            s, c = math.sin(x[2]), math.cos(x[2])
+        d = 3 * i
+        k1 = rhs(s, c, x[3], x[4], a_v, a_w, pp, dist[row, d, 0], dist[row, d, 1], dist[row, d, 2], has_d)
+        xs = _axpy(x, half, k1)
+        k2 = rhs(math.sin(xs[2]), math.cos(xs[2]), xs[3], xs[4], a_v, a_w, pp, dist[row, d + 1, 0], dist[row, d + 1, 1],
+                 dist[row, d + 1, 2], has_d)
+        xs = _axpy(x, half, k2)
+        k3 = rhs(math.sin(xs[2]), math.cos(xs[2]), xs[3], xs[4], a_v, a_w, pp, dist[row, d + 1, 0], dist[row, d + 1, 1],
+                 dist[row, d + 1, 2], has_d)
+        xs = _axpy(x, dt, k3)
+        k4 = rhs(math.sin(xs[2]), math.cos(xs[2]), xs[3], xs[4], a_v, a_w, pp, dist[row, d + 2, 0], dist[row, d + 2, 1],
+                 dist[row, d + 2, 2], has_d)
+        x = (x[0] + ((2.0 * (k2[0] + k3[0]) + k1[0]) + k4[0]) * sixth,
+             x[1] + ((2.0 * (k2[1] + k3[1]) + k1[1]) + k4[1]) * sixth,
+             x[2] + ((2.0 * (k2[2] + k3[2]) + k1[2]) + k4[2]) * sixth,
+             x[3] + ((2.0 * (k2[3] + k3[3]) + k1[3]) + k4[3]) * sixth,
+             x[4] + ((2.0 * (k2[4] + k3[4]) + k1[4]) + k4[4]) * sixth)
+    return x
 
 
-@njit
-def measure_run(x, noise, chi, chi_dot):
-    """χ = [y, Θ] and χ̇ = [v sin Θ, ω] of the state (2.4), plus the sensor noise (4,)."""
-    chi[0] = x[1] + noise[0]
-    chi[1] = x[2] + noise[1]
-    chi_dot[0] = x[3] * math.sin(x[2]) + noise[2]
-    chi_dot[1] = x[4] + noise[3]
+@njit(inline="always")
+def measure(x, sin_theta, n0, n1, n2, n3):
+    """χ = [y, Θ] and χ̇ = [v sin Θ, ω] of the state (2.4) (sin_theta = sin x[2]), plus the sensor
+    noise [n0, n1, n2, n3]: returns (χ₁, χ₂, χ̇₁, χ̇₂)."""
+    return x[1] + n0, x[2] + n1, x[3] * sin_theta + n2, x[4] + n3
 
 
-@njit
-def torque_run(theta, u, half_rw, inv_R, limit, has_limit, tau_cmd, tau):
+@njit(inline="always")
+def torque(sin_theta, u0, u1, half_rw, inv_R, limit, has_limit):
     """τ = (TᵀB)⁻¹ u = (r_w/2) [sin Θ u₁ + u₂/R, sin Θ u₁ − u₂/R] with the nominal chart
-    (DESIGN.md §3), then the symmetric actuator limit."""
-    along = math.sin(theta) * u[0]  # sin Θ u₁
-    turn = u[1] * inv_R  # u₂ / R
-    tau_cmd[0] = (along + turn) * half_rw
-    tau_cmd[1] = (along - turn) * half_rw
-    for j in range(2):
-        tau[j] = min(max(tau_cmd[j], -limit), limit) if has_limit else tau_cmd[j]
+    (DESIGN.md §3), then the symmetric actuator limit: returns (τ_cmd,R, τ_cmd,L, τ_R, τ_L)."""
+    along = sin_theta * u0  # sin Θ u₁
+    turn = u1 * inv_R  # u₂ / R
+    cmd0 = (along + turn) * half_rw
+    cmd1 = (along - turn) * half_rw
+    if has_limit:
+        return cmd0, cmd1, min(max(cmd0, -limit), limit), min(max(cmd1, -limit), limit)
+    return cmd0, cmd1, cmd0, cmd1
 
 
 @njit
@@ -120,21 +136,26 @@ def rhs_batch(X, TAU, PP, D, has_d, out):
 @njit
 def rk4_batch(X, TAU, PP, DIST, has_d, h, substeps):
     """``rk4_period`` for every run, in place: DIST (B or 1, 3 substeps, 3)."""
-    k1, k2, k3, k4, xs = np.empty(5), np.empty(5), np.empty(5), np.empty(5), np.empty(5)
     for b in range(X.shape[0]):
-        bd = b if DIST.shape[0] > 1 else 0
-        rk4_period(X[b], TAU[b], PP[b], DIST[bd], has_d, h, substeps, k1, k2, k3, k4, xs)
+        x = (X[b, 0], X[b, 1], X[b, 2], X[b, 3], X[b, 4])
+        x = rk4_period(x, math.sin(x[2]), math.cos(x[2]), TAU[b, 0], TAU[b, 1], PP[b], DIST,
+                       b if DIST.shape[0] > 1 else 0, has_d, h, substeps)
+        for j in range(5):
+            X[b, j] = x[j]
 
 
 @njit
 def measure_batch(X, NOISE, CHI, CHI_DOT):
-    """``measure_run`` for every run; NOISE (B or 1, 4)."""
+    """``measure`` for every run; NOISE (B or 1, 4)."""
     for b in range(X.shape[0]):
-        measure_run(X[b], NOISE[b if NOISE.shape[0] > 1 else 0], CHI[b], CHI_DOT[b])
+        nz = NOISE[b if NOISE.shape[0] > 1 else 0]
+        CHI[b, 0], CHI[b, 1], CHI_DOT[b, 0], CHI_DOT[b, 1] = measure(X[b], math.sin(X[b, 2]), nz[0], nz[1], nz[2],
+                                                                     nz[3])
 
 
 @njit
 def torque_batch(THETA, U, HALF_RW, INV_R, LIMIT, has_limit, TAU_CMD, TAU):
-    """``torque_run`` for every run; HALF_RW, INV_R, LIMIT (B,)."""
+    """``torque`` for every run; HALF_RW, INV_R, LIMIT (B,)."""
     for b in range(U.shape[0]):
-        torque_run(THETA[b], U[b], HALF_RW[b], INV_R[b], LIMIT[b], has_limit, TAU_CMD[b], TAU[b])
+        TAU_CMD[b, 0], TAU_CMD[b, 1], TAU[b, 0], TAU[b, 1] = torque(math.sin(THETA[b]), U[b, 0], U[b, 1], HALF_RW[b],
+                                                                    INV_R[b], LIMIT[b], has_limit)

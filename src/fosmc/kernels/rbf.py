@@ -16,7 +16,7 @@ from fosmc.kernels._jit import njit
 __all__ = ["features_run", "output_run", "update_run", "features", "output", "update"]
 
 
-@njit
+@njit(inline="always")
 def features_run(z, mid, scale, centers, inv_sigma2, xi):
     """ξ_i = exp(−‖ẑ − c_i‖² / σ_i²) (3.7), with ẑ_d = (z_d − mid_d) · scale_d the input mapped
     from its expected range to [−1, 1]. z (D,), centers (N, D), inv_sigma2 = 1/σ_i² (N,)."""
@@ -29,7 +29,7 @@ def features_run(z, mid, scale, centers, inv_sigma2, xi):
         xi[i] = math.exp(-d2 * inv_sigma2[i])
 
 
-@njit
+@njit(inline="always")
 def output_run(H, xi, out):
     """ĥ_k = Σ_i Ĥ_ik ξ_i, the network term Ĥᵀξ of (3.6)/(3.10). H (N, k), xi (N,), out (k,)."""
     for k in range(H.shape[1]):
@@ -39,7 +39,7 @@ def output_run(H, xi, out):
         out[k] = y
 
 
-@njit
+@njit(inline="always")
 def update_run(H, xi, r, rate, h, leakage):
     """One forward-Euler step of (4.1) with Λ_H = λ I and σ-modification, in place:
     Ĥ ← (1 − h λ σ) Ĥ + h λ ξ rᵀ (σ = 0 is the paper's law, the exact integral of the held
