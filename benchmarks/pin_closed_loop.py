@@ -77,7 +77,8 @@ def main(argv):
                 worst, where = m, k.split(":")[1]
         l2_now, l2_old = now[label + ":l2"], old[label + ":l2"]
         rel = float(np.max(np.abs(l2_now - l2_old) / np.abs(l2_old)))
-        print(f"{label:40s} max|diff| {worst:.3e} ({where or '-'})  L2 rel move {rel:.3e}")
+        err = float(np.nanmax(np.abs(now[label + ":error"] - old[label + ":error"])))
+        print(f"{label:40s} max|diff| {worst:.3e} ({where or '-'})  error {err:.3e}  L2 rel move {rel:.3e}")
 
 
 if __name__ == "__main__":

@@ -292,12 +292,13 @@ def test_kernel_disturbance_equals_sample_grid():
     for i, ti in enumerate(t):
         kd.tau_d_batch(ti, *packed, out)
         np.testing.assert_allclose(out, grid[i], rtol=1e-13, atol=1e-14)
-    # The RK4 stage-time table (fosmc.simulate._Tables) is the same kernel, run-major.
+    # The RK4 stage-time table (fosmc.simulate._Tables), run-major: the same formulas but the
+    # multisine's sines by angle addition on the uniform grid, equal to the rounding of ω t + φ.
     table = np.empty((2, t.size, 3))
-    kd.tau_d_table(t, *packed, table)
+    kd.tau_d_table(t, *packed, kd.rotations(packed[0], packed[2], t[1] - t[0], t.size), table)
     for i, ti in enumerate(t):
         kd.tau_d_batch(ti, *packed, out)
-        np.testing.assert_array_equal(table[:, i], out)
+        np.testing.assert_allclose(table[:, i], out, rtol=0, atol=1e-15)
 
 
 def test_rk4_tables_fall_back_to_sample_grid_for_a_term_without_a_kernel():

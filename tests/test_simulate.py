@@ -238,3 +238,25 @@ def test_a_run_rk45_cannot_advance_stops_alone():
     assert res.success.tolist() == [True, False]
     assert "RK45 failed: step size became too small" in res.message[1]
     assert np.all(np.isfinite(res.x[:, 0]))
+
+
+def test_threads_give_the_same_bits_and_a_run_alone_the_same_as_in_a_batch():
+    """simulate(threads=k) shares the runs among numba threads; each run is one run_block, so
+    its bits depend neither on the thread count nor on the other runs (per-run masses,
+    friction, disturbance phases and frequencies, seeds: a Monte Carlo batch)."""
+    from fosmc.config import load_scenario
+    from fosmc.experiments.montecarlo import run_scenario
+
+    base = load_scenario("paper").replace({"time.final": 0.3})
+    runs = [run_scenario(base, 3, k)[0] for k in range(5)]
+    for name in ("proposed", "ntsmc"):
+        one_thread = simulate(runs, name, threads=1)
+        two_threads = simulate(runs, name, threads=2)
+        alone = simulate(runs[3], name)
+        assert one_thread.all_success
+        for key, values in one_thread.series.items():
+            np.testing.assert_array_equal(two_threads.series[key], values, err_msg=key)
+            np.testing.assert_array_equal(alone.series[key][:, 0], values[:, 3], err_msg=key)
+    for bad in (0, 1.5, True, 10**6):
+        with pytest.raises(ValueError, match="`threads` must be an integer from 1 to"):
+            simulate(runs[0], "ntsmc", threads=bad)

@@ -64,6 +64,9 @@ class SimulationError(RuntimeError):
 #: Control periods tabulated and run per call of the compiled loop (time-only inputs are
 #: tabulated ahead per block; the block length changes no result).
 _BLOCK = 512
+#: Samples of the reference tabulated per call of its ``sample_grid`` (64 blocks: one call
+#: for a 20 s run at 1 ms, a bounded table for long ones).
+_REF_CHUNK = 64 * _BLOCK
 
 
 class _Tables:
@@ -89,12 +92,28 @@ class _Tables:
             terms = list(d.terms) if type(d) is Sum else [d]
             if all(type(term) in (Sinusoid, Step, Decaying, BandLimitedNoise) for term in terms):
                 self._pack = _kd.pack(d, problem.batch_size)
+                # cos/sin(ω q δ) of the 2S + 1 stage times q δ, δ = h/(2S), of a block's periods
+                self._rot = _kd.rotations(self._pack[0], self._pack[2], 0.5 * (problem.h / substeps),
+                                          2 * substeps * _BLOCK + 1)
+
+        self._ref_start, self._ref, self.grid = 0, np.empty((0, 3, 2)), None
+
+    def _reference(self, n0: int, nb: int) -> np.ndarray:
+        """REF of samples n0 … n0 + nb − 1, from a table of ``_REF_CHUNK`` samples (the
+        reference is sampled per time, so a chunk holds the values a block would get)."""
+        if not (self._ref_start <= n0 and n0 + nb <= self._ref_start + self._ref.shape[0]):
+            n_total = self.problem.n_steps + 1
+            t = np.arange(n0, min(n0 + _REF_CHUNK, n_total)) * self.problem.h  # t_n = n h, as float(n) * h
+            g = self.problem.reference.sample_grid(t)
+            self._ref_start = n0
+            self._ref = np.ascontiguousarray(np.stack([g.chi[:, 0], g.chi_dot[:, 0], g.chi_ddot[:, 0]], axis=1))
+            if n0 == 0 and t.size == n_total:
+                self.grid = g  # the whole horizon: simulate's series reuse it (every = 1)
+        return self._ref[n0 - self._ref_start:n0 - self._ref_start + nb]
 
     def block(self, n0: int, nb: int):
         p, h = self.problem, self.problem.h
-        t = np.arange(n0, n0 + nb) * h  # t_n = n h, as float(n) * h
-        g = p.reference.sample_grid(t)
-        ref = np.ascontiguousarray(np.stack([g.chi[:, 0], g.chi_dot[:, 0], g.chi_ddot[:, 0]], axis=1))
+        ref = self._reference(n0, nb)
         dist = None
         if self.substeps is not None:
             if p.disturbance is None:
@@ -109,9 +128,9 @@ class _Tables:
                 times = np.concatenate([(ends[:nb, None] + np.arange(2 * S)[None, :] * half).reshape(-1), ends[nb:]])
                 idx = (2 * S * np.arange(nb)[:, None] + (2 * np.arange(S)[:, None] + np.arange(3)[None, :]).reshape(-1))
                 if self._pack is not None:
-                    # τ_d by the compiled formula of fosmc.kernels.disturbance (the one RK45 uses), run-major.
+                    # τ_d by the compiled formulas of fosmc.kernels.disturbance, run-major.
                     values = np.empty((self._pack[1].shape[1], times.size, 3))
-                    _kd.tau_d_table(times, *self._pack, values)
+                    _kd.tau_d_table(times, *self._pack, self._rot, values)
                 else:
                     grid = np.asarray(p.disturbance.sample_grid(times))  # (n_t, runs, 3)
                     values = grid.transpose(1, 0, 2)
@@ -263,7 +282,7 @@ def simulate(
         stop_index[b] = -(-stop_n[b] // every)  # first recorded sample at or after the stop
 
     t_grid = np.arange(n_rec) * (h * every)
-    series = _derive(names, buffers, t_grid, problem)
+    series = _derive(names, buffers, t_grid, problem, tables.grid if every == 1 else None)
     return finish_result(problem, ctrl, t_grid, series, alive, stop_index, messages, every, wall,
                          integrator=problem.integrator.describe(), driver="compiled" if compiled else "python")
 
@@ -307,18 +326,18 @@ def _common(problem: Problem):
 
 
 def _buffers(loop_names, n_rec, B, columns):
-    """The recording buffers the kernels fill (NaN until written; (0, 1, k) when not recorded).
+    """The recording buffers the kernels fill, run-first (B, n_rec, k) (NaN until written;
+    (1, 0, k) when not recorded).
 
-    Indexed time-first, [k, b, :], as the series are, but stored run-first in memory (a
-    transposed view of a (B, n_rec, k) array): the compiled loop runs one run after another,
-    so a run's samples land next to each other instead of B·k floats apart (one cache line
-    and often one page per write at large B). :func:`_split` makes them time-first contiguous.
+    Run-first because the compiled loop runs one run after another, so a run's samples land
+    next to each other instead of B·k floats apart (one cache line and often one page per
+    write at large B); always C-contiguous, so that every recording choice and batch size
+    calls the same compiled kernel. :func:`_split` makes them time-first (n_rec, B, k).
     """
     want = set(loop_names)
 
     def alloc(k, recorded):
-        run_first = np.full((B, n_rec, k), np.nan) if recorded else np.empty((1, 0, k))
-        return run_first.transpose(1, 0, 2)
+        return np.full((B, n_rec, k), np.nan) if recorded else np.empty((1, 0, k))
 
     rec = {name: alloc(k, name in want) for name, k in _LOOP_SERIES.items()}
     n_diag = max([0] + [(c[1] if isinstance(c, tuple) else c + 1) for c in columns.values()])
@@ -327,11 +346,14 @@ def _buffers(loop_names, n_rec, B, columns):
 
 
 def _split(rec, rec_diag, loop_names, columns):
-    out = {name: np.ascontiguousarray(rec[name]) for name in loop_names if name in _LOOP_SERIES}
+    """The recorded series, time-first and contiguous."""
+    time_first = lambda a: np.ascontiguousarray(a.transpose(1, 0, 2))  # noqa: E731
+    out = {name: time_first(rec[name]) for name in loop_names if name in _LOOP_SERIES}
     for name in loop_names:
         if name in columns:
             c = columns[name]
-            out[name] = np.ascontiguousarray(rec_diag[:, :, c[0]:c[1]] if isinstance(c, tuple) else rec_diag[:, :, c])
+            out[name] = time_first(rec_diag[:, :, c[0]:c[1]]) if isinstance(c, tuple) else \
+                np.ascontiguousarray(rec_diag[:, :, c].T)
     return out
 
 
@@ -482,12 +504,14 @@ def _allocate(names, n_rec, B, state) -> dict[str, np.ndarray]:
     return buffers
 
 
-def _derive(names, buffers, t_grid, problem: Problem) -> dict[str, np.ndarray]:
-    """The requested series, derived from the recorded ones where they are not recorded."""
+def _derive(names, buffers, t_grid, problem: Problem, ref=None) -> dict[str, np.ndarray]:
+    """The requested series, derived from the recorded ones where they are not recorded
+    (``ref``: the reference sampled on ``t_grid`` already, if it was)."""
     series: dict[str, np.ndarray] = {}
     B = problem.batch_size
     x = buffers.get("x")
-    ref = problem.reference.sample_grid(t_grid) if {"chi_d", "chi_d_dot", "chi_d_ddot", "error", "error_rate"} & set(names) else None
+    if ref is None and {"chi_d", "chi_d_dot", "chi_d_ddot", "error", "error_rate"} & set(names):
+        ref = problem.reference.sample_grid(t_grid)
     chi = chi_dot = None
     if x is not None:
         chi = x[:, :, 1:3].copy()

@@ -1,8 +1,10 @@
 """τ_d(t) at any time, for one run: what an adaptive integrator needs between the tabulated
 times, and (:func:`tau_d_table`) the table of τ_d at the RK4 stage times that the fixed-step
-loop reads; a disturbance term that is not one of the shipped kinds is tabulated by its own
+loop reads, the multisine's sines by angle addition from a per-problem table
+(:func:`rotations`); a
+disturbance term that is not one of the shipped kinds is tabulated by its own
 :meth:`fosmc.disturbances.Disturbance.sample_grid` instead (``tests/test_kernels.py`` holds
-both equal to rounding).
+all three equal to rounding).
 
 The terms of a :class:`~fosmc.disturbances.Sum` are packed by :func:`pack` into ``KIND``
 (n_terms,), ``PAR`` (n_terms, B or 1, 3, W) and ``SHARED`` (n_terms, 2, W)::
@@ -122,28 +124,54 @@ def tau_d_batch(t, KIND, PAR, SHARED, out):
         tau_d_run(t, b, KIND, PAR, SHARED, out[b])
 
 
-@njit
-def tau_d_table(times, KIND, PAR, SHARED, out):
-    """``tau_d_run`` at every time for every run of the pack: out (runs, n_t, 3), runs = PAR.shape[1].
+def rotations(KIND, SHARED, delta: float, count: int):
+    """``ROT`` of :func:`tau_d_table`: cos(ω_k m δ) and sin(ω_k m δ), m = 0 … count − 1, of
+    every sine k of every multisine term, (n_terms, count, 2, W) so that one time's entries
+    are contiguous (zeros for other terms)."""
+    rot = np.zeros((KIND.shape[0], count, 2, SHARED.shape[2]))
+    m_delta = np.arange(count) * delta
+    for j in np.flatnonzero(KIND == MULTISINE):
+        angle = np.multiply.outer(m_delta, SHARED[j, 0])
+        rot[j, :, 0], rot[j, :, 1] = np.cos(angle), np.sin(angle)
+    return rot
 
-    The RK4 loop's stage-time table (:class:`fosmc.simulate._Tables`): the same formulas the
-    RK45 path evaluates between samples. The multisine's sines depend on the time only (its
-    frequencies and phase shifts are shared, the runs differ by their coefficients), so they
-    are computed once per time for all runs; each run's sums are those of ``tau_d_run``, bit
-    for bit (``tests/test_kernels.py``).
+
+@njit
+def tau_d_table(times, KIND, PAR, SHARED, ROT, out):
+    """τ_d at uniformly spaced times t_q = times[0] + q δ (``times`` holds them as computed)
+    for every run of the pack: out (runs, n_t, 3), runs = PAR.shape[1]; the RK4 loop's
+    stage-time table (:class:`fosmc.simulate._Tables`).
+
+    The multisine's sines (band-limited noise: 2K of them, the bulk of τ_d's cost) come from
+    the angle-addition formula sin(θ₀ + ω q δ) = sin θ₀ cos(ω q δ) + cos θ₀ sin(ω q δ),
+    θ₀ = ω t_0 + φ, with the per-problem table ``ROT`` of cos/sin(ω q δ) (:func:`rotations`):
+    two libm calls per sine per table instead of one per sine per time. They differ from
+    :func:`tau_d_run`'s sin(ω t + φ) by about the rounding of the argument ω t + φ, which
+    either formula carries. The frequencies and phase shifts are shared by every run of every
+    batch (the runs differ by their coefficients), so a run's values do not depend on the
+    batch; the sines are computed once per time for all runs. The other terms (whose
+    frequencies may differ per run) are evaluated at ``times`` by :func:`tau_d_run`'s formulas.
     """
-    trig = np.empty((KIND.shape[0], SHARED.shape[2]))
-    for n in range(times.shape[0]):
-        t = times[n]
-        for j in range(KIND.shape[0]):
+    n_terms, W = KIND.shape[0], SHARED.shape[2]
+    # sin θ₀, cos θ₀ of every multisine sine at the first time
+    anchor = np.empty((n_terms, W, 2))
+    for j in range(n_terms):
+        if KIND[j] == MULTISINE:
+            for k in range(W):
+                theta = SHARED[j, 0, k] * times[0] + SHARED[j, 1, k]
+                anchor[j, k, 0], anchor[j, k, 1] = math.sin(theta), math.cos(theta)
+    trig = np.empty((n_terms, W))
+    for q in range(times.shape[0]):
+        t = times[q]
+        for j in range(n_terms):
             if KIND[j] == MULTISINE:
-                for k in range(SHARED.shape[2]):
-                    trig[j, k] = math.sin(SHARED[j, 0, k] * t + SHARED[j, 1, k])
+                for k in range(W):
+                    trig[j, k] = anchor[j, k, 0] * ROT[j, q, 0, k] + anchor[j, k, 1] * ROT[j, q, 1, k]
         for b in range(out.shape[0]):
-            o = out[b, n]
+            o = out[b, q]
             for i in range(3):
                 o[i] = 0.0
-            for j in range(KIND.shape[0]):
+            for j in range(n_terms):
                 p = PAR[j, b if PAR.shape[1] > 1 else 0]
                 if KIND[j] == MULTISINE:
                     _multisine(p, trig[j], o)

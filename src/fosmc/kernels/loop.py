@@ -125,20 +125,20 @@ def run_block(b, args):
             code, n_stop = NONFINITE_CONTROL, n
             break
         cmd0, cmd1, tau0, tau1 = torque(sin_chi, u0, u1, half_rw, inv_R, limit, has_limit)
-        if n % every == 0:
+        if n % every == 0:  # the buffers are run-first (B, n_rec, k), (1, 0, k) if not recorded
             k = n // every
-            if RX.shape[0]:
+            if RX.shape[1]:
                 for j in range(5):
-                    RX[k, b, j] = x[j]
-            if RU.shape[0]:
-                RU[k, b, 0], RU[k, b, 1] = u0, u1
-            if RTAU.shape[0]:
-                RTAU[k, b, 0], RTAU[k, b, 1] = tau0, tau1
-            if RCMD.shape[0]:
-                RCMD[k, b, 0], RCMD[k, b, 1] = cmd0, cmd1
-            if RDIAG.shape[0]:
+                    RX[b, k, j] = x[j]
+            if RU.shape[1]:
+                RU[b, k, 0], RU[b, k, 1] = u0, u1
+            if RTAU.shape[1]:
+                RTAU[b, k, 0], RTAU[b, k, 1] = tau0, tau1
+            if RCMD.shape[1]:
+                RCMD[b, k, 0], RCMD[b, k, 1] = cmd0, cmd1
+            if RDIAG.shape[1]:
                 for j in range(RDIAG.shape[2]):
-                    RDIAG[k, b, j] = diag[j]
+                    RDIAG[b, k, j] = diag[j]
         if n == N:
             break
         if integ == RK4:
@@ -171,7 +171,7 @@ def closed_loop(args):
 def closed_loop_parallel(args):
     """``closed_loop`` with the runs shared among numba's threads (each run still one ``run_block``)."""
     for b in numba.prange(args[0].shape[0]):
-        run_block(b, args)
+        run_block(np.int64(b), args)  # prange's index may be unsigned: run_block gets the same type as from closed_loop
 
 
 #: numba's thread pool is process-wide (and its ``workqueue`` layer is not reentrant): one
