@@ -293,12 +293,16 @@ def test_kernel_disturbance_equals_sample_grid():
         kd.tau_d_batch(ti, *packed, out)
         np.testing.assert_allclose(out, grid[i], rtol=1e-13, atol=1e-14)
     # The RK4 stage-time table (fosmc.simulate._Tables), run-major: the same formulas but the
-    # multisine's sines by angle addition on the uniform grid, equal to the rounding of ω t + φ.
-    table = np.empty((2, t.size, 3))
-    kd.tau_d_table(t, *packed, kd.rotations(packed[0], packed[2], t[1] - t[0], t.size), table)
-    for i, ti in enumerate(t):
-        kd.tau_d_batch(ti, *packed, out)
-        np.testing.assert_allclose(table[:, i], out, rtol=0, atol=1e-15)
+    # multisine's sines by angle addition, equal to the rounding of ω t + φ. Periods 2 … 49 of
+    # h = 0.02 s with 2 substeps: stage j of substep s at t = n h + (2s + j) h/4.
+    h, n0, nb = 0.02, 2, 48
+    table = np.empty((2, nb, 6, 3))
+    kd.tau_d_table(n0, nb, h, 2, *packed, kd.rotations(packed[0], packed[2], h / 4, 4 * nb + 1), table)
+    for i in range(nb):
+        for s in range(2):
+            for j in range(3):
+                kd.tau_d_batch((n0 + i) * h + (2 * s + j) * (h / 4), *packed, out)
+                np.testing.assert_allclose(table[:, i, 3 * s + j], out, rtol=0, atol=1e-15)
 
 
 def test_rk4_tables_fall_back_to_sample_grid_for_a_term_without_a_kernel():

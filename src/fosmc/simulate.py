@@ -123,18 +123,18 @@ class _Tables:
                 # with δ = h/(2S); the last one of a period is t_{n+1} = (n+1) h itself, shared with the
                 # next period's first, so τ_d is evaluated at 2S times per period instead of 3S.
                 S = self.substeps
-                half = 0.5 * (h / S)
-                ends = np.arange(n0, n0 + nb + 1) * h
-                times = np.concatenate([(ends[:nb, None] + np.arange(2 * S)[None, :] * half).reshape(-1), ends[nb:]])
-                idx = (2 * S * np.arange(nb)[:, None] + (2 * np.arange(S)[:, None] + np.arange(3)[None, :]).reshape(-1))
                 if self._pack is not None:
                     # τ_d by the compiled formulas of fosmc.kernels.disturbance, run-major.
-                    values = np.empty((self._pack[1].shape[1], times.size, 3))
-                    _kd.tau_d_table(times, *self._pack, self._rot, values)
+                    dist = np.empty((self._pack[1].shape[1], nb, 3 * S, 3))
+                    _kd.tau_d_table(n0, nb, h, S, *self._pack, self._rot, dist)
                 else:
+                    half = 0.5 * (h / S)
+                    ends = np.arange(n0, n0 + nb + 1) * h
+                    times = np.concatenate([(ends[:nb, None] + np.arange(2 * S)[None, :] * half).reshape(-1),
+                                            ends[nb:]])
+                    idx = (2 * S * np.arange(nb)[:, None] + (2 * np.arange(S)[:, None] + np.arange(3)[None, :]).reshape(-1))
                     grid = np.asarray(p.disturbance.sample_grid(times))  # (n_t, runs, 3)
-                    values = grid.transpose(1, 0, 2)
-                dist = np.ascontiguousarray(values[:, idx])  # (runs, nb, 3 S, 3)
+                    dist = np.ascontiguousarray(grid.transpose(1, 0, 2)[:, idx])  # (runs, nb, 3 S, 3)
         if p.sensor is None:
             noise = self._zero_noise[:, :nb]
         else:

@@ -137,44 +137,76 @@ def rotations(KIND, SHARED, delta: float, count: int):
 
 
 @njit
-def tau_d_table(times, KIND, PAR, SHARED, ROT, out):
-    """τ_d at uniformly spaced times t_q = times[0] + q δ (``times`` holds them as computed)
-    for every run of the pack: out (runs, n_t, 3), runs = PAR.shape[1]; the RK4 loop's
-    stage-time table (:class:`fosmc.simulate._Tables`).
+def tau_d_table(n0, nb, h, substeps, KIND, PAR, SHARED, ROT, out):
+    """τ_d at the RK4 stage times of control periods n0 … n0 + nb − 1 for every run of the
+    pack: out (runs, nb, 3 substeps, 3), runs = PAR.shape[1], out[b, i, 3 s + j] at stage j
+    (0: start, 1: middle, 2: end) of substep s of period n0 + i; the table the RK4 loop reads
+    (:class:`fosmc.simulate._Tables`).
+
+    The stage times of substep s of period n are t_n + 2s δ, t_n + (2s + 1) δ, t_n + (2s + 2) δ
+    with t_n = n h and δ = h/(2S), the end of one substep being the start of the next and the
+    end of a period t_{n+1} itself: the times t_q = t_{n(q)} + k(q) δ, q = 2S (n − n0) + k,
+    k = 0 … 2S − 1, and the final t_{n0+nb}, each evaluated once.
 
     The multisine's sines (band-limited noise: 2K of them, the bulk of τ_d's cost) come from
     the angle-addition formula sin(θ₀ + ω q δ) = sin θ₀ cos(ω q δ) + cos θ₀ sin(ω q δ),
-    θ₀ = ω t_0 + φ, with the per-problem table ``ROT`` of cos/sin(ω q δ) (:func:`rotations`):
-    two libm calls per sine per table instead of one per sine per time. They differ from
+    θ₀ = ω t_{n0} + φ, with the per-problem table ``ROT`` of cos/sin(ω q δ) (:func:`rotations`):
+    two libm calls per sine per block instead of one per sine per time. They differ from
     :func:`tau_d_run`'s sin(ω t + φ) by about the rounding of the argument ω t + φ, which
     either formula carries. The frequencies and phase shifts are shared by every run of every
-    batch (the runs differ by their coefficients), so a run's values do not depend on the
+    batch (the runs differ by their coefficients), so a run's values do not depend on its
     batch; the sines are computed once per time for all runs. The other terms (whose
-    frequencies may differ per run) are evaluated at ``times`` by :func:`tau_d_run`'s formulas.
+    frequencies may differ per run) are evaluated at t_q by :func:`tau_d_run`'s formulas, a
+    sinusoid's sine once per distinct argument.
     """
     n_terms, W = KIND.shape[0], SHARED.shape[2]
-    # sin θ₀, cos θ₀ of every multisine sine at the first time
+    S2 = 2 * substeps
+    delta = 0.5 * (h / substeps)
+    # sin θ₀, cos θ₀ of every multisine sine at t_{n0}
     anchor = np.empty((n_terms, W, 2))
     for j in range(n_terms):
         if KIND[j] == MULTISINE:
             for k in range(W):
-                theta = SHARED[j, 0, k] * times[0] + SHARED[j, 1, k]
+                theta = SHARED[j, 0, k] * (n0 * h) + SHARED[j, 1, k]
                 anchor[j, k, 0], anchor[j, k, 1] = math.sin(theta), math.cos(theta)
     trig = np.empty((n_terms, W))
-    for q in range(times.shape[0]):
-        t = times[q]
+    value = np.empty(3)
+    # the last argument and sine of each sinusoid channel: runs with the same ω t + φ (every
+    # run, unless frequencies or phases are drawn per run) reuse the sine, the very same number
+    last_arg, last_sin = np.full((n_terms, 3), np.nan), np.empty((n_terms, 3))
+    for q in range(S2 * nb + 1):
+        i, k = q // S2, q % S2
+        t = (n0 + i) * h + k * delta  # t_n + k δ, as float(n) h + float(k) δ
         for j in range(n_terms):
             if KIND[j] == MULTISINE:
-                for k in range(W):
-                    trig[j, k] = anchor[j, k, 0] * ROT[j, q, 0, k] + anchor[j, k, 1] * ROT[j, q, 1, k]
+                for kk in range(W):
+                    trig[j, kk] = anchor[j, kk, 0] * ROT[j, q, 0, kk] + anchor[j, kk, 1] * ROT[j, q, 1, kk]
         for b in range(out.shape[0]):
-            o = out[b, q]
-            for i in range(3):
-                o[i] = 0.0
+            for c in range(3):
+                value[c] = 0.0
             for j in range(n_terms):
                 p = PAR[j, b if PAR.shape[1] > 1 else 0]
                 if KIND[j] == MULTISINE:
-                    _multisine(p, trig[j], o)
+                    _multisine(p, trig[j], value)
+                elif KIND[j] == SINUSOID:
+                    for c in range(3):  # a sin(ω t + φ), as _term
+                        arg = t * p[c, 1] + p[c, 2]
+                        if arg != last_arg[j, c]:
+                            last_arg[j, c], last_sin[j, c] = arg, math.sin(arg)
+                        value[c] += last_sin[j, c] * p[c, 0]
                 else:
-                    for i in range(3):
-                        o[i] += _term(KIND[j], p, i, t)
+                    for c in range(3):
+                        value[c] += _term(KIND[j], p, c, t)
+            # t_q is the start (k even) or the middle (k odd) of substep k // 2 of period i, and for
+            # k even also the end of the substep before (the last one of period i − 1 if k = 0)
+            s = k // 2
+            if i < nb:
+                for c in range(3):
+                    out[b, i, 3 * s + (k % 2), c] = value[c]
+            if k % 2 == 0:
+                if s > 0:
+                    for c in range(3):
+                        out[b, i, 3 * s - 1, c] = value[c]
+                elif i > 0:
+                    for c in range(3):
+                        out[b, i - 1, 3 * substeps - 1, c] = value[c]

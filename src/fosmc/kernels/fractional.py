@@ -88,11 +88,20 @@ def fast_push(Z, n, m, p, L, T, E, muK, f, f0, h_rate, mode, out):
         Z[c, last] = shift(f[c], f0[c], h_rate[c], n, mode)
         out[c] = 0.0
     # out_c = Σ_r T[m, r] Z[c, r], rows in order; the channels inner, so their sums (each in
-    # the same order as alone) proceed side by side
-    for r in range(last + 1):
-        weight = T[m, r]
-        for c in range(C):
-            out[c] += weight * Z[c, r]
+    # the same order as alone) proceed side by side. Two channels (the controller's χ̄): the
+    # same sums in two locals, which stay in registers (out may alias Z for all LLVM knows).
+    if C == 2:
+        y0, y1 = 0.0, 0.0
+        for r in range(last + 1):
+            weight = T[m, r]
+            y0 += weight * Z[0, r]
+            y1 += weight * Z[1, r]
+        out[0], out[1] = y0, y1
+    else:
+        for r in range(last + 1):
+            weight = T[m, r]
+            for c in range(C):
+                out[c] += weight * Z[c, r]
     m += 1
     if m == K:
         acc = np.empty(p)

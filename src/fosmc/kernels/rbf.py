@@ -22,11 +22,15 @@ def features_run(z, mid, scale, centers, inv_sigma2, xi):
     from its expected range to [−1, 1]. z (D,), centers (N, D), inv_sigma2 = 1/σ_i² (N,)."""
     N, D = centers.shape
     for i in range(N):
-        d2 = 0.0
-        for d in range(D):
-            diff = (z[d] - mid[d]) * scale[d] - centers[i, d]  # ẑ_d − c_id
-            d2 += diff * diff
-        xi[i] = math.exp(-d2 * inv_sigma2[i])
+        xi[i] = 0.0
+    # ‖ẑ − c_i‖² summed over d in order for every node at once, so that ẑ_d is mapped once
+    for d in range(D):
+        z_hat = (z[d] - mid[d]) * scale[d]
+        for i in range(N):
+            diff = z_hat - centers[i, d]  # ẑ_d − c_id
+            xi[i] += diff * diff
+    for i in range(N):
+        xi[i] = math.exp(-xi[i] * inv_sigma2[i])
 
 
 @njit(inline="always")
