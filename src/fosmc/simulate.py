@@ -18,8 +18,9 @@ Two drivers over the same compiled kernels (:mod:`fosmc.kernels`):
 
 * **compiled** — the shipped controllers (they provide ``run_block``) with RK4 or RK45: the
   whole loop runs in :mod:`fosmc.kernels.loop`, one run after another inside each block of
-  :data:`_BLOCK` control periods; only the time-only inputs (reference, τ_d at the RK4 stage
-  times, sensor noise) are tabulated in numpy per block.
+  :data:`_BLOCK` control periods (or the runs shared among ``threads`` numba threads); only
+  the time-only inputs (reference, τ_d at the RK4 stage times, sensor noise) are tabulated
+  per block, outside the loop kernel.
 * **Python-level** — any other controller (one written in plain Python: it only needs the
   ``init``/``step`` protocol) or integrator: the same loop one sample at a time in Python,
   calling the same compiled measurement, stop test, torque map and RK4 kernels, so a shipped

@@ -26,27 +26,29 @@ from fosmc.kernels._jit import njit
 SINUSOID, STEP, DECAYING, MULTISINE = 0, 1, 2, 3
 
 
-@njit
-def _term(kind, p, i, t):
-    """Channel i of one sinusoid, step or decaying term with parameters p (3, W) at time t."""
+@njit(inline="always")
+def _term(kind, PAR, j, b, i, t):
+    """Channel i of the sinusoid, step or decaying term j of run (row) b at time t, its
+    parameters PAR[j, b] (3, W) read in place (no array is made per call)."""
     if kind == SINUSOID:
-        return math.sin(t * p[i, 1] + p[i, 2]) * p[i, 0]
+        return math.sin(t * PAR[j, b, i, 1] + PAR[j, b, i, 2]) * PAR[j, b, i, 0]
     if kind == STEP:
-        return p[i, 0] if (p[i, 1] <= t and t < p[i, 2]) else 0.0
+        return PAR[j, b, i, 0] if (PAR[j, b, i, 1] <= t and t < PAR[j, b, i, 2]) else 0.0
     if kind == DECAYING:
-        return math.exp(t * p[i, 1]) * math.sin(t * p[i, 2] + p[i, 3]) * p[i, 0]
+        return math.exp(t * PAR[j, b, i, 1]) * math.sin(t * PAR[j, b, i, 2] + PAR[j, b, i, 3]) * PAR[j, b, i, 0]
     return 0.0
 
 
-@njit
-def _multisine(p, trig, out):
-    """out_i += Σ_k trig_k p[i, k] for the three channels, k in order (trig_k = sin(ω_k t + φ_k))."""
+@njit(inline="always")
+def _multisine(PAR, j, b, trig, out):
+    """out_i += Σ_k trig[j, k] PAR[j, b, i, k] for the three channels, k in order
+    (trig[j, k] = sin(ω_k t + φ_k) of the multisine term j)."""
     v0, v1, v2 = 0.0, 0.0, 0.0
-    for k in range(trig.shape[0]):
-        s = trig[k]
-        v0 += s * p[0, k]
-        v1 += s * p[1, k]
-        v2 += s * p[2, k]
+    for k in range(trig.shape[1]):
+        s = trig[j, k]
+        v0 += s * PAR[j, b, 0, k]
+        v1 += s * PAR[j, b, 1, k]
+        v2 += s * PAR[j, b, 2, k]
     out[0] += v0
     out[1] += v1
     out[2] += v2
@@ -57,23 +59,23 @@ def tau_d_run(t, b, KIND, PAR, SHARED, out):
     """τ_d(t) = Σ terms of run b, into out (3,), the terms added in order."""
     for i in range(3):
         out[i] = 0.0
+    bp = b if PAR.shape[1] > 1 else 0
     for j in range(KIND.shape[0]):
-        p = PAR[j, b if PAR.shape[1] > 1 else 0]
         kind = KIND[j]
         if kind == MULTISINE:
             # The 2K sines are shared by the three channels: computed once (tau_d_table: once for all runs).
             v0, v1, v2 = 0.0, 0.0, 0.0
             for k in range(SHARED.shape[2]):
                 s = math.sin(SHARED[j, 0, k] * t + SHARED[j, 1, k])
-                v0 += s * p[0, k]
-                v1 += s * p[1, k]
-                v2 += s * p[2, k]
+                v0 += s * PAR[j, bp, 0, k]
+                v1 += s * PAR[j, bp, 1, k]
+                v2 += s * PAR[j, bp, 2, k]
             out[0] += v0
             out[1] += v1
             out[2] += v2
         else:
             for i in range(3):
-                out[i] += _term(kind, p, i, t)
+                out[i] += _term(kind, PAR, j, bp, i, t)
 
 
 def pack(disturbance, batch: int):
@@ -184,19 +186,19 @@ def tau_d_table(n0, nb, h, substeps, KIND, PAR, SHARED, ROT, out):
         for b in range(out.shape[0]):
             for c in range(3):
                 value[c] = 0.0
+            bp = b if PAR.shape[1] > 1 else 0
             for j in range(n_terms):
-                p = PAR[j, b if PAR.shape[1] > 1 else 0]
                 if KIND[j] == MULTISINE:
-                    _multisine(p, trig[j], value)
+                    _multisine(PAR, j, bp, trig, value)
                 elif KIND[j] == SINUSOID:
                     for c in range(3):  # a sin(ω t + φ), as _term
-                        arg = t * p[c, 1] + p[c, 2]
+                        arg = t * PAR[j, bp, c, 1] + PAR[j, bp, c, 2]
                         if arg != last_arg[j, c]:
                             last_arg[j, c], last_sin[j, c] = arg, math.sin(arg)
-                        value[c] += last_sin[j, c] * p[c, 0]
+                        value[c] += last_sin[j, c] * PAR[j, bp, c, 0]
                 else:
                     for c in range(3):
-                        value[c] += _term(KIND[j], p, c, t)
+                        value[c] += _term(KIND[j], PAR, j, bp, c, t)
             # t_q is the start (k even) or the middle (k odd) of substep k // 2 of period i, and for
             # k even also the end of the substep before (the last one of period i − 1 if k = 0)
             s = k // 2
