@@ -47,28 +47,37 @@ def _wall(fn, repeats: int) -> float:
 
 
 def _breakdown(scenario) -> dict[str, float]:
-    """Seconds of one 20 s run spent tabulating time-only inputs vs inside the compiled loop."""
+    """Seconds of one 20 s run by part: the compiled loop, the time-only tables, and the
+    setup and derivation steps around the loop (each timed by wrapping the function)."""
     import fosmc.simulate as S
 
-    spent = {"tables": 0.0}
-    original = S._Tables.block
+    spent = dict.fromkeys(("tables", "problem", "controller", "derive"), 0.0)
+    wrapped = {"tables": (S._Tables, "block"), "derive": (S, "_derive"), "controller": (S, "build_controller")}
+    originals = {key: getattr(owner, name) for key, (owner, name) in wrapped.items()}
+    original_problem = S.Problem.__dict__["from_scenarios"]  # the classmethod itself, restored as it was
 
-    def timed(self, n0, nb):
-        t0 = time.perf_counter()
-        out = original(self, n0, nb)
-        spent["tables"] += time.perf_counter() - t0
-        return out
+    def timer(key, fn):
+        def timed(*args, **kwargs):
+            t0 = time.perf_counter()
+            out = fn(*args, **kwargs)
+            spent[key] += time.perf_counter() - t0
+            return out
+        return timed
 
-    S._Tables.block = timed
+    for key, (owner, name) in wrapped.items():
+        setattr(owner, name, timer(key, originals[key]))
+    S.Problem.from_scenarios = staticmethod(timer("problem", S.Problem.from_scenarios))
     try:
         t0 = time.perf_counter()
         res = simulate(scenario, "proposed", record=("error", "tau"))
         spent["total"] = time.perf_counter() - t0
         spent["loop"] = res.metadata["wall_time_s"]
     finally:
-        S._Tables.block = original
+        for key, (owner, name) in wrapped.items():
+            setattr(owner, name, originals[key])
+        S.Problem.from_scenarios = original_problem
     spent["kernel"] = spent["loop"] - spent["tables"]
-    spent["outside"] = spent["total"] - spent["loop"]
+    spent["other"] = spent["total"] - spent["loop"] - spent["problem"] - spent["controller"] - spent["derive"]
     return spent
 
 
@@ -181,22 +190,30 @@ def run() -> str:
     parts = sorted((_breakdown(scenario) for _ in range(5)), key=lambda d: d["total"])[2]
     lines += ["### Where one run's time goes (proposed, error and tau; median run of 5)", "",
               "| part | time | share |", "|---|---|---|"]
-    for key, label in (("kernel", "compiled loop (plant, RK4, controller, recording)"),
-                       ("tables", "time-only inputs tabulated per block (reference in numpy, τ_d at the RK4 stages compiled)"),
-                       ("outside", "setup and series derivation (Problem, controller build, `_derive`)")):
+    for key, label in (("kernel", "compiled loop (plant, RK4, controller, recording; `fosmc.kernels.loop`)"),
+                       ("tables", "time-only inputs per block (τ_d at the RK4 stages compiled; the reference in "
+                                  "numpy, one `sample_grid` per 64 blocks)"),
+                       ("problem", "`Problem.from_scenarios` (plant, reference and its chart check, disturbance)"),
+                       ("controller", "`build_controller` (gains, RBF network from the reference's range)"),
+                       ("derive", "`_derive` (the error series from the recorded state)"),
+                       ("other", "the rest (validation, buffers, controller init, result and metadata)")):
         lines.append(f"| {label} | {parts[key] * 1e3:.1f} ms | {parts[key] / parts['total']:.0%} |")
     lines.append("")
 
     # ---- batches
     short = scenario.replace({"time.final": 2.0})
     n_short = short.time.n_steps
-    lines += ["### Batches, one process, one core (proposed, error and tau recorded, 2 s runs)", "",
-              "| batch B | wall | per run-step |", "|---|---|---|"]
+    lines += ["### Batches, one process (proposed, error and tau recorded, 2 s runs)", "",
+              "`threads` is `simulate(..., threads=k)`: the runs shared among k numba threads (the same bits "
+              "as one thread); the machine has 2 cores, shared with other sessions.", "",
+              "| batch B | threads | wall | per run-step |", "|---|---|---|---|"]
     per_step = {}
-    for B in (1, 16, 256, 1000):
-        wall = _wall(lambda: simulate([short] * B, "proposed", record=("error", "tau")), 3 if B < 1000 else 1)
-        per_step[B] = wall / (B * n_short)
-        lines.append(f"| {B} | {wall * 1e3:.0f} ms | {per_step[B] * 1e6:.3f} µs |")
+    simulate([short.replace({"time.final": 0.1})] * 2, "proposed", record=("error", "tau"), threads=2)  # compile
+    for B, threads in ((1, 1), (16, 1), (256, 1), (1000, 1), (1000, 2)):
+        wall = _wall(lambda: simulate([short] * B, "proposed", record=("error", "tau"), threads=threads),
+                     3 if B < 1000 else 1)
+        per_step[B, threads] = wall / (B * n_short)
+        lines.append(f"| {B} | {threads} | {wall * 1e3:.0f} ms | {per_step[B, threads] * 1e6:.3f} µs |")
     lines.append("")
 
     # ---- one controller step from Python
@@ -235,8 +252,8 @@ def run() -> str:
               "measured minutes apart under that same load.", ""]
     lines += ["### Targets", "", "| target | measured | status |", "|---|---|---|",
               f"| one 20 s paper run (proposed, fast) ≤ 25 ms after compile | {one * 1e3:.1f} ms | {status(one, 0.025)} |",
-              f"| batch ≤ 0.7 µs per run-step, one core (B = 1000) | {per_step[1000] * 1e6:.3f} µs | "
-              f"{status(per_step[1000], 0.7e-6)} |",
+              f"| batch ≤ 0.7 µs per run-step, one core (B = 1000) | {per_step[1000, 1] * 1e6:.3f} µs | "
+              f"{status(per_step[1000, 1], 0.7e-6)} |",
               f"| one controller step from Python ≤ 5 µs (slowest controller) | {step * 1e6:.2f} µs | "
               f"{status(step, 5e-6)} |",
               f"| first run incl. compilation ≤ ~30 s | {first:.1f} s | {status(first, 30.0)} |", ""]

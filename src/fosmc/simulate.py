@@ -75,8 +75,9 @@ class _Tables:
 
     ``block(n0, nb)`` returns the reference ``REF`` (nb, 3, 2) at t_n = n h, the disturbance
     ``DIST`` at the RK4 stage times of each period (B or 1, nb, 3 substeps, 3; None for an
-    adaptive integrator; evaluated once per distinct time, the end of a period being t_{n+1}) and the sensor noise ``NOISE`` (B or 1, nb, 4), run-major. Both drivers use
-    these same tables, so they see the same numbers.
+    adaptive integrator; evaluated once per distinct time, the end of a period being t_{n+1})
+    and the sensor noise ``NOISE`` (B or 1, nb, 4), run-major. Both drivers use these same
+    tables, so they see the same numbers.
     """
 
     def __init__(self, problem: Problem, substeps: int | None):
@@ -133,7 +134,7 @@ class _Tables:
                     ends = np.arange(n0, n0 + nb + 1) * h
                     times = np.concatenate([(ends[:nb, None] + np.arange(2 * S)[None, :] * half).reshape(-1),
                                             ends[nb:]])
-                    idx = (2 * S * np.arange(nb)[:, None] + (2 * np.arange(S)[:, None] + np.arange(3)[None, :]).reshape(-1))
+                    idx = 2 * S * np.arange(nb)[:, None] + (2 * np.arange(S)[:, None] + np.arange(3)).reshape(-1)
                     grid = np.asarray(p.disturbance.sample_grid(times))  # (n_t, runs, 3)
                     dist = np.ascontiguousarray(grid.transpose(1, 0, 2)[:, idx])  # (runs, nb, 3 S, 3)
         if p.sensor is None:
@@ -212,8 +213,9 @@ def simulate(
         Threads the compiled loop shares the runs of a batch among (numba ``prange``; 1, the
         default, runs them one after another in the calling thread). A run gives the same bits
         whatever the thread count. At most ``numba.config.NUMBA_NUM_THREADS``; one parallel
-        loop runs at a time per process (calls from several Python threads take turns). The
-        Python-level driver and the MuJoCo plant ignore it.
+        loop runs at a time per process (calls from several Python threads take turns). With
+        numba's OpenMP threading layer a process that used threads > 1 must not fork workers
+        that do too (use ``spawn``). The Python-level driver and the MuJoCo plant ignore it.
 
     Returns
     -------

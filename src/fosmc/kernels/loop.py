@@ -102,6 +102,7 @@ def run_block(b, args):
     x = (X[b, 0], X[b, 1], X[b, 2], X[b, 3], X[b, 4])
     m = m0
     code, n_stop = RUNNING, 0
+    k = (n0 + every - 1) // every  # the next recorded sample is n = k · every (a count, not n % every)
     for i in range(nb):
         n = n0 + i
         sin_theta, cos_theta = math.sin(x[2]), math.cos(x[2])
@@ -125,8 +126,7 @@ def run_block(b, args):
             code, n_stop = NONFINITE_CONTROL, n
             break
         cmd0, cmd1, tau0, tau1 = torque(sin_chi, u0, u1, half_rw, inv_R, limit, has_limit)
-        if n % every == 0:  # the buffers are run-first (B, n_rec, k), (1, 0, k) if not recorded
-            k = n // every
+        if n == k * every:  # the buffers are run-first (B, n_rec, k), (1, 0, k) if not recorded
             if RX.shape[1]:
                 for j in range(5):
                     RX[b, k, j] = x[j]
@@ -139,6 +139,7 @@ def run_block(b, args):
             if RDIAG.shape[1]:
                 for j in range(RDIAG.shape[2]):
                     RDIAG[b, k, j] = diag[j]
+            k += 1
         if n == N:
             break
         if integ == RK4:
