@@ -60,8 +60,8 @@ def fosmc_step(chi0, chi1, chi_dot0, chi_dot1, ref, row, g, kind, n, m, memory, 
     network's (:mod:`fosmc.kernels.rbf`). Writes the diagnostics row ``diag``; updates the
     memory ``buf`` and the weights Ĥ = ``H`` (N, 2) in place. ``scratch`` = (z, xi, frac, r, hh):
     z (max(D, 4),) the network input, whose first four entries hold χ̄ and χ̄̇; xi (N,) the
-    features; frac, r, hh (2,). (Grouped in tuples: a call of more than 30 arguments is one
-    numba cannot inline.)"""
+    features; frac, r, hh (2,). (Grouped in tuples because CPython compiles a call of more
+    than 30 arguments through an argument tuple, which numba's inliner refuses.)"""
     method, buf, p, L, w, T, E, muK, f0, h_rate, mode = memory
     use_net, mid, scale, centers, inv_s2, H = net
     z, xi, frac, r, hh = scratch
