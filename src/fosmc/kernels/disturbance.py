@@ -174,7 +174,8 @@ def tau_d_table(n0, nb, h, substeps, KIND, PAR, SHARED, ROT, out):
     trig = np.empty((n_terms, W))
     value = np.empty(3)
     # the last argument and sine of each sinusoid channel: runs with the same ω t + φ (every
-    # run, unless frequencies or phases are drawn per run) reuse the sine, the very same number
+    # run, unless frequencies or phases are drawn per run) and channels with the same argument
+    # reuse the sine, the very same number
     last_arg, last_sin = np.full((n_terms, 3), np.nan), np.empty((n_terms, 3))
     for q in range(S2 * nb + 1):
         i, k = q // S2, q % S2
@@ -194,7 +195,11 @@ def tau_d_table(n0, nb, h, substeps, KIND, PAR, SHARED, ROT, out):
                     for c in range(3):  # a sin(ω t + φ), as _term
                         arg = t * PAR[j, bp, c, 1] + PAR[j, bp, c, 2]
                         if arg != last_arg[j, c]:
-                            last_arg[j, c], last_sin[j, c] = arg, math.sin(arg)
+                            sine = math.nan
+                            for cc in range(c):  # a channel before with the same argument (e.g. same phase)
+                                if last_arg[j, cc] == arg:
+                                    sine = last_sin[j, cc]
+                            last_arg[j, c], last_sin[j, c] = arg, math.sin(arg) if math.isnan(sine) else sine
                         value[c] += last_sin[j, c] * PAR[j, bp, c, 0]
                 else:
                     for c in range(3):
