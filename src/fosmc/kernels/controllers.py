@@ -144,10 +144,12 @@ def fosmc_step_batch(CHI, CHI_DOT, RC, RCD, RCDD, n, m, U, DIAG, G, BUF, W, F0HR
     scale = CONST[LAY[16]:LAY[16] + D]
     centers = CONST[LAY[17]:LAY[17] + N * D].reshape((N, D))
     inv_s2 = CONST[LAY[18]:LAY[18] + N]
-    xi = np.empty(N)
-    z = np.empty(max(D, 4))
-    frac, r, hh = np.empty(2), np.empty(2), np.empty(2)
-    ref = np.empty((1, 3, 2))
+    # one allocation for the scratch (each costs about as much as the step's arithmetic)
+    nz = max(D, 4)
+    work = np.empty(N + nz + 12)
+    xi, z = work[:N], work[N:N + nz]
+    frac, r, hh = work[N + nz:N + nz + 2], work[N + nz + 2:N + nz + 4], work[N + nz + 4:N + nz + 6]
+    ref = work[N + nz + 6:].reshape((1, 3, 2))
     m_next = m
     for b in range(CHI.shape[0]):
         _ref_rows(RC, RCD, RCDD, b, ref)
