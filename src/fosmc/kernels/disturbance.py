@@ -79,7 +79,8 @@ def tau_d_run(t, b, KIND, PAR, SHARED, out):
 
 
 def pack(disturbance, batch: int):
-    """``KIND, PAR, SHARED`` for :func:`tau_d_run` from a Disturbance (None: no terms)."""
+    """``KIND, PAR, SHARED`` for :func:`tau_d_run` from a Disturbance (None: no terms); PAR
+    has one row when every run has the same parameters (its values are a run's own either way)."""
     from fosmc.disturbances import BandLimitedNoise, Decaying, Sinusoid, Step, Sum
 
     terms = [] if disturbance is None else (list(disturbance.terms) if isinstance(disturbance, Sum) else [disturbance])
@@ -116,6 +117,8 @@ def pack(disturbance, batch: int):
             raise TypeError(f"no kernel for the disturbance term {term!r}")
     if not terms:
         kind[0] = STEP  # a zero step: τ_d = 0
+    if runs > 1 and np.array_equal(par, np.broadcast_to(par[:, :1], par.shape)):
+        par = par[:, :1].copy()  # every run has the same τ_d (e.g. a gain sweep on one seed): one row
     return kind, par, shared
 
 
