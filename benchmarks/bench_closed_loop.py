@@ -205,15 +205,24 @@ def run() -> str:
     n_short = short.time.n_steps
     lines += ["### Batches, one process (proposed, error and tau recorded, 2 s runs)", "",
               "`threads` is `simulate(..., threads=k)`: the runs shared among k numba threads (the same bits "
-              "as one thread); the machine has 2 cores, shared with other sessions.", "",
-              "| batch B | threads | wall | per run-step |", "|---|---|---|---|"]
+              "as one thread); the machine has 2 cores, shared with other sessions. Identical runs share one "
+              "τ_d table; Monte Carlo runs (`fosmc.experiments.montecarlo.run_scenario` of the paper "
+              "scenario: per-run seeds, masses, friction, disturbance scales, frequencies and phases) each "
+              "have their own.", "",
+              "| batch B | runs | threads | wall | per run-step |", "|---|---|---|---|---|"]
     per_step = {}
     simulate([short.replace({"time.final": 0.1})] * 2, "proposed", record=("error", "tau"), threads=2)  # compile
-    for B, threads in ((1, 1), (16, 1), (256, 1), (1000, 1), (1000, 2)):
-        wall = _wall(lambda: simulate([short] * B, "proposed", record=("error", "tau"), threads=threads),
+    from fosmc.experiments.montecarlo import run_scenario
+
+    drawn = [run_scenario(short, 1, k)[0] for k in range(1000)]
+    for B, kind, threads in ((1, "identical", 1), (16, "identical", 1), (256, "identical", 1),
+                             (1000, "identical", 1), (1000, "identical", 2), (1000, "Monte Carlo", 1),
+                             (1000, "Monte Carlo", 2)):
+        runs = [short] * B if kind == "identical" else drawn[:B]
+        wall = _wall(lambda: simulate(runs, "proposed", record=("error", "tau"), threads=threads),
                      3 if B < 1000 else 1)
-        per_step[B, threads] = wall / (B * n_short)
-        lines.append(f"| {B} | {threads} | {wall * 1e3:.0f} ms | {per_step[B, threads] * 1e6:.3f} µs |")
+        per_step[B, kind, threads] = wall / (B * n_short)
+        lines.append(f"| {B} | {kind} | {threads} | {wall * 1e3:.0f} ms | {per_step[B, kind, threads] * 1e6:.3f} µs |")
     lines.append("")
 
     # ---- one controller step from Python
@@ -252,8 +261,10 @@ def run() -> str:
               "measured minutes apart under that same load.", ""]
     lines += ["### Targets", "", "| target | measured | status |", "|---|---|---|",
               f"| one 20 s paper run (proposed, fast) ≤ 25 ms after compile | {one * 1e3:.1f} ms | {status(one, 0.025)} |",
-              f"| batch ≤ 0.7 µs per run-step, one core (B = 1000) | {per_step[1000, 1] * 1e6:.3f} µs | "
-              f"{status(per_step[1000, 1], 0.7e-6)} |",
+              f"| batch ≤ 0.7 µs per run-step, one core (B = 1000 identical runs) | "
+              f"{per_step[1000, 'identical', 1] * 1e6:.3f} µs | {status(per_step[1000, 'identical', 1], 0.7e-6)} |",
+              f"| the same, B = 1000 Monte Carlo runs | {per_step[1000, 'Monte Carlo', 1] * 1e6:.3f} µs | "
+              f"{status(per_step[1000, 'Monte Carlo', 1], 0.7e-6)} |",
               f"| one controller step from Python ≤ 5 µs (slowest controller) | {step * 1e6:.2f} µs | "
               f"{status(step, 5e-6)} |",
               f"| first run incl. compilation ≤ ~30 s | {first:.1f} s | {status(first, 30.0)} |", ""]
