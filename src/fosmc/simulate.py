@@ -18,8 +18,9 @@ Two drivers over the same compiled kernels (:mod:`fosmc.kernels`):
 
 * **compiled** — the shipped controllers (they provide ``run_block``) with RK4 or RK45: the
   whole loop runs in :mod:`fosmc.kernels.loop`, one run after another inside each block of
-  :data:`_BLOCK` control periods; only the time-only inputs (reference, τ_d at the RK4 stage
-  times, sensor noise) are tabulated in numpy per block.
+  :data:`_BLOCK` control periods (or the runs shared among ``threads`` numba threads); only
+  the time-only inputs (reference, τ_d at the RK4 stage times, sensor noise) are tabulated
+  per block, outside the loop kernel.
 * **Python-level** — any other controller (one written in plain Python: it only needs the
   ``init``/``step`` protocol) or integrator: the same loop one sample at a time in Python,
   calling the same compiled measurement, stop test, torque map and RK4 kernels, so a shipped
@@ -64,6 +65,9 @@ class SimulationError(RuntimeError):
 #: Control periods tabulated and run per call of the compiled loop (time-only inputs are
 #: tabulated ahead per block; the block length changes no result).
 _BLOCK = 512
+#: Samples of the reference tabulated per call of its ``sample_grid`` (64 blocks: one call
+#: for a 20 s run at 1 ms, a bounded table for long ones).
+_REF_CHUNK = 64 * _BLOCK
 
 
 class _Tables:
@@ -71,8 +75,9 @@ class _Tables:
 
     ``block(n0, nb)`` returns the reference ``REF`` (nb, 3, 2) at t_n = n h, the disturbance
     ``DIST`` at the RK4 stage times of each period (B or 1, nb, 3 substeps, 3; None for an
-    adaptive integrator; evaluated once per distinct time, the end of a period being t_{n+1}) and the sensor noise ``NOISE`` (B or 1, nb, 4), run-major. Both drivers use
-    these same tables, so they see the same numbers.
+    adaptive integrator; evaluated once per distinct time, the end of a period being t_{n+1})
+    and the sensor noise ``NOISE`` (B or 1, nb, 4), run-major. Both drivers use these same
+    tables, so they see the same numbers.
     """
 
     def __init__(self, problem: Problem, substeps: int | None):
@@ -89,12 +94,28 @@ class _Tables:
             terms = list(d.terms) if type(d) is Sum else [d]
             if all(type(term) in (Sinusoid, Step, Decaying, BandLimitedNoise) for term in terms):
                 self._pack = _kd.pack(d, problem.batch_size)
+                # cos/sin(ω q δ) of the 2S + 1 stage times q δ, δ = h/(2S), of a block's periods
+                self._rot = _kd.rotations(self._pack[0], self._pack[2], 0.5 * (problem.h / substeps),
+                                          2 * substeps * _BLOCK + 1)
+
+        self._ref_start, self._ref, self.grid = 0, np.empty((0, 3, 2)), None
+
+    def _reference(self, n0: int, nb: int) -> np.ndarray:
+        """REF of samples n0 … n0 + nb − 1, from a table of ``_REF_CHUNK`` samples (the
+        reference is sampled per time, so a chunk holds the values a block would get)."""
+        if not (self._ref_start <= n0 and n0 + nb <= self._ref_start + self._ref.shape[0]):
+            n_total = self.problem.n_steps + 1
+            t = np.arange(n0, min(n0 + _REF_CHUNK, n_total)) * self.problem.h  # t_n = n h, as float(n) * h
+            g = self.problem.reference.sample_grid(t)
+            self._ref_start = n0
+            self._ref = np.ascontiguousarray(np.stack([g.chi[:, 0], g.chi_dot[:, 0], g.chi_ddot[:, 0]], axis=1))
+            if n0 == 0 and t.size == n_total:
+                self.grid = g  # the whole horizon: simulate's series reuse it (every = 1)
+        return self._ref[n0 - self._ref_start:n0 - self._ref_start + nb]
 
     def block(self, n0: int, nb: int):
         p, h = self.problem, self.problem.h
-        t = np.arange(n0, n0 + nb) * h  # t_n = n h, as float(n) * h
-        g = p.reference.sample_grid(t)
-        ref = np.ascontiguousarray(np.stack([g.chi[:, 0], g.chi_dot[:, 0], g.chi_ddot[:, 0]], axis=1))
+        ref = self._reference(n0, nb)
         dist = None
         if self.substeps is not None:
             if p.disturbance is None:
@@ -104,24 +125,30 @@ class _Tables:
                 # with δ = h/(2S); the last one of a period is t_{n+1} = (n+1) h itself, shared with the
                 # next period's first, so τ_d is evaluated at 2S times per period instead of 3S.
                 S = self.substeps
-                half = 0.5 * (h / S)
-                ends = np.arange(n0, n0 + nb + 1) * h
-                times = np.concatenate([(ends[:nb, None] + np.arange(2 * S)[None, :] * half).reshape(-1), ends[nb:]])
-                idx = (2 * S * np.arange(nb)[:, None] + (2 * np.arange(S)[:, None] + np.arange(3)[None, :]).reshape(-1))
                 if self._pack is not None:
-                    # τ_d by the compiled formula of fosmc.kernels.disturbance (the one RK45 uses), run-major.
-                    values = np.empty((self._pack[1].shape[1], times.size, 3))
-                    _kd.tau_d_table(times, *self._pack, values)
+                    # τ_d by the compiled formulas of fosmc.kernels.disturbance, run-major.
+                    dist = np.empty((self._pack[1].shape[1], nb, 3 * S, 3))
+                    _kd.tau_d_table(n0, nb, h, S, *self._pack, self._rot, dist)
                 else:
+                    half = 0.5 * (h / S)
+                    ends = np.arange(n0, n0 + nb + 1) * h
+                    times = np.concatenate([(ends[:nb, None] + np.arange(2 * S)[None, :] * half).reshape(-1),
+                                            ends[nb:]])
+                    idx = 2 * S * np.arange(nb)[:, None] + (2 * np.arange(S)[:, None] + np.arange(3)).reshape(-1)
                     grid = np.asarray(p.disturbance.sample_grid(times))  # (n_t, runs, 3)
-                    values = grid.transpose(1, 0, 2)
-                dist = np.ascontiguousarray(values[:, idx])  # (runs, nb, 3 S, 3)
+                    dist = np.ascontiguousarray(grid.transpose(1, 0, 2)[:, idx])  # (runs, nb, 3 S, 3)
         if p.sensor is None:
             noise = self._zero_noise[:, :nb]
         else:
             rows = [np.concatenate(p.sensor.next(), axis=1) for _ in range(nb)]
             noise = np.ascontiguousarray(np.stack(rows, axis=1))
         return ref, dist, noise
+
+
+def _max_threads() -> int:
+    import numba
+
+    return numba.config.NUMBA_NUM_THREADS
 
 
 def _why(problem: Problem, x_bad: np.ndarray, ref_chi: np.ndarray, b: int, t: float, code: int) -> str:
@@ -162,6 +189,7 @@ def simulate(
     every: int = 1,
     throw: bool = False,
     progress: Callable[[int, int], None] | None = None,
+    threads: int = 1,
 ) -> Result:
     """Simulate the closed loop for one scenario or a batch of scenarios.
 
@@ -181,6 +209,13 @@ def simulate(
         Raise :class:`SimulationError` at the first run that stops early.
     progress : callable, optional
         ``progress(done, total)`` called about a hundred times during the run.
+    threads : int
+        Threads the compiled loop shares the runs of a batch among (numba ``prange``; 1, the
+        default, runs them one after another in the calling thread). A run gives the same bits
+        whatever the thread count. At most ``numba.config.NUMBA_NUM_THREADS``; one parallel
+        loop runs at a time per process (calls from several Python threads take turns). With
+        numba's OpenMP threading layer a process that used threads > 1 must not fork workers
+        that do too (use ``spawn``). The Python-level driver and the MuJoCo plant ignore it.
 
     Returns
     -------
@@ -208,6 +243,10 @@ def simulate(
         return simulate_mujoco(problem, ctrl, record=record, every=every, throw=throw, progress=progress)
     if int(every) != every or every < 1:
         raise ValueError(f"`every` must be an integer >= 1, got {every!r}")
+    if isinstance(threads, bool) or not isinstance(threads, (int, np.integer)) or not 1 <= threads <= _max_threads():
+        raise ValueError(f"`threads` must be an integer from 1 to {_max_threads()} (numba's thread count), "
+                         f"got {threads!r}")
+    threads = int(threads)
     names = tuple(DEFAULT_SERIES + ctrl.diagnostics) if record is None else tuple(record)
     known = set(DEFAULT_SERIES) | set(ctrl.diagnostics)
     for name in names:
@@ -234,7 +273,7 @@ def simulate(
     with np.errstate(all="ignore"):  # failures are detected explicitly
         driver = _run_compiled if compiled else _run_python
         buffers, stop_n, stop_code, x_bad, stop_ref = driver(problem, ctrl, loop_names, every, n_rec, tables, throw,
-                                                             progress)
+                                                             progress, threads)
     if progress is not None:
         progress(N, N)
     wall = _time.perf_counter() - t0
@@ -246,7 +285,7 @@ def simulate(
         stop_index[b] = -(-stop_n[b] // every)  # first recorded sample at or after the stop
 
     t_grid = np.arange(n_rec) * (h * every)
-    series = _derive(names, buffers, t_grid, problem)
+    series = _derive(names, buffers, t_grid, problem, tables.grid if every == 1 else None)
     return finish_result(problem, ctrl, t_grid, series, alive, stop_index, messages, every, wall,
                          integrator=problem.integrator.describe(), driver="compiled" if compiled else "python")
 
@@ -290,18 +329,18 @@ def _common(problem: Problem):
 
 
 def _buffers(loop_names, n_rec, B, columns):
-    """The recording buffers the kernels fill (NaN until written; (0, 1, k) when not recorded).
+    """The recording buffers the kernels fill, run-first (B, n_rec, k) (NaN until written;
+    (1, 0, k) when not recorded).
 
-    Indexed time-first, [k, b, :], as the series are, but stored run-first in memory (a
-    transposed view of a (B, n_rec, k) array): the compiled loop runs one run after another,
-    so a run's samples land next to each other instead of B·k floats apart (one cache line
-    and often one page per write at large B). :func:`_split` makes them time-first contiguous.
+    Run-first because the compiled loop runs one run after another, so a run's samples land
+    next to each other instead of B·k floats apart (one cache line and often one page per
+    write at large B); always C-contiguous, so that every recording choice and batch size
+    calls the same compiled kernel. :func:`_split` makes them time-first (n_rec, B, k).
     """
     want = set(loop_names)
 
     def alloc(k, recorded):
-        run_first = np.full((B, n_rec, k), np.nan) if recorded else np.empty((1, 0, k))
-        return run_first.transpose(1, 0, 2)
+        return np.full((B, n_rec, k), np.nan) if recorded else np.empty((1, 0, k))
 
     rec = {name: alloc(k, name in want) for name, k in _LOOP_SERIES.items()}
     n_diag = max([0] + [(c[1] if isinstance(c, tuple) else c + 1) for c in columns.values()])
@@ -310,11 +349,14 @@ def _buffers(loop_names, n_rec, B, columns):
 
 
 def _split(rec, rec_diag, loop_names, columns):
-    out = {name: np.ascontiguousarray(rec[name]) for name in loop_names if name in _LOOP_SERIES}
+    """The recorded series, time-first and contiguous."""
+    time_first = lambda a: np.ascontiguousarray(a.transpose(1, 0, 2))  # noqa: E731
+    out = {name: time_first(rec[name]) for name in loop_names if name in _LOOP_SERIES}
     for name in loop_names:
         if name in columns:
             c = columns[name]
-            out[name] = np.ascontiguousarray(rec_diag[:, :, c[0]:c[1]] if isinstance(c, tuple) else rec_diag[:, :, c])
+            out[name] = time_first(rec_diag[:, :, c[0]:c[1]]) if isinstance(c, tuple) else \
+                np.ascontiguousarray(rec_diag[:, :, c].T)
     return out
 
 
@@ -327,13 +369,14 @@ def _first_state(problem, ctrl, ref, noise):
     return ctrl.init(B, Measurement(chi, chi_dot), sample)
 
 
-def _run_compiled(problem, ctrl, loop_names, every, n_rec, tables, throw, progress):
+def _run_compiled(problem, ctrl, loop_names, every, n_rec, tables, throw, progress, threads):
     """The whole loop in compiled blocks (shipped plant, RK4, a controller with ``run_block``)."""
     B, N, h = problem.batch_size, problem.n_steps, problem.h
     half_rw, inv_R, limit, has_limit, max_error = _common(problem)
     pp = problem.plant.kernel_constants(B)
     columns = ctrl.diagnostic_columns
     rec, rec_diag = _buffers(loop_names, n_rec, B, columns)
+    recording = (rec["x"], rec["u"], rec["tau"], rec["tau_command"], rec_diag)
     X = problem.x0.copy()
     STOP = np.zeros((B, 2), dtype=np.int64)
     XBAD = np.full((B, 5), np.nan)
@@ -355,9 +398,9 @@ def _run_compiled(problem, ctrl, loop_names, every, n_rec, tables, throw, progre
         if state is None:
             state = _first_state(problem, ctrl, ref, noise)
         running = STOP[:, 1] == _kl.RUNNING
-        ctrl.run_block(state, n0, nb, N, h, every, X, STOP, XBAD, ref, dist, has_d, noise, pp, substeps,
-                       half_rw, inv_R, limit, has_limit, problem.min_abs_sin, max_error, integ_args,
-                       rec["x"], rec["u"], rec["tau"], rec["tau_command"], rec_diag)
+        common = (X, n0, nb, N, h, every, STOP, XBAD, ref, dist, has_d, noise, pp, substeps, half_rw, inv_R, limit,
+                  has_limit, problem.min_abs_sin, max_error) + integ_args
+        ctrl.run_block(state, n0, nb, common, recording, threads)
         new = np.flatnonzero(running & (STOP[:, 1] != _kl.RUNNING))
         for b in new:
             k = STOP[b, 0] - n0
@@ -370,7 +413,7 @@ def _run_compiled(problem, ctrl, loop_names, every, n_rec, tables, throw, progre
     return _split(rec, rec_diag, loop_names, columns), STOP[:, 0], STOP[:, 1], XBAD, stop_ref
 
 
-def _run_python(problem, ctrl, loop_names, every, n_rec, tables, throw, progress):
+def _run_python(problem, ctrl, loop_names, every, n_rec, tables, throw, progress, threads):
     """One sample at a time in Python over the same compiled plant, chart and torque kernels:
     for a controller written in plain Python, or an integrator other than the built-in RK4."""
     B, N, h = problem.batch_size, problem.n_steps, problem.h
@@ -464,12 +507,14 @@ def _allocate(names, n_rec, B, state) -> dict[str, np.ndarray]:
     return buffers
 
 
-def _derive(names, buffers, t_grid, problem: Problem) -> dict[str, np.ndarray]:
-    """The requested series, derived from the recorded ones where they are not recorded."""
+def _derive(names, buffers, t_grid, problem: Problem, ref=None) -> dict[str, np.ndarray]:
+    """The requested series, derived from the recorded ones where they are not recorded
+    (``ref``: the reference sampled on ``t_grid`` already, if it was)."""
     series: dict[str, np.ndarray] = {}
     B = problem.batch_size
     x = buffers.get("x")
-    ref = problem.reference.sample_grid(t_grid) if {"chi_d", "chi_d_dot", "chi_d_ddot", "error", "error_rate"} & set(names) else None
+    if ref is None and {"chi_d", "chi_d_dot", "chi_d_ddot", "error", "error_rate"} & set(names):
+        ref = problem.reference.sample_grid(t_grid)
     chi = chi_dot = None
     if x is not None:
         chi = x[:, :, 1:3].copy()

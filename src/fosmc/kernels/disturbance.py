@@ -1,8 +1,10 @@
 """τ_d(t) at any time, for one run: what an adaptive integrator needs between the tabulated
 times, and (:func:`tau_d_table`) the table of τ_d at the RK4 stage times that the fixed-step
-loop reads; a disturbance term that is not one of the shipped kinds is tabulated by its own
+loop reads, the multisine's sines by angle addition from a per-problem table
+(:func:`rotations`); a
+disturbance term that is not one of the shipped kinds is tabulated by its own
 :meth:`fosmc.disturbances.Disturbance.sample_grid` instead (``tests/test_kernels.py`` holds
-both equal to rounding).
+all three equal to rounding).
 
 The terms of a :class:`~fosmc.disturbances.Sum` are packed by :func:`pack` into ``KIND``
 (n_terms,), ``PAR`` (n_terms, B or 1, 3, W) and ``SHARED`` (n_terms, 2, W)::
@@ -24,27 +26,29 @@ from fosmc.kernels._jit import njit
 SINUSOID, STEP, DECAYING, MULTISINE = 0, 1, 2, 3
 
 
-@njit
-def _term(kind, p, i, t):
-    """Channel i of one sinusoid, step or decaying term with parameters p (3, W) at time t."""
+@njit(inline="always")
+def _term(kind, PAR, j, b, i, t):
+    """Channel i of the sinusoid, step or decaying term j of run (row) b at time t, its
+    parameters PAR[j, b] (3, W) read in place (no array is made per call)."""
     if kind == SINUSOID:
-        return math.sin(t * p[i, 1] + p[i, 2]) * p[i, 0]
+        return math.sin(t * PAR[j, b, i, 1] + PAR[j, b, i, 2]) * PAR[j, b, i, 0]
     if kind == STEP:
-        return p[i, 0] if (p[i, 1] <= t and t < p[i, 2]) else 0.0
+        return PAR[j, b, i, 0] if (PAR[j, b, i, 1] <= t and t < PAR[j, b, i, 2]) else 0.0
     if kind == DECAYING:
-        return math.exp(t * p[i, 1]) * math.sin(t * p[i, 2] + p[i, 3]) * p[i, 0]
+        return math.exp(t * PAR[j, b, i, 1]) * math.sin(t * PAR[j, b, i, 2] + PAR[j, b, i, 3]) * PAR[j, b, i, 0]
     return 0.0
 
 
-@njit
-def _multisine(p, trig, out):
-    """out_i += Σ_k trig_k p[i, k] for the three channels, k in order (trig_k = sin(ω_k t + φ_k))."""
+@njit(inline="always")
+def _multisine(PAR, j, b, trig, out):
+    """out_i += Σ_k trig[j, k] PAR[j, b, i, k] for the three channels, k in order
+    (trig[j, k] = sin(ω_k t + φ_k) of the multisine term j)."""
     v0, v1, v2 = 0.0, 0.0, 0.0
-    for k in range(trig.shape[0]):
-        s = trig[k]
-        v0 += s * p[0, k]
-        v1 += s * p[1, k]
-        v2 += s * p[2, k]
+    for k in range(trig.shape[1]):
+        s = trig[j, k]
+        v0 += s * PAR[j, b, 0, k]
+        v1 += s * PAR[j, b, 1, k]
+        v2 += s * PAR[j, b, 2, k]
     out[0] += v0
     out[1] += v1
     out[2] += v2
@@ -55,27 +59,28 @@ def tau_d_run(t, b, KIND, PAR, SHARED, out):
     """τ_d(t) = Σ terms of run b, into out (3,), the terms added in order."""
     for i in range(3):
         out[i] = 0.0
+    bp = b if PAR.shape[1] > 1 else 0
     for j in range(KIND.shape[0]):
-        p = PAR[j, b if PAR.shape[1] > 1 else 0]
         kind = KIND[j]
         if kind == MULTISINE:
             # The 2K sines are shared by the three channels: computed once (tau_d_table: once for all runs).
             v0, v1, v2 = 0.0, 0.0, 0.0
             for k in range(SHARED.shape[2]):
                 s = math.sin(SHARED[j, 0, k] * t + SHARED[j, 1, k])
-                v0 += s * p[0, k]
-                v1 += s * p[1, k]
-                v2 += s * p[2, k]
+                v0 += s * PAR[j, bp, 0, k]
+                v1 += s * PAR[j, bp, 1, k]
+                v2 += s * PAR[j, bp, 2, k]
             out[0] += v0
             out[1] += v1
             out[2] += v2
         else:
             for i in range(3):
-                out[i] += _term(kind, p, i, t)
+                out[i] += _term(kind, PAR, j, bp, i, t)
 
 
 def pack(disturbance, batch: int):
-    """``KIND, PAR, SHARED`` for :func:`tau_d_run` from a Disturbance (None: no terms)."""
+    """``KIND, PAR, SHARED`` for :func:`tau_d_run` from a Disturbance (None: no terms); PAR
+    has one row when every run has the same parameters (its values are a run's own either way)."""
     from fosmc.disturbances import BandLimitedNoise, Decaying, Sinusoid, Step, Sum
 
     terms = [] if disturbance is None else (list(disturbance.terms) if isinstance(disturbance, Sum) else [disturbance])
@@ -112,6 +117,8 @@ def pack(disturbance, batch: int):
             raise TypeError(f"no kernel for the disturbance term {term!r}")
     if not terms:
         kind[0] = STEP  # a zero step: τ_d = 0
+    if runs > 1 and np.array_equal(par, np.broadcast_to(par[:, :1], par.shape)):
+        par = par[:, :1].copy()  # every run has the same τ_d (e.g. a gain sweep on one seed): one row
     return kind, par, shared
 
 
@@ -122,31 +129,94 @@ def tau_d_batch(t, KIND, PAR, SHARED, out):
         tau_d_run(t, b, KIND, PAR, SHARED, out[b])
 
 
-@njit
-def tau_d_table(times, KIND, PAR, SHARED, out):
-    """``tau_d_run`` at every time for every run of the pack: out (runs, n_t, 3), runs = PAR.shape[1].
+def rotations(KIND, SHARED, delta: float, count: int):
+    """``ROT`` of :func:`tau_d_table`: cos(ω_k m δ) and sin(ω_k m δ), m = 0 … count − 1, of
+    every sine k of every multisine term, (n_terms, count, 2, W) so that one time's entries
+    are contiguous (zeros for other terms)."""
+    rot = np.zeros((KIND.shape[0], count, 2, SHARED.shape[2]))
+    m_delta = np.arange(count) * delta
+    for j in np.flatnonzero(KIND == MULTISINE):
+        angle = np.multiply.outer(m_delta, SHARED[j, 0])
+        rot[j, :, 0], rot[j, :, 1] = np.cos(angle), np.sin(angle)
+    return rot
 
-    The RK4 loop's stage-time table (:class:`fosmc.simulate._Tables`): the same formulas the
-    RK45 path evaluates between samples. The multisine's sines depend on the time only (its
-    frequencies and phase shifts are shared, the runs differ by their coefficients), so they
-    are computed once per time for all runs; each run's sums are those of ``tau_d_run``, bit
-    for bit (``tests/test_kernels.py``).
+
+@njit
+def tau_d_table(n0, nb, h, substeps, KIND, PAR, SHARED, ROT, out):
+    """τ_d at the RK4 stage times of control periods n0 … n0 + nb − 1 for every run of the
+    pack: out (runs, nb, 3 substeps, 3), runs = PAR.shape[1], out[b, i, 3 s + j] at stage j
+    (0: start, 1: middle, 2: end) of substep s of period n0 + i; the table the RK4 loop reads
+    (:class:`fosmc.simulate._Tables`).
+
+    The stage times of substep s of period n are t_n + 2s δ, t_n + (2s + 1) δ, t_n + (2s + 2) δ
+    with t_n = n h and δ = h/(2S), the end of one substep being the start of the next and the
+    end of a period t_{n+1} itself: the times t_q = t_{n(q)} + k(q) δ, q = 2S (n − n0) + k,
+    k = 0 … 2S − 1, and the final t_{n0+nb}, each evaluated once.
+
+    The multisine's sines (band-limited noise: 2K of them, the bulk of τ_d's cost) come from
+    the angle-addition formula sin(θ₀ + ω q δ) = sin θ₀ cos(ω q δ) + cos θ₀ sin(ω q δ),
+    θ₀ = ω t_{n0} + φ, with the per-problem table ``ROT`` of cos/sin(ω q δ) (:func:`rotations`):
+    two libm calls per sine per block instead of one per sine per time. They differ from
+    :func:`tau_d_run`'s sin(ω t + φ) by about the rounding of the argument ω t + φ, which
+    either formula carries. The frequencies and phase shifts are shared by every run of every
+    batch (the runs differ by their coefficients), so a run's values do not depend on its
+    batch; the sines are computed once per time for all runs. The other terms (whose
+    frequencies may differ per run) are evaluated at t_q by :func:`tau_d_run`'s formulas, a
+    sinusoid's sine once per distinct argument.
     """
-    trig = np.empty((KIND.shape[0], SHARED.shape[2]))
-    for n in range(times.shape[0]):
-        t = times[n]
-        for j in range(KIND.shape[0]):
+    n_terms, W = KIND.shape[0], SHARED.shape[2]
+    S2 = 2 * substeps
+    delta = 0.5 * (h / substeps)
+    # sin θ₀, cos θ₀ of every multisine sine at t_{n0}
+    anchor = np.empty((n_terms, W, 2))
+    for j in range(n_terms):
+        if KIND[j] == MULTISINE:
+            for k in range(W):
+                theta = SHARED[j, 0, k] * (n0 * h) + SHARED[j, 1, k]
+                anchor[j, k, 0], anchor[j, k, 1] = math.sin(theta), math.cos(theta)
+    trig = np.empty((n_terms, W))
+    value = np.empty(3)
+    # the last argument and sine of each sinusoid channel: runs with the same ω t + φ (every
+    # run, unless frequencies or phases are drawn per run) and channels with the same argument
+    # reuse the sine, the very same number
+    last_arg, last_sin = np.full((n_terms, 3), np.nan), np.empty((n_terms, 3))
+    for q in range(S2 * nb + 1):
+        i, k = q // S2, q % S2
+        t = (n0 + i) * h + k * delta  # t_n + k δ, as float(n) h + float(k) δ
+        for j in range(n_terms):
             if KIND[j] == MULTISINE:
-                for k in range(SHARED.shape[2]):
-                    trig[j, k] = math.sin(SHARED[j, 0, k] * t + SHARED[j, 1, k])
+                for kk in range(W):
+                    trig[j, kk] = anchor[j, kk, 0] * ROT[j, q, 0, kk] + anchor[j, kk, 1] * ROT[j, q, 1, kk]
         for b in range(out.shape[0]):
-            o = out[b, n]
-            for i in range(3):
-                o[i] = 0.0
-            for j in range(KIND.shape[0]):
-                p = PAR[j, b if PAR.shape[1] > 1 else 0]
+            for c in range(3):
+                value[c] = 0.0
+            bp = b if PAR.shape[1] > 1 else 0
+            for j in range(n_terms):
                 if KIND[j] == MULTISINE:
-                    _multisine(p, trig[j], o)
+                    _multisine(PAR, j, bp, trig, value)
+                elif KIND[j] == SINUSOID:
+                    for c in range(3):  # a sin(ω t + φ), as _term
+                        arg = t * PAR[j, bp, c, 1] + PAR[j, bp, c, 2]
+                        if arg != last_arg[j, c]:
+                            sine = math.nan
+                            for cc in range(c):  # a channel before with the same argument (e.g. same phase)
+                                if last_arg[j, cc] == arg:
+                                    sine = last_sin[j, cc]
+                            last_arg[j, c], last_sin[j, c] = arg, math.sin(arg) if math.isnan(sine) else sine
+                        value[c] += last_sin[j, c] * PAR[j, bp, c, 0]
                 else:
-                    for i in range(3):
-                        o[i] += _term(KIND[j], p, i, t)
+                    for c in range(3):
+                        value[c] += _term(KIND[j], PAR, j, bp, c, t)
+            # t_q is the start (k even) or the middle (k odd) of substep k // 2 of period i, and for
+            # k even also the end of the substep before (the last one of period i − 1 if k = 0)
+            s = k // 2
+            if i < nb:
+                for c in range(3):
+                    out[b, i, 3 * s + (k % 2), c] = value[c]
+            if k % 2 == 0:
+                if s > 0:
+                    for c in range(3):
+                        out[b, i, 3 * s - 1, c] = value[c]
+                elif i > 0:
+                    for c in range(3):
+                        out[b, i - 1, 3 * substeps - 1, c] = value[c]

@@ -16,20 +16,24 @@ from fosmc.kernels._jit import njit
 __all__ = ["features_run", "output_run", "update_run", "features", "output", "update"]
 
 
-@njit
+@njit(inline="always")
 def features_run(z, mid, scale, centers, inv_sigma2, xi):
     """ξ_i = exp(−‖ẑ − c_i‖² / σ_i²) (3.7), with ẑ_d = (z_d − mid_d) · scale_d the input mapped
     from its expected range to [−1, 1]. z (D,), centers (N, D), inv_sigma2 = 1/σ_i² (N,)."""
     N, D = centers.shape
     for i in range(N):
-        d2 = 0.0
-        for d in range(D):
-            diff = (z[d] - mid[d]) * scale[d] - centers[i, d]  # ẑ_d − c_id
-            d2 += diff * diff
-        xi[i] = math.exp(-d2 * inv_sigma2[i])
+        xi[i] = 0.0
+    # ‖ẑ − c_i‖² summed over d in order for every node at once, so that ẑ_d is mapped once
+    for d in range(D):
+        z_hat = (z[d] - mid[d]) * scale[d]
+        for i in range(N):
+            diff = z_hat - centers[i, d]  # ẑ_d − c_id
+            xi[i] += diff * diff
+    for i in range(N):
+        xi[i] = math.exp(-xi[i] * inv_sigma2[i])
 
 
-@njit
+@njit(inline="always")
 def output_run(H, xi, out):
     """ĥ_k = Σ_i Ĥ_ik ξ_i, the network term Ĥᵀξ of (3.6)/(3.10). H (N, k), xi (N,), out (k,)."""
     for k in range(H.shape[1]):
@@ -39,7 +43,7 @@ def output_run(H, xi, out):
         out[k] = y
 
 
-@njit
+@njit(inline="always")
 def update_run(H, xi, r, rate, h, leakage):
     """One forward-Euler step of (4.1) with Λ_H = λ I and σ-modification, in place:
     Ĥ ← (1 − h λ σ) Ĥ + h λ ξ rᵀ (σ = 0 is the paper's law, the exact integral of the held
