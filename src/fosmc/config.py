@@ -862,17 +862,22 @@ def get_path(scenario: Scenario, path: str) -> Any:
 
     Tables come back as dicts and pairs as lists, as in :meth:`Scenario.to_dict`.
     """
+    # The gain sections straight from pydantic's private storage: `scenario._gains` would go
+    # through Scenario.__getattr__ and pydantic's, ~5 µs a call, and Monte Carlo batches ask
+    # for tens of paths per run.
+    gains = scenario.__pydantic_private__["_gains"]
     node: Any = scenario
     for part in path.split("."):
-        if node is scenario and part in scenario._gains:
-            node = scenario._gains[part]
+        if node is scenario and part in gains:
+            node = gains[part]
         elif isinstance(node, BaseModel):
-            fields = type(node).model_fields
-            if part not in fields:
-                hint = difflib.get_close_matches(part, list(fields), n=1)
+            values = node.__dict__  # a model's field values (faster than getattr through pydantic)
+            if part not in values:
+                fields = list(type(node).model_fields)
+                hint = difflib.get_close_matches(part, fields, n=1)
                 tip = f"; did you mean `{hint[0]}`?" if hint else ""
                 raise ScenarioError(f"`{path}` is not a field of the scenario{tip}")
-            node = getattr(node, part)
+            node = values[part]
         elif isinstance(node, (list, tuple)):
             if not part.isdigit() or int(part) >= len(node):
                 raise ScenarioError(f"`{path}`: {part!r} is not an index of a list of length {len(node)}")
