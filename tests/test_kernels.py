@@ -283,7 +283,9 @@ def test_kernel_disturbance_equals_sample_grid():
         {"kind": "step", "amplitude": [2.0, 0.0, 1.0], "start": 0.1, "stop": 0.7},
         {"kind": "decaying", "amplitude": [0.5, 0.5, 0.2], "rate": 2.0, "frequency": [1.0, 1.0, 2.0]},
         {"kind": "noise", "std": [0.2, 0.2, 0.1], "cutoff": 5.0}]})
-    runs = [s, apply_overrides(s, {"seed": 2, "disturbance.terms.0.amplitude": [0.3, 0.2, 0.1]})]
+    runs = [s, apply_overrides(s, {"seed": 2, "disturbance.terms.0.amplitude": [0.3, 0.2, 0.1],
+                                   "disturbance.terms.0.frequency": [0.7, 0.5, 9.0],
+                                   "disturbance.terms.0.phase": [0.0, 0.4, 1.0]})]
     problem = Problem.from_scenarios(runs)
     t = np.linspace(0.0, 1.0, 97)
     grid = np.broadcast_to(problem.disturbance.sample_grid(t), (t.size, 2, 3))
@@ -293,11 +295,11 @@ def test_kernel_disturbance_equals_sample_grid():
         kd.tau_d_batch(ti, *packed, out)
         np.testing.assert_allclose(out, grid[i], rtol=1e-13, atol=1e-14)
     # The RK4 stage-time table (fosmc.simulate._Tables), run-major: the same formulas but the
-    # multisine's sines by angle addition, equal to the rounding of ω t + φ. Periods 2 … 49 of
+    # multisine's and the sinusoid's sines by angle addition, equal to the rounding of ω t + φ. Periods 2 … 49 of
     # h = 0.02 s with 2 substeps: stage j of substep s at t = n h + (2s + j) h/4.
     h, n0, nb = 0.02, 2, 48
     table = np.empty((2, nb, 6, 3))
-    kd.tau_d_table(n0, nb, h, 2, *packed, kd.rotations(packed[0], packed[2], h / 4, 4 * nb + 1), table)
+    kd.tau_d_table(n0, nb, h, 2, *packed, *kd.rotations(packed[0], packed[1], packed[2], h / 4, 4 * nb + 1), table)
     for i in range(nb):
         for s in range(2):
             for j in range(3):

@@ -63,7 +63,9 @@ class SimulationError(RuntimeError):
 
 
 #: Control periods tabulated and run per call of the compiled loop (time-only inputs are
-#: tabulated ahead per block; the block length changes no result).
+#: tabulated ahead per block). A constant: τ_d's sines are anchored at each block's start
+#: (angle addition, :func:`fosmc.kernels.disturbance.tau_d_table`), so another block length
+#: would round them differently.
 _BLOCK = 512
 #: Samples of the reference tabulated per call of its ``sample_grid`` (64 blocks: one call
 #: for a 20 s run at 1 ms, a bounded table for long ones).
@@ -94,8 +96,8 @@ class _Tables:
             terms = list(d.terms) if type(d) is Sum else [d]
             if all(type(term) in (Sinusoid, Step, Decaying, BandLimitedNoise) for term in terms):
                 self._pack = _kd.pack(d, problem.batch_size)
-                # cos/sin(ω q δ) of the 2S + 1 stage times q δ, δ = h/(2S), of a block's periods
-                self._rot = _kd.rotations(self._pack[0], self._pack[2], 0.5 * (problem.h / substeps),
+                # cos/sin(ω q δ) of the 2S·_BLOCK + 1 stage times q δ, δ = h/(2S), of a block's periods
+                self._rot = _kd.rotations(self._pack[0], self._pack[1], self._pack[2], 0.5 * (problem.h / substeps),
                                           2 * substeps * _BLOCK + 1)
 
         self._ref_start, self._ref, self.grid = 0, np.empty((0, 3, 2)), None
@@ -128,7 +130,7 @@ class _Tables:
                 if self._pack is not None:
                     # τ_d by the compiled formulas of fosmc.kernels.disturbance, run-major.
                     dist = np.empty((self._pack[1].shape[1], nb, 3 * S, 3))
-                    _kd.tau_d_table(n0, nb, h, S, *self._pack, self._rot, dist)
+                    _kd.tau_d_table(n0, nb, h, S, *self._pack, *self._rot, dist)
                 else:
                     half = 0.5 * (h / S)
                     ends = np.arange(n0, n0 + nb + 1) * h

@@ -129,20 +129,34 @@ def tau_d_batch(t, KIND, PAR, SHARED, out):
         tau_d_run(t, b, KIND, PAR, SHARED, out[b])
 
 
-def rotations(KIND, SHARED, delta: float, count: int):
-    """``ROT`` of :func:`tau_d_table`: cos(ω_k m δ) and sin(ω_k m δ), m = 0 … count − 1, of
-    every sine k of every multisine term, (n_terms, count, 2, W) so that one time's entries
-    are contiguous (zeros for other terms)."""
+#: Stage times per anchor of a sinusoid in :func:`tau_d_table`: its sine is evaluated by libm
+#: at every FINE-th stage time and rotated by angle addition in between.
+FINE = 32
+
+
+def rotations(KIND, PAR, SHARED, delta: float, count: int):
+    """The angle-addition tables of :func:`tau_d_table` for stage times q δ, q < ``count``.
+
+    Returns ``ROT`` (n_terms, count, 2, W): cos(ω_k q δ), sin(ω_k q δ) of every sine k of every
+    multisine term (one time's entries contiguous), and ``STEPS`` (n_terms, rows, FINE, 2, 3):
+    cos(ω r δ), sin(ω r δ), r < :data:`FINE`, of every sinusoid channel of every parameter row
+    (a run's own frequencies; zeros for other terms).
+    """
     rot = np.zeros((KIND.shape[0], count, 2, SHARED.shape[2]))
     m_delta = np.arange(count) * delta
     for j in np.flatnonzero(KIND == MULTISINE):
         angle = np.multiply.outer(m_delta, SHARED[j, 0])
         rot[j, :, 0], rot[j, :, 1] = np.cos(angle), np.sin(angle)
-    return rot
+    steps = np.zeros((KIND.shape[0], PAR.shape[1], FINE, 2, 3))
+    r_delta = np.arange(FINE) * delta
+    for j in np.flatnonzero(KIND == SINUSOID):
+        angle = r_delta[None, :, None] * PAR[j, :, None, :3, 1]  # (rows, FINE, 3): ω_c r δ
+        steps[j, :, :, 0], steps[j, :, :, 1] = np.cos(angle), np.sin(angle)
+    return rot, steps
 
 
 @njit
-def tau_d_table(n0, nb, h, substeps, KIND, PAR, SHARED, ROT, out):
+def tau_d_table(n0, nb, h, substeps, KIND, PAR, SHARED, ROT, STEPS, out):
     """τ_d at the RK4 stage times of control periods n0 … n0 + nb − 1 for every run of the
     pack: out (runs, nb, 3 substeps, 3), runs = PAR.shape[1], out[b, i, 3 s + j] at stage j
     (0: start, 1: middle, 2: end) of substep s of period n0 + i; the table the RK4 loop reads
@@ -161,8 +175,11 @@ def tau_d_table(n0, nb, h, substeps, KIND, PAR, SHARED, ROT, out):
     either formula carries. The frequencies and phase shifts are shared by every run of every
     batch (the runs differ by their coefficients), so a run's values do not depend on its
     batch; the sines are computed once per time for all runs. The other terms (whose
-    frequencies may differ per run) are evaluated at t_q by :func:`tau_d_run`'s formulas, a
-    sinusoid's sine once per distinct argument.
+    frequencies may differ per run) are evaluated at t_q by :func:`tau_d_run`'s formulas,
+    except a sinusoid's sine: sin(ω t_q + φ) by libm at every :data:`FINE`-th stage time
+    (q = FINE a, the anchor) and sin(θ_a + ω r δ) = sin θ_a cos(ω r δ) + cos θ_a sin(ω r δ) in
+    between, with the run's own table ``STEPS`` of cos/sin(ω r δ), r < FINE — the same rounding
+    as the multisine's, a run's values its own whatever the batch.
     """
     n_terms, W = KIND.shape[0], SHARED.shape[2]
     S2 = 2 * substeps
@@ -176,10 +193,8 @@ def tau_d_table(n0, nb, h, substeps, KIND, PAR, SHARED, ROT, out):
                 anchor[j, k, 0], anchor[j, k, 1] = math.sin(theta), math.cos(theta)
     trig = np.empty((n_terms, W))
     value = np.empty(3)
-    # the last argument and sine of each sinusoid channel: runs with the same ω t + φ (every
-    # run, unless frequencies or phases are drawn per run) and channels with the same argument
-    # reuse the sine, the very same number
-    last_arg, last_sin = np.full((n_terms, 3), np.nan), np.empty((n_terms, 3))
+    # sin θ_a, cos θ_a of every sinusoid channel of every row at its latest anchor time
+    anchor_sin = np.empty((n_terms, PAR.shape[1], 3, 2))
     for q in range(S2 * nb + 1):
         i, k = q // S2, q % S2
         t = (n0 + i) * h + k * delta  # t_n + k δ, as float(n) h + float(k) δ
@@ -195,15 +210,13 @@ def tau_d_table(n0, nb, h, substeps, KIND, PAR, SHARED, ROT, out):
                 if KIND[j] == MULTISINE:
                     _multisine(PAR, j, bp, trig, value)
                 elif KIND[j] == SINUSOID:
-                    for c in range(3):  # a sin(ω t + φ), as _term
-                        arg = t * PAR[j, bp, c, 1] + PAR[j, bp, c, 2]
-                        if arg != last_arg[j, c]:
-                            sine = math.nan
-                            for cc in range(c):  # a channel before with the same argument (e.g. same phase)
-                                if last_arg[j, cc] == arg:
-                                    sine = last_sin[j, cc]
-                            last_arg[j, c], last_sin[j, c] = arg, math.sin(arg) if math.isnan(sine) else sine
-                        value[c] += last_sin[j, c] * PAR[j, bp, c, 0]
+                    r = q % FINE
+                    for c in range(3):  # a sin(ω t + φ)
+                        if r == 0:  # an anchor: θ_a = ω t_q + φ by libm, as _term
+                            theta = t * PAR[j, bp, c, 1] + PAR[j, bp, c, 2]
+                            anchor_sin[j, bp, c, 0], anchor_sin[j, bp, c, 1] = math.sin(theta), math.cos(theta)
+                        sine = anchor_sin[j, bp, c, 0] * STEPS[j, bp, r, 0, c] + anchor_sin[j, bp, c, 1] * STEPS[j, bp, r, 1, c]
+                        value[c] += sine * PAR[j, bp, c, 0]
                 else:
                     for c in range(3):
                         value[c] += _term(KIND[j], PAR, j, bp, c, t)
