@@ -325,6 +325,33 @@ def test_rk4_tables_fall_back_to_sample_grid_for_a_term_without_a_kernel():
     np.testing.assert_allclose(tables.block(3, 50)[1], kernel, rtol=1e-13, atol=1e-14)
 
 
+def test_rk45_with_a_term_without_a_kernel_runs_its_own_formula():
+    """A subclass overriding τ_d's formula is not packed for the compiled RK45 (which evaluates
+    τ_d between samples): the run goes through the Python-level driver, on the override."""
+    from fosmc.disturbances import Sinusoid
+    from fosmc.simulate import simulate
+
+    class Doubled(Sinusoid):  # the same parameters, twice the load
+        def __call__(self, t):
+            return 2.0 * super().__call__(t)
+
+        def sample_grid(self, t):
+            return 2.0 * super().sample_grid(t)
+
+    s = scenario(**{"time.final": 0.05, "time.integrator": "rk45",
+                    "disturbance.terms": [{"kind": "sinusoid", "amplitude": [1.0, 1.0, 0.5],
+                                           "frequency": [0.5, 0.5, 0.5]}]})
+    problem = Problem.from_scenarios([s])
+    term = problem.disturbance.terms[0] if hasattr(problem.disturbance, "terms") else problem.disturbance
+    doubled = Doubled(amplitude=term.amplitude, frequency=term.frequency, phase=term.phase)
+    overridden = simulate(Problem(**{**problem.__dict__, "disturbance": doubled}), "ntsmc", record=("tau_d", "x"))
+    twice = Problem.from_scenarios([apply_overrides(s, {"disturbance.terms.0.amplitude": [2.0, 2.0, 1.0]})])
+    expected = simulate(twice, "ntsmc", record=("tau_d", "x"))
+    assert overridden.metadata["driver"] == "python" and expected.metadata["driver"] == "compiled"
+    np.testing.assert_allclose(overridden.tau_d, expected.tau_d, rtol=1e-13, atol=1e-14)
+    np.testing.assert_allclose(overridden.x, expected.x, rtol=0, atol=1e-9)
+
+
 @pytest.mark.parametrize("substeps", [1, 3])
 def test_rk4_tables_hold_tau_d_at_the_stage_times(substeps):
     """DIST[:, n, 3i + s] = τ_d(t_n + i dt + s dt/2) to rounding; the last stage of a period is the next period's first."""

@@ -91,10 +91,7 @@ class _Tables:
         self._pack = None
         d = problem.disturbance
         if substeps is not None and d is not None:
-            from fosmc.disturbances import BandLimitedNoise, Decaying, Sinusoid, Step, Sum
-
-            terms = list(d.terms) if type(d) is Sum else [d]
-            if all(type(term) in (Sinusoid, Step, Decaying, BandLimitedNoise) for term in terms):
+            if _kd.has_kernel(d):
                 self._pack = _kd.pack(d, problem.batch_size)
                 # cos/sin(ω q δ) of the 2S·_BLOCK + 1 stage times q δ, δ = h/(2S), of a block's periods
                 self._rot = _kd.rotations(self._pack[0], self._pack[1], self._pack[2], 0.5 * (problem.h / substeps),
@@ -267,7 +264,9 @@ def simulate(
     if problem.sensor is not None:
         problem.sensor.reset()
     rk4 = isinstance(integrator, RK4) and type(integrator).step is RK4.step
-    rk45 = type(integrator) is RK45  # a subclass (e.g. a test double) goes through the Python-level driver
+    # A subclass of RK45 (e.g. a test double), or a τ_d the compiled RK45 cannot evaluate between
+    # samples (a user's term), goes through the Python-level driver.
+    rk45 = type(integrator) is RK45 and _kd.has_kernel(problem.disturbance)
     tables = _Tables(problem, integrator.substeps if rk4 else None)
     n_rec = N // every + 1
     compiled = (rk4 or rk45) and callable(getattr(ctrl, "run_block", None))

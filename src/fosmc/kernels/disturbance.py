@@ -78,6 +78,18 @@ def tau_d_run(t, b, KIND, PAR, SHARED, out):
                 out[i] += _term(kind, PAR, j, bp, i, t)
 
 
+def has_kernel(disturbance) -> bool:
+    """Whether every term of ``disturbance`` (None: no terms) is exactly a shipped kind, whose
+    formula :func:`pack` reproduces; a user's term, or a subclass that may override the
+    formula, is evaluated by its own methods instead."""
+    from fosmc.disturbances import BandLimitedNoise, Decaying, Sinusoid, Step, Sum
+
+    if disturbance is None:
+        return True
+    terms = list(disturbance.terms) if type(disturbance) is Sum else [disturbance]
+    return all(type(term) in (Sinusoid, Step, Decaying, BandLimitedNoise) for term in terms)
+
+
 def pack(disturbance, batch: int):
     """``KIND, PAR, SHARED`` for :func:`tau_d_run` from a Disturbance (None: no terms); PAR
     has one row when every run has the same parameters (its values are a run's own either way)."""
