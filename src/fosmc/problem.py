@@ -97,7 +97,26 @@ def robots(scenarios: Sequence[Scenario]) -> tuple[RobotParams, RobotParams]:
 
 
 def build_reference(settings) -> Reference:
-    """The :class:`~fosmc.trajectories.Reference` a ``[reference]`` table describes."""
+    """The :class:`~fosmc.trajectories.Reference` a ``[reference]`` table describes.
+
+    The shipped references are immutable and memoise their costly results (x_d, the chart
+    check), so equal tables get the same object: repeated runs of one scenario, and the
+    chunks of a study, pay for those once per process.
+    """
+    key = settings.model_dump_json()
+    reference = _REFERENCES.get(key)
+    if reference is None:
+        if len(_REFERENCES) >= 32:
+            _REFERENCES.pop(next(iter(_REFERENCES)))
+        reference = _REFERENCES[key] = _new_reference(settings)
+    return reference
+
+
+#: References built by :func:`build_reference`, by their table's JSON (the oldest dropped first).
+_REFERENCES: dict[str, Reference] = {}
+
+
+def _new_reference(settings) -> Reference:
     if settings.kind in PRESETS:
         return PRESETS[settings.kind]()
     if settings.kind == "waypoints":

@@ -232,9 +232,10 @@ class Reference(ABC):
         return self.sample(t)
 
     def __getstate__(self) -> dict:
-        # The x_position memo is a cache, not state: not pickled to workers.
+        # The x_position and min_abs_sin memos are caches, not state: not pickled to workers.
         state = self.__dict__.copy()
         state.pop("_x_memo", None)
+        state.pop("_sin_memo", None)
         return state
 
     def _grid(self, t: np.ndarray) -> np.ndarray:
@@ -420,7 +421,14 @@ class Reference(ABC):
         t_final = _scalar("t_final", t_final)
         if t_final < 0:
             raise ValueError(f"`t_final` must be >= 0, got {t_final!r}")
-        return self._min_abs_sin_between(0.0, t_final)
+        if not vars(type(self)).get("_x_memoisable", False):  # as x_position: only an immutable shipped class
+            return self._min_abs_sin_between(0.0, t_final)
+        memo = self.__dict__.setdefault("_sin_memo", {})  # every Problem checks its chart: ~3 ms a search
+        if t_final not in memo:
+            if len(memo) >= _X_MEMO_SIZE:
+                memo.pop(next(iter(memo)))
+            memo[t_final] = self._min_abs_sin_between(0.0, t_final)
+        return memo[t_final]
 
     def _min_abs_sin_between(self, t_start: float, t_final: float) -> tuple[float, float]:
         if t_final == t_start:
