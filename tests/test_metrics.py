@@ -240,3 +240,56 @@ def test_summary_keys_values_and_defaults():
 def test_bad_arguments_are_named(call, needle):
     with pytest.raises(ValueError, match=needle):
         call(make_result(*sine_exp(101)))
+
+
+# ---------------------------------------------------------------- the one-pass kernel, bit for bit
+def _numpy_reductions(t, x, after, level):
+    """The reductions as numpy spells them on a contiguous (n_t, 1, k) copy of each run (the oracle)."""
+    from scipy.integrate import trapezoid
+
+    out = []
+    for b in range(x.shape[1]):
+        e = np.ascontiguousarray(x[:, b:b + 1])
+        a = np.abs(e)
+        outside = a > level[b]
+        out.append((trapezoid(e * e, x=t, axis=0)[0], trapezoid(a, x=t, axis=0)[0],
+                    np.sum(np.abs(np.diff(e, axis=0)), axis=0)[0], np.max(a[after:], axis=0)[0],
+                    np.where(outside.any(axis=0), e.shape[0] - 1 - np.argmax(outside[::-1], axis=0), -1)[0],
+                    np.isnan(e).any(axis=0)[0]))
+    return [np.stack(v) for v in zip(*out)]
+
+
+@pytest.mark.parametrize("seed", range(6))
+def test_one_pass_reductions_are_bit_identical_to_numpy_on_any_layout(seed):
+    from fosmc.kernels.metrics import channel_stats
+
+    rng = np.random.default_rng(seed)
+    n, batch = int(rng.integers(3, 3000)), int(rng.integers(1, 5))
+    t = np.arange(n) * 1e-3
+    x = rng.standard_normal((n, batch, 2)) * np.exp(3 * rng.standard_normal((n, batch, 2)))
+    if seed % 2:
+        x[rng.integers(0, n), 0, 1] = np.nan
+        x[rng.integers(0, n), -1, 0] = np.inf
+    level = np.full((batch, 2), 0.5)
+    after = n // 3
+    ref = _numpy_reductions(t, x, after, level)
+    wide = np.zeros((n, 2 * batch + 1, 2))
+    wide[:, 1::2] = x  # a strided view: the values must not depend on the layout
+    for values in (x, wide[:, 1::2]):
+        sq, ab, tv, peak, last_out, _, nan_any, _ = channel_stats(t, values, 0, n, after, level)
+        for got, want in zip((sq, ab, tv, peak, last_out, nan_any), ref):
+            assert got.tobytes() == want.tobytes()
+
+
+def test_summary_of_a_batch_is_bit_identical_to_each_run_alone():
+    rng = np.random.default_rng(7)
+    t = np.arange(4001) * 1e-3
+    e = rng.standard_normal((4001, 4, 2)) * np.exp(-t / 0.3)[:, None, None] + 1e-3 * rng.standard_normal((4001, 4, 2))
+    tau = rng.standard_normal((4001, 4, 2))
+    res = make_result(t, e, tau, r=e * 3)
+    batch = metrics.summary(res, reach=0.05)
+    for b in range(4):
+        alone = metrics.summary(make_result(t, e[:, b:b + 1].copy(), tau[:, b:b + 1].copy(), r=3 * e[:, b:b + 1]),
+                                reach=0.05)
+        for key, value in alone.items():
+            assert value.tobytes() == batch[key][b:b + 1].tobytes(), key

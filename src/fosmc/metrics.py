@@ -9,6 +9,11 @@ runs; trailing component axes are flattened to k channels) and returns one value
 * **Windows.** ``t_start``/``t_end`` (s, absolute times on ``result.t``) keep the samples with
   t_start ≤ t ≤ t_end (to a tolerance of 10⁻⁹ h); the integration interval is then from the
   first to the last kept sample, and (5.1) divides by its length.
+* **One pass.** Every time reduction (integrals, total variation, maxima, the samples the
+  settling and reaching times are located from) comes from one compiled walk over the series
+  (:func:`fosmc.kernels.metrics.channel_stats`), in time order with the arithmetic of the
+  trapezoid rule written out, so a run's values do not depend on its batch or on the memory
+  layout of the series.
 * **Failed runs** (``result.success[b]`` False) get NaN in every metric, whatever their
   series hold: a run stopped early (e.g. near the chart singularity) holds NaN after the stop,
   and a partial horizon must not be compared with full ones. NaN inside a successful run
@@ -31,7 +36,6 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.integrate import trapezoid
 
 from fosmc.result import Result
 
@@ -164,6 +168,55 @@ def _thresholds(name: str, value, shape: tuple[int, int]) -> np.ndarray:
     return arr
 
 
+@dataclass(frozen=True)
+class _Stats:
+    """The time reductions of one series, (B, k) each (see :func:`fosmc.kernels.metrics.channel_stats`)."""
+
+    sq: np.ndarray
+    ab: np.ndarray
+    tv: np.ndarray
+    peak: np.ndarray
+    last_out: np.ndarray
+    first_in: np.ndarray
+    nan_any: np.ndarray
+    nan_to_first: np.ndarray
+
+
+def _stats(values: np.ndarray, t: np.ndarray, window: tuple[int, int] | None = None, after: int = 0,
+           level: np.ndarray | None = None) -> _Stats:
+    """One pass over ``values`` (n_t, B, k): integrals over ``window``, max from ``after``, band ``level``."""
+    from fosmc.kernels.metrics import channel_stats
+
+    i0, i1 = window if window is not None else (0, values.shape[0])
+    level = np.full(values.shape[1:], np.inf) if level is None else np.ascontiguousarray(level, dtype=float)
+    return _Stats(*channel_stats(np.ascontiguousarray(t, dtype=float), values, i0, i1, after, level))
+
+
+def _after(t: np.ndarray, after) -> int:
+    """Index of the first sample with t ≥ ``after`` (to the grid tolerance)."""
+    after = _check_time("after", after)
+    i0 = int(np.searchsorted(t, after - _tolerance(t), side="left"))
+    if i0 >= t.shape[0]:
+        raise ValueError(f"`after` must not exceed the final time {float(t[-1])!r}, got {after!r}")
+    return i0
+
+
+def _settle(t: np.ndarray, values: np.ndarray, level: np.ndarray, st: _Stats) -> np.ndarray:
+    """Settling times (B, k) from the last sample outside the band (see :func:`settling_time`)."""
+    n = values.shape[0]
+    any_out = st.last_out >= 0
+    last = np.where(any_out, st.last_out, n - 1)
+    nxt = np.minimum(last + 1, n - 1)
+    a_last = np.abs(np.take_along_axis(values, last[None], axis=0)[0])
+    a_next = np.abs(np.take_along_axis(values, nxt[None], axis=0)[0])
+    drop = a_last - a_next
+    with np.errstate(invalid="ignore"):  # inf − inf in a diverged channel: masked below
+        frac = np.clip((a_last - level) / np.where(drop > 0, drop, 1.0), 0.0, 1.0)
+    ts = t[last] + frac * (t[nxt] - t[last])
+    ts = np.where(any_out, np.where(last == n - 1, np.inf, ts), t[0])
+    return np.where(st.nan_any, np.nan, ts)
+
+
 # ---------------------------------------------------------------------- error metrics
 def ise(result: Result, name: str = "error", t_start: float | None = None, t_end: float | None = None) -> np.ndarray:
     """Integral of the squared signal per channel, ``∫ e_i² dt``.
@@ -185,9 +238,7 @@ def ise(result: Result, name: str = "error", t_start: float | None = None, t_end
     ----------
     .. [2] Åström & Murray, Feedback Systems, Section 5.3.
     """
-    i0, i1 = _window(result, t_start, t_end)
-    e = _channels(result, name)[i0:i1]
-    return _fail_nan(trapezoid(e * e, x=result.t[i0:i1], axis=0), result)
+    return _fail_nan(_stats(_channels(result, name), result.t, _window(result, t_start, t_end)).sq, result)
 
 
 def iae(result: Result, name: str = "error", t_start: float | None = None, t_end: float | None = None) -> np.ndarray:
@@ -200,9 +251,7 @@ def iae(result: Result, name: str = "error", t_start: float | None = None, t_end
     (B, k) array
         In (unit of the series)·s; NaN for failed runs.
     """
-    i0, i1 = _window(result, t_start, t_end)
-    e = _channels(result, name)[i0:i1]
-    return _fail_nan(trapezoid(np.abs(e), x=result.t[i0:i1], axis=0), result)
+    return _fail_nan(_stats(_channels(result, name), result.t, _window(result, t_start, t_end)).ab, result)
 
 
 def l2_norm(
@@ -253,12 +302,8 @@ def max_abs(result: Result, name: str = "error", after: float = 0.0) -> np.ndarr
     (B, k) array
         NaN for failed runs.
     """
-    t = result.t
-    after = _check_time("after", after)
-    i0 = int(np.searchsorted(t, after - _tolerance(t), side="left"))
-    if i0 >= t.shape[0]:
-        raise ValueError(f"`after` must not exceed the final time {float(t[-1])!r}, got {after!r}")
-    return _fail_nan(np.max(np.abs(_channels(result, name)[i0:]), axis=0), result)
+    i0 = _after(result.t, after)
+    return _fail_nan(_stats(_channels(result, name), result.t, after=i0).peak, result)
 
 
 def settling_time(result: Result, band, name: str = "error") -> np.ndarray:
@@ -285,23 +330,9 @@ def settling_time(result: Result, band, name: str = "error") -> np.ndarray:
     ----------
     .. [2] Åström & Murray, Feedback Systems, Section 5.3.
     """
-    t = result.t
-    a = np.abs(_channels(result, name))
-    n = a.shape[0]
-    level = _thresholds("band", band, a.shape[1:])
-    outside = a > level
-    any_out = outside.any(axis=0)
-    last = n - 1 - np.argmax(outside[::-1], axis=0)
-    nxt = np.minimum(last + 1, n - 1)
-    a_last = np.take_along_axis(a, last[None], axis=0)[0]
-    a_next = np.take_along_axis(a, nxt[None], axis=0)[0]
-    drop = a_last - a_next
-    with np.errstate(invalid="ignore"):  # inf − inf in a diverged channel: masked below
-        frac = np.clip((a_last - level) / np.where(drop > 0, drop, 1.0), 0.0, 1.0)
-    ts = t[last] + frac * (t[nxt] - t[last])
-    ts = np.where(any_out, np.where(last == n - 1, np.inf, ts), t[0])
-    ts = np.where(np.isnan(a).any(axis=0), np.nan, ts)
-    return _fail_nan(ts, result)
+    values = _channels(result, name)
+    level = _thresholds("band", band, values.shape[1:])
+    return _fail_nan(_settle(result.t, values, level, _stats(values, result.t, level=level)), result)
 
 
 def reaching_time(result: Result, threshold, name: str = "r") -> np.ndarray:
@@ -329,23 +360,21 @@ def reaching_time(result: Result, threshold, name: str = "r") -> np.ndarray:
     .. [3] Utkin, Guldner & Shi, Sliding Mode Control in Electro-Mechanical Systems, Ch. 8.
     """
     t = result.t
-    a = np.abs(_channels(result, name))
-    level = _thresholds("threshold", threshold, a.shape[1:])
-    inside = a <= level
-    any_in = inside.any(axis=0)
-    first = np.argmax(inside, axis=0)
+    values = _channels(result, name)
+    level = _thresholds("threshold", threshold, values.shape[1:])
+    st = _stats(values, t, level=level)
+    any_in = st.first_in >= 0
+    first = np.where(any_in, st.first_in, 0)
     prev = np.maximum(first - 1, 0)
-    a_first = np.take_along_axis(a, first[None], axis=0)[0]
-    a_prev = np.take_along_axis(a, prev[None], axis=0)[0]
+    a_first = np.abs(np.take_along_axis(values, first[None], axis=0)[0])
+    a_prev = np.abs(np.take_along_axis(values, prev[None], axis=0)[0])
     drop = a_prev - a_first
     with np.errstate(invalid="ignore"):
         frac = np.clip((a_prev - level) / np.where(drop > 0, drop, 1.0), 0.0, 1.0)
     tr = np.where(first == 0, t[0], t[prev] + frac * (t[first] - t[prev]))
     tr = np.where(any_in, tr, np.inf)
     # A NaN before the arrival (or anywhere, if it never arrives) makes the answer unknown.
-    nan_seen = np.cumsum(np.isnan(a), axis=0) > 0
-    nan_before = np.where(any_in, np.take_along_axis(nan_seen, first[None], axis=0)[0], nan_seen[-1])
-    tr = np.where(nan_before, np.nan, tr)
+    tr = np.where(st.nan_to_first, np.nan, tr)
     return _fail_nan(tr, result)
 
 
@@ -380,9 +409,7 @@ def chattering(result: Result, name: str = "tau", t_start: float | None = None, 
     ----------
     .. [3] Utkin, Guldner & Shi, Sliding Mode Control in Electro-Mechanical Systems, Ch. 8.
     """
-    i0, i1 = _window(result, t_start, t_end)
-    tau = _channels(result, name)[i0:i1]
-    return _fail_nan(np.sum(np.abs(np.diff(tau, axis=0)), axis=0), result)
+    return _fail_nan(_stats(_channels(result, name), result.t, _window(result, t_start, t_end)).tv, result)
 
 
 def peak_torque(result: Result, name: str = "tau") -> np.ndarray:
@@ -393,8 +420,7 @@ def peak_torque(result: Result, name: str = "tau") -> np.ndarray:
     (B,) array
         N·m; NaN for failed runs.
     """
-    tau = _channels(result, name)
-    return _fail_nan(np.max(np.abs(tau), axis=(0, 2)), result)
+    return _fail_nan(np.max(_stats(_channels(result, name), result.t).peak, axis=1), result)
 
 
 # ---------------------------------------------------------------------- summary
@@ -448,16 +474,22 @@ def summary(result: Result, settle: float | None = None, band=None, reach=None) 
         for j, c in enumerate(names):
             out[f"{prefix}_{c}"] = values[:, j]
 
-    put("l2", l2_norm(result), labels)
-    put("ise", ise(result), labels)
-    put("iae", iae(result), labels)
-    put("max_after_settle", max_abs(result, after=float(t[0]) + settle), labels)
-    put("settling_time", settling_time(result, band), labels)
+    # One pass per series (the functions above each make their own).
+    errors = _channels(result, "error")
+    level = _thresholds("band", band, errors.shape[1:])
+    st = _stats(errors, t, _window(result, None, None), after=_after(t, float(t[0]) + settle), level=level)
+    energy = _fail_nan(st.sq, result)
+    put("l2", np.sqrt(energy / horizon), labels)
+    put("ise", energy, labels)
+    put("iae", _fail_nan(st.ab, result), labels)
+    put("max_after_settle", _fail_nan(st.peak, result), labels)
+    put("settling_time", _fail_nan(_settle(t, errors, level, st), result), labels)
     if "tau" in result:
-        out["control_energy"] = control_energy(result)
-        tv = chattering(result)
+        tau = _stats(_channels(result, "tau"), t, _window(result, None, None))
+        out["control_energy"] = _fail_nan(tau.sq, result).sum(axis=-1)
+        tv = _fail_nan(tau.tv, result)
         put("chattering", tv, _suffixes(result, "tau", tv.shape[1]))
-        out["peak_torque"] = peak_torque(result)
+        out["peak_torque"] = _fail_nan(np.max(tau.peak, axis=1), result)
     if reach is not None and "r" in result:
         rt = reaching_time(result, reach)
         put("reaching_time", rt, _suffixes(result, "r", rt.shape[1]))

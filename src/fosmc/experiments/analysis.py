@@ -33,7 +33,7 @@ from fosmc.metrics import DEFAULT_BAND, DEFAULT_SETTLE, l2_norm, reaching_time, 
 from fosmc.plots import LABELS as PAPER_LABELS  # row labels as the paper writes them
 from fosmc.result import Result
 
-__all__ = ["analyse", "hinf_inequality", "measures", "settle_window"]
+__all__ = ["analyse", "batch_measures", "hinf_inequality", "measures", "settle_window"]
 
 
 def settle_window(result: Result) -> float:
@@ -55,25 +55,35 @@ def measures(result: Result, limit: float | None) -> dict[str, float]:
     * ``saturated`` — fraction of samples where a commanded wheel torque exceeds the limit.
     * ``r0`` — ‖r(0)‖ of the recorded sliding variable.
     """
-    out: dict[str, float] = {}
-    t_s = settle_window(result)
-    fl = l2_norm(result, "error_rate", t_start=t_s)[0]
-    out["fluct_y"], out["fluct_theta"] = float(fl[0]), float(fl[1])
-    rt = reaching_time(result, DEFAULT_BAND, name="error")[0]
-    out["reach_y"], out["reach_theta"] = float(rt[0]), float(rt[1])
-    st = settling_time(result, DEFAULT_BAND)[0]
-    out["settle_y"], out["settle_theta"] = float(st[0]), float(st[1])
-    s = summary(result)
-    out["tv_total"] = float(s["chattering_right"][0] + s["chattering_left"][0])
-    if "tau_command" in result and limit is not None:
-        cmd = np.abs(result["tau_command"][:, 0])
-        out["saturated"] = float(np.mean(np.any(cmd > limit * (1 + 1e-12), axis=-1))) if result.success[0] else float("nan")
-    else:
-        out["saturated"] = float("nan")
-    out["r0"] = float(np.linalg.norm(result["r"][0, 0])) if "r" in result else float("nan")
-    out["settle_window_s"] = t_s
-    return out
+    return batch_measures(result, [limit])[0]
 
+
+def batch_measures(result: Result, limits: Sequence[float | None]) -> list[dict[str, float]]:
+    """:func:`measures` of every run of ``result`` (run b's torque limit ``limits[b]``), one pass per metric.
+
+    A run's values do not depend on its batch (:mod:`fosmc.metrics`).
+    """
+    t_s = settle_window(result)
+    fl = l2_norm(result, "error_rate", t_start=t_s)
+    rt = reaching_time(result, DEFAULT_BAND, name="error")
+    st = settling_time(result, DEFAULT_BAND)
+    s = summary(result)
+    out = []
+    for b, limit in enumerate(limits):
+        m = {"fluct_y": float(fl[b, 0]), "fluct_theta": float(fl[b, 1]),
+             "reach_y": float(rt[b, 0]), "reach_theta": float(rt[b, 1]),
+             "settle_y": float(st[b, 0]), "settle_theta": float(st[b, 1]),
+             "tv_total": float(s["chattering_right"][b] + s["chattering_left"][b])}
+        if "tau_command" in result and limit is not None:
+            cmd = np.abs(result["tau_command"][:, b])
+            m["saturated"] = float(np.mean(np.any(cmd > limit * (1 + 1e-12), axis=-1))) if result.success[b] \
+                else float("nan")
+        else:
+            m["saturated"] = float("nan")
+        m["r0"] = float(np.linalg.norm(result["r"][0, b])) if "r" in result else float("nan")
+        m["settle_window_s"] = t_s
+        out.append(m)
+    return out
 
 
 def hinf_inequality(result: Result, scenario: Scenario) -> dict[str, float]:

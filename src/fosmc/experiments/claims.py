@@ -192,11 +192,16 @@ def sensitivity(inputs: dict[str, np.ndarray], output: np.ndarray, *, bins: int 
 
 
 # ============================================================================ simulation
-def _single(result, b: int):
+def _single(result, b: int, names: Sequence[str]):
+    """Run ``b`` of ``result`` with contiguous copies of the series ``names`` (for :func:`hinf_inequality`)."""
     from fosmc.result import Result
 
-    return Result(t=result.t, series={k: np.ascontiguousarray(v[:, b:b + 1]) for k, v in result.series.items()},
+    return Result(t=result.t, series={k: np.ascontiguousarray(result[k][:, b:b + 1]) for k in names},
                   success=result.success[b:b + 1], message=(result.message[b],), controller=result.controller)
+
+
+#: The series :func:`fosmc.experiments.analysis.hinf_inequality` reads.
+_HINF_SERIES = ("error", "chi", "r", "tau_d")
 
 
 def simulate_claims(job: tuple[str, list[Scenario]]) -> dict:
@@ -207,7 +212,7 @@ def simulate_claims(job: tuple[str, list[Scenario]]) -> dict:
     ``reach``, ``settle`` (B, 2) and ``tv``, ``saturated``, ``r0`` and the terms of the H∞
     inequality (3.9) ``hinf_*`` (B,) (NaN for the other ablations, which need only L²).
     """
-    from fosmc.experiments.reproduce import hinf_inequality, measures
+    from fosmc.experiments.analysis import batch_measures, hinf_inequality
     from fosmc.metrics import l2_norm
     from fosmc.simulate import simulate
 
@@ -228,17 +233,19 @@ def simulate_claims(job: tuple[str, list[Scenario]]) -> dict:
         parts = [simulate_claims((controller, [s])) for s in scenarios]
         return {k: np.concatenate([p[k] for p in parts]) for k in out}
     out["ok"][:] = np.asarray(res.success, dtype=bool)
+    out["l2"][:] = l2_norm(res, "error")  # per run, whatever the batch (fosmc.metrics)
+    if not full:
+        return out
+    per_run = batch_measures(res, [s.actuator.torque_limit for s in scenarios])
     for b in range(B):
-        one = _single(res, b)
-        out["l2"][b] = l2_norm(one, "error")[0]
-        if not full or not out["ok"][b]:
+        if not out["ok"][b]:
             continue
-        m = measures(one, scenarios[b].actuator.torque_limit)
+        m = per_run[b]
         for name in _NAN_FIELDS:
             out[name][b] = (m[f"{name}_y"], m[f"{name}_theta"])
         out["tv"][b], out["saturated"][b], out["r0"][b] = m["tv_total"], m["saturated"], m["r0"]
         if controller == "proposed" or controller == "proposed_delta0":
-            h = hinf_inequality(one, scenarios[b])
+            h = hinf_inequality(_single(res, b, _HINF_SERIES), scenarios[b])
             out["hinf_lhs"][b], out["hinf_rhs"][b] = h["lhs"], h["rhs"]
             out["hinf_r_term"][b], out["hinf_chi_term"][b], out["hinf_dist"][b] = (
                 h["r_term"], h["chi_term"], h["disturbance_term"])

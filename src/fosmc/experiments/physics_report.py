@@ -216,3 +216,8 @@ def section(context: Any = None) -> tuple[str, list[Path]]:
                          f"{_verdict(a['mujoco'][k], b['mujoco'][k])} |")
     lines.append("")
     return "\n".join(lines), figures
+
+
+#: Its MuJoCo runs are its own (serial, in the calling process): the reproduction runs the
+#: section on one of its workers beside the others (:func:`fosmc.experiments.sections.offloaded`).
+section.offload = True

@@ -33,7 +33,7 @@ is replaced by them), so each map holds the shipped configuration as one of its 
 **Batching.** Every (controller, grid point) is one run; runs that share a batch key
 (:func:`fosmc.problem.batch_key`; α is structural, gains are not) are simulated together,
 ``chunk_size`` at a time, along the batch axis with per-run gains. ``simulate`` is bitwise
-batch-invariant and each run's L² is computed on a contiguous copy of its series, so a cell
+batch-invariant and so is each run's L² (:mod:`fosmc.metrics`), so a cell
 equals the same point simulated alone, bit for bit (``tests/test_regimes.py``). Runs that
 do not depend on an axis (``proposed_integer`` on α, ``ntsmc`` on every proposed-family
 gain) are simulated once and shared; identical runs requested by several maps are
@@ -270,28 +270,19 @@ def _task_key(controller: str, overrides: dict) -> tuple:
     return (controller, tuple(sorted((k, tuple(v) if isinstance(v, list) else v) for k, v in overrides.items())))
 
 
-def _single_l2(result, b: int) -> np.ndarray:
-    """L² (5.1) of run ``b`` on a contiguous copy of its error (the same rounding whatever the batch)."""
-    from fosmc.metrics import l2_norm
-    from fosmc.result import Result
-
-    single = Result(t=result.t, series={"error": np.ascontiguousarray(result["error"][:, b:b + 1])},
-                    success=result.success[b:b + 1], message=(result.message[b],), controller=result.controller)
-    return l2_norm(single, "error")[0]
-
-
 def simulate_l2(job: tuple[str, list[Scenario]]) -> dict:
     """Worker: simulate one batch ``(controller, scenarios)``; L² per run and success.
 
     A batch that cannot be built or raises is retried run by run, so one bad point does not
     take its neighbours with it (its L² is NaN and ``ok`` False).
     """
+    from fosmc.metrics import l2_norm
     from fosmc.simulate import simulate
 
     controller, scenarios = job
     try:
         res = simulate(scenarios, controller, record=("error",))
-        return {"l2": np.array([_single_l2(res, b) for b in range(len(scenarios))]),
+        return {"l2": l2_norm(res, "error"),
                 "ok": np.asarray(res.success, dtype=bool).copy()}
     except Exception:  # noqa: BLE001 - one run at a time, each failure recorded
         if len(scenarios) == 1:

@@ -83,6 +83,8 @@ class RegimesContext:
     analysis: Mapping | None = None  # the reproduction's analysis (its single-run verdicts), if any
     quick: bool = False
     extra: dict = field(default_factory=dict)
+    #: An executor already started by the caller (the reproduction's), used instead of starting one.
+    executor: Any = None
 
     @classmethod
     def of(cls, context) -> "RegimesContext":
@@ -105,7 +107,7 @@ class RegimesContext:
                    draws=int(get("draws", DEFAULTS["draws"])), final=get("final"), workers=int(get("workers", 2)),
                    n_resamples=int(get("n_resamples", DEFAULTS["n_resamples"])), analysis=get("analysis"),
                    mc_runs=tuple(get("mc_runs", DEFAULTS["mc_runs"])), claims_all=bool(get("claims_all", False)),
-                   quick=bool(get("quick", False)))
+                   quick=bool(get("quick", False)), executor=get("executor"))
 
 
 # ============================================================================ compute
@@ -114,14 +116,18 @@ def compute(ctx: RegimesContext) -> dict:
     from fosmc.config import Scenario, load_scenario
     from fosmc.experiments.claims import claims_over_draws, sensitivity_table
     from fosmc.experiments.executors import LocalExecutor, SerialExecutor
-    from fosmc.experiments.regimes import regime_maps
+    from fosmc.experiments.regimes import _NoClose, regime_maps
 
     t0 = time.perf_counter()
     bases = [s if isinstance(s, Scenario) else load_scenario(s) for s in ctx.scenarios]
-    executor = SerialExecutor() if ctx.workers <= 1 else LocalExecutor(workers=ctx.workers)
+    if ctx.executor is not None:  # the caller's workers, already warm; the caller closes them
+        executor, scope = ctx.executor, _NoClose(ctx.executor)
+    else:
+        executor = SerialExecutor() if ctx.workers <= 1 else LocalExecutor(workers=ctx.workers)
+        scope = executor
     timing: dict[str, float] = {}
     maps: dict[str, dict] = {}
-    with executor:
+    with scope:
         for base in bases:
             t = time.perf_counter()
             maps[base.name] = regime_maps(base, n=ctx.grid, final=ctx.final, executor=executor)
@@ -140,7 +146,7 @@ def compute(ctx: RegimesContext) -> dict:
     map_runs = sum(distinct_runs(b, n=ctx.grid) for b in bases)
     steps = {b.name: (int(round((ctx.final if ctx.final is not None else b.time.final) / b.time.step))) for b in bases}
     return {"maps": maps, "claims": claims, "sensitivity": {c.scenario: sensitivity_table(c) for c in claims},
-            "timing": {"phases_s": timing, "total_s": time.perf_counter() - t0, "workers": ctx.workers,
+            "timing": {"phases_s": timing, "total_s": time.perf_counter() - t0, "workers": executor.workers,
                        "cpu_count": os.cpu_count()},
             "sizes": {"grid": ctx.grid, "draws": ctx.draws if claims else 0, "n_resamples": ctx.n_resamples,
                       "steps": steps, "cells": cells, "map_runs": map_runs,

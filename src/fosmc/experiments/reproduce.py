@@ -353,6 +353,7 @@ def reproduce(
         needed = tuple(dict.fromkeys(k for j in jobs for k in j.after))
         if executor is None:
             executor = SerialExecutor() if workers == 1 else LocalExecutor(workers=min(int(workers), len(specs)))
+        # One executor for every phase: the sections' runs go to the workers the runs warmed.
         with executor:
             outcomes = run_all(specs, base, runs_folder, executor=executor, enter=False, progress=run_progress,
                                on_done=on_done, needed=needed)
@@ -364,23 +365,23 @@ def reproduce(
                     figures.update(made)
             finally:
                 drawn.close()
-        figures = dict(sorted(figures.items()))
-        lap("figures after the runs")
-        stage("analysis")
-        results = {k: Result.load(runs_folder / k) for k, o in outcomes.items() if o.path is not None}
-        analysis = analyse(specs, base, results, outcomes, quick=quick, source=str(scenario),
-                           scenario_text=scenario_text(scenario), overrides=overrides)
-        lap("analysis")
-        analysis["figures"] = figures
-        if providers:
-            stage("report sections")
-            context = report_sections.ReportContext(folder=tmp, scenario=base, quick=quick, workers=int(workers),
-                                                    analysis=analysis, runs=runs_folder,
-                                                    source=str(scenario))
-            analysis["sections"] = report_sections.run_sections(providers, context)
-            lap("report sections")
-        else:
-            analysis["sections"] = []
+            figures = dict(sorted(figures.items()))
+            lap("figures after the runs")
+            stage("analysis")
+            results = {k: Result.load(runs_folder / k) for k, o in outcomes.items() if o.path is not None}
+            analysis = analyse(specs, base, results, outcomes, quick=quick, source=str(scenario),
+                               scenario_text=scenario_text(scenario), overrides=overrides)
+            lap("analysis")
+            analysis["figures"] = figures
+            if providers:
+                stage("report sections")
+                context = report_sections.ReportContext(folder=tmp, scenario=base, quick=quick, workers=int(workers),
+                                                        analysis=analysis, runs=runs_folder,
+                                                        source=str(scenario), executor=executor)
+                analysis["sections"] = report_sections.run_sections(providers, context)
+                lap("report sections")
+            else:
+                analysis["sections"] = []
         failed_sections = [s for s in analysis["sections"] if s["error"]]
         if failed_sections:
             analysis["complete"] = False

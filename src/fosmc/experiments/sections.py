@@ -30,6 +30,7 @@ takes callables or strings in place of :data:`SECTIONS` (tests, notebooks).
 
 from __future__ import annotations
 
+import dataclasses
 import importlib
 import shutil
 import time
@@ -73,6 +74,10 @@ class ReportContext:
         Folder of the saved runs (``<key>.npz`` + ``.json``).
     source : str
         The scenario as the command named it (a shipped name or a TOML path).
+    executor : Executor, optional
+        The reproduction's executor, started and still open: a section's own runs go there
+        (warm workers, no second pool). Not sent along when the section itself runs on a
+        worker (see :func:`run_sections`).
     """
 
     folder: Path
@@ -82,6 +87,7 @@ class ReportContext:
     analysis: dict = field(repr=False)
     runs: Path = Path()
     source: str = "paper"
+    executor: Any = field(default=None, repr=False, compare=False)
 
     def load(self, key: str) -> Result | None:
         """The saved Result of run ``key`` (e.g. ``"proposed"``), or None if it was not saved."""
@@ -112,27 +118,82 @@ def _copy_in(path: Path, folder: Path) -> str:
         return path.name
 
 
+def _call(provider: Union[str, Callable], context: ReportContext) -> dict[str, Any]:
+    """One provider's section dict (see :func:`run_sections`); a failure is recorded, not raised."""
+    start = time.perf_counter()
+    name = str(provider)
+    try:
+        name, fn = resolve(provider)
+        markdown, figures = fn(context)
+        if not isinstance(markdown, str):
+            raise TypeError(f"a section provider must return (markdown str, [figure paths]), got "
+                            f"{type(markdown).__name__} for the markdown")
+        names = [_copy_in(Path(p), context.folder) for p in figures]
+        return {"provider": name, "markdown": markdown, "figures": names,
+                "wall_time_s": time.perf_counter() - start, "error": None}
+    except Exception as exc:  # shown in the report, which is marked incomplete
+        tail = "".join(traceback.format_exception(exc)[-3:]).strip()
+        return {"provider": name, "markdown": "", "figures": [], "wall_time_s": time.perf_counter() - start,
+                "error": f"{type(exc).__name__}: {exc}\n{tail}"}
+
+
+def call_provider(task: tuple[str, ReportContext]) -> dict[str, Any]:
+    """:func:`_call` on ``(provider, context)``: the function a worker runs for an offloaded section."""
+    return _call(*task)
+
+
+def offloaded(provider: Union[str, Callable]) -> bool:
+    """True for a ``"module:function"`` provider whose function sets ``offload = True``.
+
+    Such a section runs its own simulations in the process that calls it and does not use
+    ``context.executor``; :func:`run_sections` runs it on one of the executor's workers while
+    the other sections run here.
+    """
+    if callable(provider):
+        return False
+    try:
+        return bool(getattr(resolve(provider)[1], "offload", False))
+    except Exception:  # noqa: BLE001 - an unresolvable provider fails in _call, where it is reported
+        return False
+
+
 def run_sections(providers: Sequence[Union[str, Callable]], context: ReportContext) -> list[dict[str, Any]]:
-    """Call every provider; return one JSON-compatible dict each.
+    """Call every provider; return one JSON-compatible dict each, in the order of ``providers``.
 
     Keys: ``provider``, ``markdown``, ``figures`` (names relative to ``context.folder``),
     ``wall_time_s`` and ``error`` (None, or the exception and the last lines of its traceback).
+    With an executor of more than one worker in ``context``, the :func:`offloaded` sections run
+    on it, each as one task, beside the others (which run here and may send their runs to the
+    same workers); their markdown and figures do not depend on where they run.
     """
-    out = []
-    for provider in providers:
-        start = time.perf_counter()
-        name = str(provider)
-        try:
-            name, fn = resolve(provider)
-            markdown, figures = fn(context)
-            if not isinstance(markdown, str):
-                raise TypeError(f"a section provider must return (markdown str, [figure paths]), got "
-                                f"{type(markdown).__name__} for the markdown")
-            names = [_copy_in(Path(p), context.folder) for p in figures]
-            out.append({"provider": name, "markdown": markdown, "figures": names,
-                        "wall_time_s": time.perf_counter() - start, "error": None})
-        except Exception as exc:  # shown in the report, which is marked incomplete
-            tail = "".join(traceback.format_exception(exc)[-3:]).strip()
-            out.append({"provider": name, "markdown": "", "figures": [], "wall_time_s": time.perf_counter() - start,
-                        "error": f"{type(exc).__name__}: {exc}\n{tail}"})
-    return out
+    executor = context.executor
+    away = [i for i, p in enumerate(providers) if executor is not None and executor.workers > 1 and offloaded(p)]
+    results: dict[int, dict[str, Any]] = {}
+    worker = None
+    if away:
+        import threading
+
+        remote = dataclasses.replace(context, executor=None)  # an executor is not picklable
+        tasks = [(str(providers[i]), remote) for i in away]
+
+        def consume() -> None:
+            # A thread waits for the offloaded sections; the caller's thread goes on with the others.
+            start = time.perf_counter()
+            try:
+                for index, section in executor.map_unordered(call_provider, tasks,
+                                                             keys=[f"section-{i}" for i in away]):
+                    results[away[index]] = section
+            except BaseException as exc:  # noqa: BLE001 - the pool broke: those sections failed
+                for i in away:
+                    results.setdefault(i, {"provider": str(providers[i]), "markdown": "", "figures": [],
+                                           "wall_time_s": time.perf_counter() - start,
+                                           "error": f"{type(exc).__name__}: {exc}"})
+
+        worker = threading.Thread(target=consume, name="fosmc-sections", daemon=True)
+        worker.start()
+    for i, provider in enumerate(providers):
+        if i not in away:
+            results[i] = _call(provider, context)
+    if worker is not None:
+        worker.join()
+    return [results[i] for i in range(len(providers))]

@@ -17,9 +17,8 @@ difference between two grid points is not blurred by different draws).
 :func:`fosmc.problem.batch_key` (structurally equal runs), ordered by (point, run), and split
 into chunks of ``chunk_size`` runs. A chunk is one call
 ``simulate(scenarios, controller, record=("error", "tau"))`` — ``error_rate`` too with
-``save_series`` — followed by :func:`fosmc.metrics.summary` of each run, computed on a
-contiguous copy of that run's series so the reductions see the same memory layout whatever
-the batch (numpy may round a strided reduction differently). If the batch cannot be built
+``save_series`` — followed by :func:`fosmc.metrics.summary` of the batch (a run's metrics do not depend on
+its batch: each is one pass over that run's samples in time order). If the batch cannot be built
 because of one run (``ValueError`` from the problem or the controller: its initial state lies
 in the chart's singular band, say), or RK45 fails on one run
 (:class:`fosmc.integrators.IntegrationError`), its runs are simulated one by one and each run
@@ -356,19 +355,25 @@ def make_chunks(plan: Plan, chunk_size: int, done: set[tuple] = frozenset()) -> 
     return jobs
 
 
-def _metrics_of(result, b: int) -> dict[str, float]:
-    """Metrics of run ``b`` from a contiguous copy of its series (layout-independent rounding)."""
-    from fosmc.metrics import summary
-    from fosmc.result import Result
+def _metrics(results: list) -> list[dict[str, float] | None]:
+    """Metrics of every ``(result, b)`` item (None stays None), one :func:`fosmc.metrics.summary` per result.
 
-    single = Result(
-        t=result.t,
-        series={k: np.ascontiguousarray(v[:, b:b + 1]) for k, v in result.series.items()},
-        success=result.success[b:b + 1],
-        message=(result.message[b],),
-        controller=result.controller,
-    )
-    return {k: float(v[0]) for k, v in summary(single).items()}
+    The metrics of a run do not depend on its batch (:mod:`fosmc.metrics`: one pass per run
+    and channel, in time order), so the batch is summarised as a whole, without copies.
+    """
+    from fosmc.metrics import summary
+
+    tables: dict[int, dict] = {}
+    out = []
+    for item in results:
+        if item is None:
+            out.append(None)
+            continue
+        result, b = item
+        if id(result) not in tables:
+            tables[id(result)] = summary(result)
+        out.append({k: float(v[b]) for k, v in tables[id(result)].items()})
+    return out
 
 
 def _failure(exc: Exception) -> str:
@@ -446,14 +451,14 @@ def run_chunk(job: ChunkJob) -> ChunkOutput:
                          "This is not a property of a run but a fault in fosmc; the finished chunks are saved. "
                          "Please report it with the command and scenario") from None
     metrics, success, message = [], [], []
-    for item, failure, label in zip(results, failures, labels):
+    for item, failure, label, values in zip(results, failures, labels, _metrics(results)):
         if item is None:
             metrics.append({})
             success.append(False)
             message.append(_relabel(failure, 0, label))  # a failure is raised by a batch of one
         else:
             result, b = item
-            metrics.append(_metrics_of(result, b))
+            metrics.append(values)
             success.append(bool(result.success[b]))
             message.append(_relabel(result.message[b], b, label))
     series = None

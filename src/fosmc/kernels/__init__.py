@@ -11,6 +11,7 @@ module                 holds
 ``dp45``               Dormand–Prince RK45 with scipy's error control, one period
 ``controllers``        one control step of each shipped controller, per run
 ``loop``               the closed loop over a block of control periods, per run
+``metrics``            the time reductions of :mod:`fosmc.metrics`, one pass per series
 =====================  ===================================================================
 
 Conventions. A batch is a loop over runs inside a kernel; B = 1 is a batch of one. A run's
@@ -80,6 +81,7 @@ try:
         dp45,
         fractional,
         loop,
+        metrics,
         plant,
         rbf,
     )
