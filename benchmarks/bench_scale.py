@@ -144,7 +144,7 @@ def run() -> str:
     # --- where the time of a chunk goes (one process)
     from fosmc.problem import Problem
     from fosmc.simulate import simulate
-    from fosmc.experiments.study import RECORD, _metrics_of
+    from fosmc.experiments.study import RECORD, _metrics
 
     split_jobs = make_chunks(plan_study(Study(kind="montecarlo", scenario=scenario(), controllers=("proposed",),
                                               runs=100, seed=4)), 100)
@@ -156,8 +156,7 @@ def run() -> str:
     res = simulate(problem, "proposed", record=RECORD)
     t_sim = time.perf_counter() - t0
     t0 = time.perf_counter()
-    for b in range(len(runs)):
-        _metrics_of(res, b)
+    _metrics([(res, b) for b in range(len(runs))])  # what run_chunk does: one summary of the batch
     t_metrics = time.perf_counter() - t0
     t_all = t_problem + t_sim + t_metrics
     steps = runs[0].time.n_steps
@@ -167,7 +166,7 @@ def run() -> str:
             f"{t_problem / t_all:.0%} |",
             f"| `simulate` (controller build + {steps} steps) | {t_sim / len(runs) * 1e3:.1f} ms "
             f"({t_sim / (len(runs) * steps) * 1e6:.2f} µs per run-step) | {t_sim / t_all:.0%} |",
-            f"| `metrics.summary` on the run's contiguous series | {t_metrics / len(runs) * 1e3:.2f} ms | "
+            f"| `metrics.summary` of the batch (one pass per series), per-run dicts | {t_metrics / len(runs) * 1e3:.2f} ms | "
             f"{t_metrics / t_all:.0%} |", ""]
 
     # --- 3. overheads

@@ -54,17 +54,21 @@ import sys
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Callable
+from typing import TYPE_CHECKING, Any, Callable
 
 import numpy as np
-import pandas as pd
 
 from fosmc._version import __version__
 from fosmc.config import Scenario, ScenarioError, apply_overrides
 from fosmc.experiments.executors import Executor, LocalExecutor
 from fosmc.experiments.montecarlo import replaced_paths, run_scenario
-from fosmc.experiments.store import StudyStore
 from fosmc.experiments.sweep import GridAxis, grid_points, grid_scenarios
+
+if TYPE_CHECKING:  # pandas (and the store, which needs it) only where tables are made: a worker
+    # that runs chunks never imports it, so it starts about a second sooner.
+    import pandas as pd
+
+    from fosmc.experiments.store import StudyStore
 
 __all__ = [
     "RECORD",
@@ -479,6 +483,8 @@ def run_chunk(job: ChunkJob) -> ChunkOutput:
 
 
 def _rows(by_key: dict, job: ChunkJob, output: ChunkOutput) -> pd.DataFrame:
+    import pandas as pd
+
     rows = []
     for key, metrics, ok, message in zip(job.keys, output.metrics, output.success, output.message):
         rows.append({"controller": job.controller, **by_key[key].columns, **metrics, "success": ok, "message": message})
@@ -582,6 +588,7 @@ def run_study(
     from fosmc.experiments.reuse import expand
     from fosmc.experiments.summary import write_outputs
 
+    from fosmc.experiments.store import StudyStore
     from fosmc.memory import check_study
     from fosmc.outdir import claim
 
