@@ -18,6 +18,7 @@ from fosmc.experiments.executors import (
     ExecutorError,
     LocalExecutor,
     SerialExecutor,
+    ThreadExecutor,
     make_executor,
 )
 from fosmc.experiments.study import Study, StudyInterrupted, run_study
@@ -49,7 +50,8 @@ def serial(tmp_path_factory):
 
 
 # ---------------------------------------------------------------------------- the contract
-@pytest.mark.parametrize("make", [SerialExecutor, lambda: LocalExecutor(2)], ids=["serial", "local"])
+@pytest.mark.parametrize("make", [SerialExecutor, lambda: LocalExecutor(2), lambda: ThreadExecutor(2)],
+                         ids=["serial", "local", "threads"])
 def test_map_unordered_yields_every_index_once_and_propagates_errors(make):
     items = [4.0, 9.0, 16.0, 25.0, 36.0]
     with make() as ex:
@@ -68,7 +70,7 @@ def test_local_workers_run_single_threaded_blas_and_the_driver_environment_is_re
 
 
 def test_bad_executor_options():
-    with pytest.raises(ValueError, match="`executor` must be one of serial, local, dask, got 'mpi'"):
+    with pytest.raises(ValueError, match="`executor` must be one of serial, local, threads, dask, got 'mpi'"):
         make_executor("mpi")
     with pytest.raises(ValueError, match="`workers` must be an integer >= 1, got 0"):
         LocalExecutor(0)
@@ -86,6 +88,15 @@ def test_bad_executor_options():
 def test_local_processes_give_the_serial_table_bit_for_bit(serial, tmp_path, workers, chunk_size):
     table, data = serial
     result = run_study(STUDY, tmp_path / "out", LocalExecutor(workers), chunk_size=chunk_size, plot=False)
+    pd.testing.assert_frame_equal(result.table, table, check_exact=True)
+    assert (tmp_path / "out" / "runs.csv").read_bytes() == data
+
+
+@pytest.mark.parametrize("workers, chunk_size", [(2, 3), (3, 1)])
+def test_threads_give_the_serial_table_bit_for_bit(serial, tmp_path, workers, chunk_size):
+    table, data = serial
+    result = run_study(STUDY, tmp_path / "out", make_executor("threads", workers=workers), chunk_size=chunk_size,
+                       plot=False)
     pd.testing.assert_frame_equal(result.table, table, check_exact=True)
     assert (tmp_path / "out" / "runs.csv").read_bytes() == data
 

@@ -469,7 +469,7 @@ def _print_reproduction(rep, quick: bool) -> None:
 # ============================================================================ scale: montecarlo, sweep
 # Monte Carlo studies and parameter sweeps (fosmc.experiments.study); chunked, resumable,
 # local processes by default or Dask. Everything of this section lives between these rules.
-_EXECUTOR_HELP = "Where chunks run: serial (this process), local (processes; default) or dask."
+_EXECUTOR_HELP = "Where chunks run: serial (this process), local (processes; default), threads (this process) or dask."
 
 
 def _study_executor(executor: Optional[str], workers: Optional[int], scheduler: Optional[str],

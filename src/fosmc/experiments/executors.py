@@ -29,6 +29,15 @@ study code (:mod:`fosmc.experiments.study`) relies on this for bit-for-bit invar
     the CPUs this process may use). Processes are *spawned*, not forked: forking a process
     that already runs threads (Dask's, BLAS's) can deadlock, and spawned workers start with
     a clean state.
+``threads``
+    A :class:`concurrent.futures.ThreadPoolExecutor` with ``workers`` threads in this
+    process (default: the CPUs this process may use). Nothing to start (no process to spawn,
+    nothing to import or unpickle), so it wins for studies of seconds to minutes on a few
+    cores; the compiled closed loop and the metrics release the GIL (``nogil`` kernels), the
+    Python around them does not, so it scales less far than processes on many cores. A
+    chunk already running when the study is interrupted cannot be stopped: the process
+    exits once it finishes (seconds). ``fn`` must be thread-safe (the study's is: it shares
+    nothing between chunks).
 ``dask``
     A :class:`distributed.Client` connected to ``scheduler`` (``tcp://HOST:PORT``), or to a
     :class:`distributed.LocalCluster` of ``workers`` single-threaded worker processes on
@@ -55,7 +64,7 @@ from abc import ABC, abstractmethod
 from typing import Any, Callable, ClassVar, Iterator, Sequence
 
 __all__ = ["EXECUTORS", "DaskExecutor", "Executor", "ExecutorError", "LocalExecutor", "SerialExecutor",
-           "default_workers", "make_executor", "worker_environment"]
+           "ThreadExecutor", "default_workers", "make_executor", "worker_environment"]
 
 #: Environment of every local worker process (see the module docstring).
 WORKER_ENV = {"OPENBLAS_NUM_THREADS": "1", "OMP_NUM_THREADS": "1", "MKL_NUM_THREADS": "1"}
@@ -198,6 +207,44 @@ class LocalExecutor(Executor):
             if self._env is not None:
                 self._env.restore()
                 self._env = None
+
+    def map_unordered(self, fn, items, keys=None):
+        from concurrent.futures import as_completed
+
+        if self._pool is None:
+            raise RuntimeError("use the executor inside `with executor:`")
+        futures = {self._pool.submit(fn, item): index for index, item in enumerate(items)}
+        try:
+            for future in as_completed(futures):
+                yield futures[future], future.result()
+        finally:
+            for future in futures:
+                future.cancel()
+
+
+class ThreadExecutor(Executor):
+    """A pool of ``workers`` threads in this process (see the module docstring)."""
+
+    name = "threads"
+
+    def __init__(self, workers: int | None = None):
+        self._workers = _check_workers(workers)
+        self._pool = None
+
+    @property
+    def workers(self) -> int:
+        return self._workers
+
+    def start(self) -> None:
+        from concurrent.futures import ThreadPoolExecutor
+
+        self._pool = ThreadPoolExecutor(max_workers=self._workers, thread_name_prefix="fosmc")
+
+    def close(self, interrupted: bool = False) -> None:
+        pool, self._pool = self._pool, None
+        if pool is not None:
+            # A running chunk cannot be stopped; after an interrupt it is not waited for here.
+            pool.shutdown(wait=not interrupted, cancel_futures=True)
 
     def map_unordered(self, fn, items, keys=None):
         from concurrent.futures import as_completed
@@ -356,14 +403,15 @@ class DaskExecutor(Executor):
 
 
 #: Executor classes by name.
-EXECUTORS: dict[str, type[Executor]] = {"serial": SerialExecutor, "local": LocalExecutor, "dask": DaskExecutor}
+EXECUTORS: dict[str, type[Executor]] = {"serial": SerialExecutor, "local": LocalExecutor, "threads": ThreadExecutor,
+                                        "dask": DaskExecutor}
 
 
 def make_executor(name: str = "local", *, workers: int | None = None, scheduler: str | None = None,
                   **options) -> Executor:
     """An executor by registry name.
 
-    ``serial`` takes no options; ``local`` takes ``workers``; ``dask`` takes ``scheduler``
+    ``serial`` takes no options; ``local`` and ``threads`` take ``workers``; ``dask`` takes ``scheduler``
     *or* ``workers`` (LocalCluster size) and ``retries``.
     """
     if name not in EXECUTORS:
@@ -376,4 +424,8 @@ def make_executor(name: str = "local", *, workers: int | None = None, scheduler:
         if scheduler is not None:
             raise ValueError("`scheduler` needs the dask executor")
         return LocalExecutor(workers=workers, **options)
+    if name == "threads":
+        if scheduler is not None:
+            raise ValueError("`scheduler` needs the dask executor")
+        return ThreadExecutor(workers=workers, **options)
     return DaskExecutor(scheduler=scheduler, workers=workers, **options)
