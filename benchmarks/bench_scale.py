@@ -2,9 +2,10 @@
 
 1. **Target**: a 1000-run Monte Carlo of the paper scenario (20 s horizon, h = 1 ms, the
    proposed controller with the "fast" derivative, metrics only) end to end through
-   :func:`fosmc.experiments.study.run_study` on local processes — planning, worker start,
+   :func:`fosmc.experiments.study.run_study` — planning, worker start,
    simulation, metrics, chunk files, ``runs.csv`` and ``summary.md`` — against the issue's
-   target of 6 s wall on this 2-core machine (issue 9). Measured once per configuration.
+   target of 6 s wall on this 2-core machine (issue 9), on local processes (the default) and
+   on the ``threads`` executor. Measured once per configuration.
 2. **Throughput** in run-steps per second (runs × control steps / wall) of
    :func:`fosmc.experiments.study.run_chunk` (simulate + metrics) against batch size
    B = 1, 10, 100, 1000 and worker count 1, 2: W chunks of B runs on a warm pool of W local
@@ -25,7 +26,7 @@ import time
 from pathlib import Path
 
 from fosmc.config import load_scenario, parse_scenario
-from fosmc.experiments.executors import DaskExecutor, LocalExecutor, SerialExecutor
+from fosmc.experiments.executors import DaskExecutor, LocalExecutor, SerialExecutor, ThreadExecutor
 from fosmc.experiments.study import Study, auto_chunk_size, make_chunks, plan_study, run_chunk, run_study
 
 TARGET_S = 6.0
@@ -40,7 +41,7 @@ def scenario(final: float | None = None):
     return parse_scenario(base, source="(benchmark)")
 
 
-def _target(chunk_size: int | None, workers: int = 2) -> dict:
+def _target(chunk_size: int | None, workers: int = 2, executor=LocalExecutor) -> dict:
     scn = scenario()
     study = Study(kind="montecarlo", scenario=scn, controllers=("proposed",), runs=RUNS, seed=1)
     sim, cpu = [], []
@@ -48,12 +49,12 @@ def _target(chunk_size: int | None, workers: int = 2) -> dict:
         t0 = time.perf_counter()
         plan = plan_study(study)
         t_plan = time.perf_counter() - t0
-        result = run_study(study, Path(tmp) / "mc", LocalExecutor(workers), chunk_size=chunk_size, plot=False,
+        result = run_study(study, Path(tmp) / "mc", executor(workers), chunk_size=chunk_size, plot=False,
                            plan=plan, on_chunk=lambda n, job, out: (sim.append(out.wall), cpu.append(out.cpu)))
         wall = time.perf_counter() - t0
         failed = int((~result.table["success"]).sum())
     size = chunk_size or auto_chunk_size(RUNS, workers)
-    return {"chunk": size, "chunks": math.ceil(RUNS / size), "wall": wall, "plan": t_plan,
+    return {"executor": executor.name, "chunk": size, "chunks": math.ceil(RUNS / size), "wall": wall, "plan": t_plan,
             "sim_sum": sum(sim), "sim_max": max(sim), "cpu": sum(cpu) / sum(sim), "failed": failed,
             "n_steps": scn.time.n_steps}
 
@@ -105,16 +106,16 @@ def run() -> str:
     serial_1 = _throughput(SerialExecutor(), 1, 1, 5)
 
     # --- 1. target
-    target = [_target(None), _target(500)]
+    target = [_target(None), _target(500), _target(None, executor=ThreadExecutor)]
     best = min(target, key=lambda r: r["wall"])
 
     out += ["### Target: 1000-run Monte Carlo, 20 s horizon, end to end", ""]
-    out += ["| workers | chunk size (chunks) | wall | of which planning | simulate + metrics (sum over chunks; "
+    out += ["| executor, workers | chunk size (chunks) | wall | of which planning | simulate + metrics (sum over chunks; "
             "slowest chunk) | worker CPU / wall | run-steps/s | failed runs |", "|---|---|---|---|---|---|---|---|"]
     for r in target:
         rate = RUNS * r["n_steps"] / r["wall"]
         label = f"{r['chunk']} ({r['chunks']})" + (" — default" if r is target[0] else "")
-        out.append(f"| 2 | {label} | **{r['wall']:.1f} s** | {r['plan']:.2f} s | {r['sim_sum']:.1f} s; "
+        out.append(f"| {r['executor']}, 2 | {label} | **{r['wall']:.1f} s** | {r['plan']:.2f} s | {r['sim_sum']:.1f} s; "
                    f"{r['sim_max']:.1f} s | {r['cpu']:.0%} | {rate:,.0f} | {r['failed']} |")
     verdict = ("met" if best["wall"] <= TARGET_S else
                f"missed by {best['wall'] - TARGET_S:.1f} s ({best['wall'] / TARGET_S:.1f}× the target)")

@@ -125,20 +125,36 @@ def compute(ctx: RegimesContext) -> dict:
     else:
         executor = SerialExecutor() if ctx.workers <= 1 else LocalExecutor(workers=ctx.workers)
         scope = executor
-    timing: dict[str, float] = {}
-    maps: dict[str, dict] = {}
+    mc_bases = [b for b in bases if b.uncertainty is not None][:None if ctx.claims_all else 1]
+    mc_bases = mc_bases if ctx.draws >= 2 else []
+    # The claims (the longest) first, then the maps: (name, function, scenario, options).
+    jobs = [(f"claims:{b.name}", claims_over_draws, b, dict(draws=ctx.draws, n_resamples=ctx.n_resamples,
+                                                            runs=ctx.mc_runs)) for b in mc_bases]
+    jobs += [(f"maps:{b.name}", regime_maps, b, dict(n=ctx.grid)) for b in bases]
+    seconds: dict[str, float] = {}
+
+    def run(job):
+        name, fn, base, options = job
+        t = time.perf_counter()
+        value = fn(base, final=ctx.final, executor=executor, **options)
+        seconds[name] = time.perf_counter() - t
+        return value
+
     with scope:
-        for base in bases:
-            t = time.perf_counter()
-            maps[base.name] = regime_maps(base, n=ctx.grid, final=ctx.final, executor=executor)
-            timing[f"maps:{base.name}"] = time.perf_counter() - t
-        mc_bases = [b for b in bases if b.uncertainty is not None][:None if ctx.claims_all else 1]
-        claims = []
-        for mc_base in mc_bases if ctx.draws >= 2 else []:
-            t = time.perf_counter()
-            claims.append(claims_over_draws(mc_base, draws=ctx.draws, final=ctx.final, executor=executor,
-                                            n_resamples=ctx.n_resamples, runs=ctx.mc_runs))
-            timing[f"claims:{mc_base.name}"] = time.perf_counter() - t
+        if executor.workers > 1:
+            # Every study at once on the shared workers: no worker waits at the end of one for the
+            # next to start. Each is a pure function of its scenario, so the numbers do not move.
+            from concurrent.futures import ThreadPoolExecutor
+
+            with ThreadPoolExecutor(len(jobs), thread_name_prefix="fosmc-regimes") as threads:
+                values = list(threads.map(run, jobs))
+        else:
+            values = [run(job) for job in jobs]
+    done = {job[0]: value for job, value in zip(jobs, values)}
+    maps = {b.name: done[f"maps:{b.name}"] for b in bases}
+    claims = [done[f"claims:{b.name}"] for b in mc_bases]
+    # Each study's wall from its start (all start together with several workers) to its end.
+    timing = {name: seconds[name] for name in [f"maps:{b.name}" for b in bases] + [f"claims:{b.name}" for b in mc_bases]}
     notes = {b.name: map_notes(b, maps[b.name], ctx.final) for b in bases}
     from fosmc.experiments.regimes import n_runs as distinct_runs
 
@@ -619,8 +635,10 @@ def markdown(data: dict, figs: Sequence[Path], analysis: Mapping | None = None, 
                           "parameter.*", ""]
     t = data["timing"]
     cells = sz["cells"]
+    together = " side by side" if t["workers"] > 1 and len(t["phases_s"]) > 1 else ""
     lines.append(f"Cost: {t['total_s']:.1f} s wall with {t['workers']} worker(s) on {t['cpu_count']} CPU(s) "
-                 f"({', '.join(f'{k} {v:.1f} s' for k, v in t['phases_s'].items())}); {sz['map_runs']} distinct map runs "
+                 f"({', '.join(f'{k} {v:.1f} s' for k, v in t['phases_s'].items())}{together}); "
+                 f"{sz['map_runs']} distinct map runs "
                  f"({cells} cells) and {sz['mc_runs']} Monte Carlo runs. Regenerate with `fosmc regimes` "
                  f"(`--grid {sz['grid']} --draws {sz['draws']}`).")
     lines.append("")

@@ -424,7 +424,7 @@ def run_chunk(job: ChunkJob) -> ChunkOutput:
     """
     from fosmc.memory import MemoryRefused
 
-    start, cpu = time.perf_counter(), time.process_time()
+    start, cpu = time.perf_counter(), time.thread_time()  # this thread: right on a thread pool too
     B = len(job.scenarios)
     labels = job.labels if len(job.labels) == B else (None,) * B
     try:
@@ -479,7 +479,7 @@ def run_chunk(job: ChunkJob) -> ChunkOutput:
                     columns.append(item[0][name][:, item[1]:item[1] + 1])
             series[name] = np.concatenate(columns, axis=1)
     return ChunkOutput(chunk_id=job.chunk_id, metrics=metrics, success=success, message=message, series=series,
-                       wall=time.perf_counter() - start, cpu=time.process_time() - cpu)
+                       wall=time.perf_counter() - start, cpu=time.thread_time() - cpu)
 
 
 def _rows(by_key: dict, job: ChunkJob, output: ChunkOutput) -> pd.DataFrame:
