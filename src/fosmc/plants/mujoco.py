@@ -500,6 +500,8 @@ def simulate_mujoco(problem, controller, *, record: Sequence[str] | None = None,
     messages = ["reached the final time"] * B
     saved = [r.save() for r in robots]
     meas = np.empty((B, 6))
+    # The contact series cost an mj_forward per run and period (a third of the loop): only when asked.
+    contacts = any(name in names for name in ("wheel_slip", "traction", "normal_force"))
     block, table, table_start = 250, None, 0
     t0 = _time.perf_counter()
     report_every = max(1, N // 100)
@@ -559,8 +561,9 @@ def simulate_mujoco(problem, controller, *, record: Sequence[str] | None = None,
             rec["chi_dot"][k] = chi_dot
             rec["u"][k], rec["tau"][k], rec["tau_command"][k] = tracker.u, tau, tracker.tau_command
             rec["lateral_slip"][k] = -s * meas[:, 3] + c * meas[:, 4]
-            for b, r in enumerate(robots):
-                rec["wheel_slip"][k, b], rec["traction"][k, b], rec["normal_force"][k, b] = r.contacts(meas[b, 2])
+            if contacts:
+                for b, r in enumerate(robots):
+                    rec["wheel_slip"][k, b], rec["traction"][k, b], rec["normal_force"][k, b] = r.contacts(meas[b, 2])
             for name in ctrl.diagnostics:
                 if name in names:
                     value = np.asarray(getattr(tracker.state, name))
