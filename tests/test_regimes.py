@@ -192,3 +192,19 @@ def test_regimes_command_writes_its_folder_and_refuses_a_users_folder(tmp_path):
     result = CliRunner().invoke(app, ["regimes", "--out", str(mine), "--grid", "2", "--draws", "0", "--final", "0.05"])
     assert result.exit_code == 2 and "did not make" in result.output and (mine / "data.txt").read_text() == "keep"
     assert CliRunner().invoke(app, args[:-4] + ["--final", "-1"]).exit_code == 2
+
+
+@pytest.mark.parametrize("kind", ["local", "threads"])
+def test_maps_and_claims_side_by_side_on_a_shared_executor_equal_the_serial_numbers(tmp_path, kind):
+    """With several workers the claims and the maps run at once on the caller's executor; nothing moves."""
+    from fosmc.experiments.executors import make_executor
+    from fosmc.experiments.regimes_report import RegimesContext, compute, to_json
+
+    sizes = dict(scenarios=("paper",), grid=2, draws=3, final=0.1, n_resamples=50)
+    serial = compute(RegimesContext(folder=tmp_path, workers=1, **sizes))
+    with make_executor(kind, workers=2) as executor:
+        shared = compute(RegimesContext(folder=tmp_path, executor=executor, **sizes))
+        assert executor.workers == 2  # still open: the caller closes it
+    a, b = to_json(serial), to_json(shared)
+    a.pop("timing"), b.pop("timing")
+    assert a == b

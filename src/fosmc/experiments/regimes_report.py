@@ -146,8 +146,12 @@ def compute(ctx: RegimesContext) -> dict:
             # next to start. Each is a pure function of its scenario, so the numbers do not move.
             from concurrent.futures import ThreadPoolExecutor
 
-            with ThreadPoolExecutor(len(jobs), thread_name_prefix="fosmc-regimes") as threads:
+            threads = ThreadPoolExecutor(len(jobs), thread_name_prefix="fosmc-regimes")
+            try:
                 values = list(threads.map(run, jobs))
+            finally:
+                # Not waited for after an error or Ctrl-C: they end when their executor closes.
+                threads.shutdown(wait=False, cancel_futures=True)
         else:
             values = [run(job) for job in jobs]
     done = {job[0]: value for job, value in zip(jobs, values)}
