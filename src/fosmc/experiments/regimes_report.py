@@ -83,6 +83,8 @@ class RegimesContext:
     analysis: Mapping | None = None  # the reproduction's analysis (its single-run verdicts), if any
     quick: bool = False
     extra: dict = field(default_factory=dict)
+    #: An executor already started by the caller (the reproduction's), used instead of starting one.
+    executor: Any = None
 
     @classmethod
     def of(cls, context) -> "RegimesContext":
@@ -105,7 +107,7 @@ class RegimesContext:
                    draws=int(get("draws", DEFAULTS["draws"])), final=get("final"), workers=int(get("workers", 2)),
                    n_resamples=int(get("n_resamples", DEFAULTS["n_resamples"])), analysis=get("analysis"),
                    mc_runs=tuple(get("mc_runs", DEFAULTS["mc_runs"])), claims_all=bool(get("claims_all", False)),
-                   quick=bool(get("quick", False)))
+                   quick=bool(get("quick", False)), executor=get("executor"))
 
 
 # ============================================================================ compute
@@ -114,25 +116,49 @@ def compute(ctx: RegimesContext) -> dict:
     from fosmc.config import Scenario, load_scenario
     from fosmc.experiments.claims import claims_over_draws, sensitivity_table
     from fosmc.experiments.executors import LocalExecutor, SerialExecutor
-    from fosmc.experiments.regimes import regime_maps
+    from fosmc.experiments.regimes import _NoClose, regime_maps
 
     t0 = time.perf_counter()
     bases = [s if isinstance(s, Scenario) else load_scenario(s) for s in ctx.scenarios]
-    executor = SerialExecutor() if ctx.workers <= 1 else LocalExecutor(workers=ctx.workers)
-    timing: dict[str, float] = {}
-    maps: dict[str, dict] = {}
-    with executor:
-        for base in bases:
-            t = time.perf_counter()
-            maps[base.name] = regime_maps(base, n=ctx.grid, final=ctx.final, executor=executor)
-            timing[f"maps:{base.name}"] = time.perf_counter() - t
-        mc_bases = [b for b in bases if b.uncertainty is not None][:None if ctx.claims_all else 1]
-        claims = []
-        for mc_base in mc_bases if ctx.draws >= 2 else []:
-            t = time.perf_counter()
-            claims.append(claims_over_draws(mc_base, draws=ctx.draws, final=ctx.final, executor=executor,
-                                            n_resamples=ctx.n_resamples, runs=ctx.mc_runs))
-            timing[f"claims:{mc_base.name}"] = time.perf_counter() - t
+    if ctx.executor is not None:  # the caller's workers, already warm; the caller closes them
+        executor, scope = ctx.executor, _NoClose(ctx.executor)
+    else:
+        executor = SerialExecutor() if ctx.workers <= 1 else LocalExecutor(workers=ctx.workers)
+        scope = executor
+    mc_bases = [b for b in bases if b.uncertainty is not None][:None if ctx.claims_all else 1]
+    mc_bases = mc_bases if ctx.draws >= 2 else []
+    # The claims (the longest) first, then the maps: (name, function, scenario, options).
+    jobs = [(f"claims:{b.name}", claims_over_draws, b, dict(draws=ctx.draws, n_resamples=ctx.n_resamples,
+                                                            runs=ctx.mc_runs)) for b in mc_bases]
+    jobs += [(f"maps:{b.name}", regime_maps, b, dict(n=ctx.grid)) for b in bases]
+    seconds: dict[str, float] = {}
+
+    def run(job):
+        name, fn, base, options = job
+        t = time.perf_counter()
+        value = fn(base, final=ctx.final, executor=executor, **options)
+        seconds[name] = time.perf_counter() - t
+        return value
+
+    with scope:
+        if executor.workers > 1:
+            # Every study at once on the shared workers: no worker waits at the end of one for the
+            # next to start. Each is a pure function of its scenario, so the numbers do not move.
+            from concurrent.futures import ThreadPoolExecutor
+
+            threads = ThreadPoolExecutor(len(jobs), thread_name_prefix="fosmc-regimes")
+            try:
+                values = list(threads.map(run, jobs))
+            finally:
+                # Not waited for after an error or Ctrl-C: they end when their executor closes.
+                threads.shutdown(wait=False, cancel_futures=True)
+        else:
+            values = [run(job) for job in jobs]
+    done = {job[0]: value for job, value in zip(jobs, values)}
+    maps = {b.name: done[f"maps:{b.name}"] for b in bases}
+    claims = [done[f"claims:{b.name}"] for b in mc_bases]
+    # Each study's wall from its start (all start together with several workers) to its end.
+    timing = {name: seconds[name] for name in [f"maps:{b.name}" for b in bases] + [f"claims:{b.name}" for b in mc_bases]}
     notes = {b.name: map_notes(b, maps[b.name], ctx.final) for b in bases}
     from fosmc.experiments.regimes import n_runs as distinct_runs
 
@@ -140,7 +166,7 @@ def compute(ctx: RegimesContext) -> dict:
     map_runs = sum(distinct_runs(b, n=ctx.grid) for b in bases)
     steps = {b.name: (int(round((ctx.final if ctx.final is not None else b.time.final) / b.time.step))) for b in bases}
     return {"maps": maps, "claims": claims, "sensitivity": {c.scenario: sensitivity_table(c) for c in claims},
-            "timing": {"phases_s": timing, "total_s": time.perf_counter() - t0, "workers": ctx.workers,
+            "timing": {"phases_s": timing, "total_s": time.perf_counter() - t0, "workers": executor.workers,
                        "cpu_count": os.cpu_count()},
             "sizes": {"grid": ctx.grid, "draws": ctx.draws if claims else 0, "n_resamples": ctx.n_resamples,
                       "steps": steps, "cells": cells, "map_runs": map_runs,
@@ -613,8 +639,10 @@ def markdown(data: dict, figs: Sequence[Path], analysis: Mapping | None = None, 
                           "parameter.*", ""]
     t = data["timing"]
     cells = sz["cells"]
+    together = " side by side" if t["workers"] > 1 and len(t["phases_s"]) > 1 else ""
     lines.append(f"Cost: {t['total_s']:.1f} s wall with {t['workers']} worker(s) on {t['cpu_count']} CPU(s) "
-                 f"({', '.join(f'{k} {v:.1f} s' for k, v in t['phases_s'].items())}); {sz['map_runs']} distinct map runs "
+                 f"({', '.join(f'{k} {v:.1f} s' for k, v in t['phases_s'].items())}{together}); "
+                 f"{sz['map_runs']} distinct map runs "
                  f"({cells} cells) and {sz['mc_runs']} Monte Carlo runs. Regenerate with `fosmc regimes` "
                  f"(`--grid {sz['grid']} --draws {sz['draws']}`).")
     lines.append("")

@@ -17,9 +17,8 @@ difference between two grid points is not blurred by different draws).
 :func:`fosmc.problem.batch_key` (structurally equal runs), ordered by (point, run), and split
 into chunks of ``chunk_size`` runs. A chunk is one call
 ``simulate(scenarios, controller, record=("error", "tau"))`` — ``error_rate`` too with
-``save_series`` — followed by :func:`fosmc.metrics.summary` of each run, computed on a
-contiguous copy of that run's series so the reductions see the same memory layout whatever
-the batch (numpy may round a strided reduction differently). If the batch cannot be built
+``save_series`` — followed by :func:`fosmc.metrics.summary` of the batch (a run's metrics do not depend on
+its batch: each is one pass over that run's samples in time order). If the batch cannot be built
 because of one run (``ValueError`` from the problem or the controller: its initial state lies
 in the chart's singular band, say), or RK45 fails on one run
 (:class:`fosmc.integrators.IntegrationError`), its runs are simulated one by one and each run
@@ -55,17 +54,21 @@ import sys
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Callable
+from typing import TYPE_CHECKING, Any, Callable
 
 import numpy as np
-import pandas as pd
 
 from fosmc._version import __version__
 from fosmc.config import Scenario, ScenarioError, apply_overrides
 from fosmc.experiments.executors import Executor, LocalExecutor
 from fosmc.experiments.montecarlo import replaced_paths, run_scenario
-from fosmc.experiments.store import StudyStore
 from fosmc.experiments.sweep import GridAxis, grid_points, grid_scenarios
+
+if TYPE_CHECKING:  # pandas (and the store, which needs it) only where tables are made: a worker
+    # that runs chunks never imports it, so it starts about a second sooner.
+    import pandas as pd
+
+    from fosmc.experiments.store import StudyStore
 
 __all__ = [
     "RECORD",
@@ -356,19 +359,25 @@ def make_chunks(plan: Plan, chunk_size: int, done: set[tuple] = frozenset()) -> 
     return jobs
 
 
-def _metrics_of(result, b: int) -> dict[str, float]:
-    """Metrics of run ``b`` from a contiguous copy of its series (layout-independent rounding)."""
-    from fosmc.metrics import summary
-    from fosmc.result import Result
+def _metrics(results: list) -> list[dict[str, float] | None]:
+    """Metrics of every ``(result, b)`` item (None stays None), one :func:`fosmc.metrics.summary` per result.
 
-    single = Result(
-        t=result.t,
-        series={k: np.ascontiguousarray(v[:, b:b + 1]) for k, v in result.series.items()},
-        success=result.success[b:b + 1],
-        message=(result.message[b],),
-        controller=result.controller,
-    )
-    return {k: float(v[0]) for k, v in summary(single).items()}
+    The metrics of a run do not depend on its batch (:mod:`fosmc.metrics`: one pass per run
+    and channel, in time order), so the batch is summarised as a whole, without copies.
+    """
+    from fosmc.metrics import summary
+
+    tables: dict[int, dict] = {}
+    out = []
+    for item in results:
+        if item is None:
+            out.append(None)
+            continue
+        result, b = item
+        if id(result) not in tables:
+            tables[id(result)] = summary(result)
+        out.append({k: float(v[b]) for k, v in tables[id(result)].items()})
+    return out
 
 
 def _failure(exc: Exception) -> str:
@@ -415,7 +424,7 @@ def run_chunk(job: ChunkJob) -> ChunkOutput:
     """
     from fosmc.memory import MemoryRefused
 
-    start, cpu = time.perf_counter(), time.process_time()
+    start, cpu = time.perf_counter(), time.thread_time()  # this thread: right on a thread pool too
     B = len(job.scenarios)
     labels = job.labels if len(job.labels) == B else (None,) * B
     try:
@@ -446,14 +455,14 @@ def run_chunk(job: ChunkJob) -> ChunkOutput:
                          "This is not a property of a run but a fault in fosmc; the finished chunks are saved. "
                          "Please report it with the command and scenario") from None
     metrics, success, message = [], [], []
-    for item, failure, label in zip(results, failures, labels):
+    for item, failure, label, values in zip(results, failures, labels, _metrics(results)):
         if item is None:
             metrics.append({})
             success.append(False)
             message.append(_relabel(failure, 0, label))  # a failure is raised by a batch of one
         else:
             result, b = item
-            metrics.append(_metrics_of(result, b))
+            metrics.append(values)
             success.append(bool(result.success[b]))
             message.append(_relabel(result.message[b], b, label))
     series = None
@@ -470,10 +479,12 @@ def run_chunk(job: ChunkJob) -> ChunkOutput:
                     columns.append(item[0][name][:, item[1]:item[1] + 1])
             series[name] = np.concatenate(columns, axis=1)
     return ChunkOutput(chunk_id=job.chunk_id, metrics=metrics, success=success, message=message, series=series,
-                       wall=time.perf_counter() - start, cpu=time.process_time() - cpu)
+                       wall=time.perf_counter() - start, cpu=time.thread_time() - cpu)
 
 
 def _rows(by_key: dict, job: ChunkJob, output: ChunkOutput) -> pd.DataFrame:
+    import pandas as pd
+
     rows = []
     for key, metrics, ok, message in zip(job.keys, output.metrics, output.success, output.message):
         rows.append({"controller": job.controller, **by_key[key].columns, **metrics, "success": ok, "message": message})
@@ -577,6 +588,7 @@ def run_study(
     from fosmc.experiments.reuse import expand
     from fosmc.experiments.summary import write_outputs
 
+    from fosmc.experiments.store import StudyStore
     from fosmc.memory import check_study
     from fosmc.outdir import claim
 
