@@ -330,18 +330,20 @@ def _common(problem: Problem):
 
 
 def _buffers(loop_names, n_rec, B, columns):
-    """The recording buffers the kernels fill, run-first (B, n_rec, k) (NaN until written;
-    (1, 0, k) when not recorded).
+    """The recording buffers the kernels fill, run-first (B, n_rec, k) ((1, 0, k) when not
+    recorded).
 
     Run-first because the compiled loop runs one run after another, so a run's samples land
     next to each other instead of B·k floats apart (one cache line and often one page per
     write at large B); always C-contiguous, so that every recording choice and batch size
-    calls the same compiled kernel. :func:`_split` makes them time-first (n_rec, B, k).
+    calls the same compiled kernel. :func:`_split` gives time-first (n_rec, B, k) views.
+    Not filled: the loop writes every sample of a running run, and :func:`finish_result`
+    sets a stopped run's samples from its stop on to NaN.
     """
     want = set(loop_names)
 
     def alloc(k, recorded):
-        return np.full((B, n_rec, k), np.nan) if recorded else np.empty((1, 0, k))
+        return np.empty((B, n_rec, k)) if recorded else np.empty((1, 0, k))
 
     rec = {name: alloc(k, name in want) for name, k in _LOOP_SERIES.items()}
     n_diag = max([0] + [(c[1] if isinstance(c, tuple) else c + 1) for c in columns.values()])
@@ -350,14 +352,17 @@ def _buffers(loop_names, n_rec, B, columns):
 
 
 def _split(rec, rec_diag, loop_names, columns):
-    """The recorded series, time-first and contiguous."""
-    time_first = lambda a: np.ascontiguousarray(a.transpose(1, 0, 2))  # noqa: E731
-    out = {name: time_first(rec[name]) for name in loop_names if name in _LOOP_SERIES}
+    """The recorded series, time-first (n_rec, B, ...) views of the run-first buffers.
+
+    Views, not copies: a copy to time-first memory cost 10 % of a Monte Carlo chunk and
+    doubled its peak memory, and what reads the series after the loop (the metrics, a run's
+    own series ``[:, b]``) goes run by run, which run-first memory serves best.
+    """
+    out = {name: rec[name].transpose(1, 0, 2) for name in loop_names if name in _LOOP_SERIES}
     for name in loop_names:
         if name in columns:
             c = columns[name]
-            out[name] = time_first(rec_diag[:, :, c[0]:c[1]]) if isinstance(c, tuple) else \
-                np.ascontiguousarray(rec_diag[:, :, c].T)
+            out[name] = rec_diag[:, :, c[0]:c[1]].transpose(1, 0, 2) if isinstance(c, tuple) else rec_diag[:, :, c].T
     return out
 
 
@@ -517,9 +522,13 @@ def _derive(names, buffers, t_grid, problem: Problem, ref=None) -> dict[str, np.
     if ref is None and {"chi_d", "chi_d_dot", "chi_d_ddot", "error", "error_rate"} & set(names):
         ref = problem.reference.sample_grid(t_grid)
     chi = chi_dot = None
+    time_first = lambda run_first: run_first.transpose(1, 0, 2)  # noqa: E731
     if x is not None:
-        chi = x[:, :, 1:3].copy()
-        chi_dot = np.stack([x[:, :, 3] * np.sin(x[:, :, 2]), x[:, :, 4]], axis=-1)
+        # Computed run-first, the compiled loop's memory order (x is a time-first view of it),
+        # and handed out as time-first views.
+        xr = time_first(x)
+        chi = time_first(xr[:, :, 1:3].copy())
+        chi_dot = time_first(np.stack([xr[:, :, 3] * np.sin(xr[:, :, 2]), xr[:, :, 4]], axis=-1))
     shape = (t_grid.shape[0], B, 2)
     for name in names:
         if name in buffers:
@@ -532,9 +541,9 @@ def _derive(names, buffers, t_grid, problem: Problem, ref=None) -> dict[str, np.
             field = {"chi_d": "chi", "chi_d_dot": "chi_dot", "chi_d_ddot": "chi_ddot"}[name]
             series[name] = np.broadcast_to(getattr(ref, field), shape).copy()
         elif name == "error":
-            series[name] = ref.chi - chi
+            series[name] = time_first(time_first(ref.chi) - time_first(chi))
         elif name == "error_rate":
-            series[name] = ref.chi_dot - chi_dot
+            series[name] = time_first(time_first(ref.chi_dot) - time_first(chi_dot))
         elif name == "tau_d":
             if problem.disturbance is None:
                 series[name] = np.zeros((t_grid.shape[0], B, 3))
