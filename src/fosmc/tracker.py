@@ -35,7 +35,12 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from fosmc.controllers import Controller, Measurement, build_controller
+from fosmc.kernels import plant as _kp
 from fosmc.robot import SINGULAR_SIN_THRESHOLD, ChartY, RobotParams, SingularChartError
+from fosmc.trajectories import ReferenceSample
+
+#: Samples of the reference tabulated at once by ``sample_grid`` (as :mod:`fosmc.simulate` does).
+_REF_BLOCK = 256
 
 if TYPE_CHECKING:
     from fosmc.config import Scenario
@@ -185,10 +190,13 @@ class Tracker:
             limit = np.ascontiguousarray(np.broadcast_to(spec.reshape(-1, 1) if spec.ndim else spec, (B, 2)))
         self._guard(chi[:, 1])
         self.batch, self._scalar, self._limit = B, scalar, limit
-        self._neg_limit = None if limit is None else -limit
+        # τ = sat((TᵀB)⁻¹ u) by the compiled loop's kernel, its per-run constants made once
+        run = lambda value: np.ascontiguousarray(np.broadcast_to(np.asarray(value, dtype=float).reshape(-1), (B,)))  # noqa: E731
+        self._half_rw, self._inv_R = run(self.chart._half_rw), run(self.chart._inv_R)
+        self._limit_row = np.full(B, np.inf) if limit is None else limit[:, 0].copy()
         self._n, self._t0 = 0, float(t0)
-        ref = self.reference.sample(self._t0).batched(B)
-        self.state = self.controller.init(B, Measurement(chi, chi_dot), ref)
+        self._ref_start, self._ref_block = 0, None
+        self.state = self.controller.init(B, Measurement(chi, chi_dot), self._reference(0))
         self.u = self.tau_command = self.tau = None
 
     def step(self, t, y, theta, y_dot, theta_dot):
@@ -221,7 +229,12 @@ class Tracker:
         if self.batch is None:
             raise RuntimeError("Tracker.step called before Tracker.init: call init(y, Θ, ẏ, Θ̇) with the first "
                                "measurement first")
-        chi, chi_dot, _ = self._arrays((y, theta, y_dot, theta_dot), expect=self.batch)
+        values = (y, theta, y_dot, theta_dot)
+        if self._scalar and all(type(v) in (float, int) and math.isfinite(v) for v in values):
+            # one robot, plain numbers (the hot path of a 1 kHz loop): no numpy validation
+            chi, chi_dot = np.array([[float(y), float(theta)]]), np.array([[float(y_dot), float(theta_dot)]])
+        else:
+            chi, chi_dot, _ = self._arrays(values, expect=self.batch)
         tau = self.step_arrays(t, chi, chi_dot)
         if self._scalar:
             return float(tau[0, 0]), float(tau[0, 1])
@@ -247,13 +260,28 @@ class Tracker:
         if check:
             self._guard(chi[:, 1])
         measurement = Measurement(chi, chi_dot)
-        ref = self.reference.sample(t_n).batched(self.batch)
-        u, self.state = self.controller.step(t_n, measurement, ref, self.state)
-        tau_command = self.chart.wheel_torques(measurement.chi[:, 1], u)  # τ = (TᵀB)⁻¹ u, nominal chart
-        tau = tau_command if self._limit is None else np.minimum(np.maximum(tau_command, self._neg_limit), self._limit)
+        u, self.state = self.controller.step(t_n, measurement, self._reference(self._n), self.state)
+        u = np.ascontiguousarray(u, dtype=np.float64)
+        tau_command, tau = np.empty((self.batch, 2)), np.empty((self.batch, 2))
+        # τ = (TᵀB)⁻¹ u with the nominal chart, then the torque limit
+        _kp.torque_batch(np.ascontiguousarray(chi[:, 1]), u, self._half_rw, self._inv_R, self._limit_row,
+                         self._limit is not None, tau_command, tau)
         self.u, self.tau_command, self.tau = u, tau_command, tau
         self._n += 1
         return tau
+
+    def _reference(self, n: int) -> ReferenceSample:
+        """χ_d, χ̇_d, χ̈_d at sample n, t₀ + n h, as (B, 2) arrays, from a table of the next
+        :data:`_REF_BLOCK` samples (one ``sample_grid`` call per block, as ``simulate`` samples it)."""
+        block = self._ref_block
+        if block is None or not self._ref_start <= n < self._ref_start + _REF_BLOCK:
+            g = self.reference.sample_grid(self._t0 + np.arange(n, n + _REF_BLOCK) * self.h)
+            block = (g.chi[:, 0], g.chi_dot[:, 0], g.chi_ddot[:, 0])
+            self._ref_start, self._ref_block = n, block
+        i = n - self._ref_start
+        if self.batch == 1:
+            return ReferenceSample(block[0][i:i + 1].copy(), block[1][i:i + 1].copy(), block[2][i:i + 1].copy())
+        return ReferenceSample(*(np.repeat(a[i:i + 1], self.batch, axis=0) for a in block))
 
     @property
     def sample(self) -> int:
@@ -262,6 +290,8 @@ class Tracker:
 
     # ------------------------------------------------------------------ checks
     def _guard(self, theta: np.ndarray) -> None:
+        if theta.shape == (1,) and abs(math.sin(theta[0])) >= self.min_abs_sin:
+            return  # one robot: the same test without numpy's per-call overhead
         if not np.all(np.abs(np.sin(theta)) >= self.min_abs_sin):
             raise SingularChartError(self.chart.describe_singular(theta) + ": the controller cannot act there "
                                      "(M̄ = diag(m / sin²Θ, I) blows up); steer the robot out of it by other means")
