@@ -209,17 +209,22 @@ class LocalExecutor(Executor):
                 self._env = None
 
     def map_unordered(self, fn, items, keys=None):
-        from concurrent.futures import as_completed
+        return _map_on_pool(self._pool, fn, items)
 
-        if self._pool is None:
-            raise RuntimeError("use the executor inside `with executor:`")
-        futures = {self._pool.submit(fn, item): index for index, item in enumerate(items)}
-        try:
-            for future in as_completed(futures):
-                yield futures[future], future.result()
-        finally:
-            for future in futures:
-                future.cancel()
+
+def _map_on_pool(pool, fn, items):
+    """(index, fn(item)) as each finishes on a concurrent.futures pool; the rest cancelled on exit."""
+    from concurrent.futures import as_completed
+
+    if pool is None:
+        raise RuntimeError("use the executor inside `with executor:`")
+    futures = {pool.submit(fn, item): index for index, item in enumerate(items)}
+    try:
+        for future in as_completed(futures):
+            yield futures[future], future.result()
+    finally:
+        for future in futures:
+            future.cancel()
 
 
 class ThreadExecutor(Executor):
@@ -247,17 +252,7 @@ class ThreadExecutor(Executor):
             pool.shutdown(wait=not interrupted, cancel_futures=True)
 
     def map_unordered(self, fn, items, keys=None):
-        from concurrent.futures import as_completed
-
-        if self._pool is None:
-            raise RuntimeError("use the executor inside `with executor:`")
-        futures = {self._pool.submit(fn, item): index for index, item in enumerate(items)}
-        try:
-            for future in as_completed(futures):
-                yield futures[future], future.result()
-        finally:
-            for future in futures:
-                future.cancel()
+        return _map_on_pool(self._pool, fn, items)
 
 
 #: Seconds a LocalCluster worker gets to stop when the study is interrupted (then it is killed).
