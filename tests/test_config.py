@@ -261,6 +261,14 @@ def test_unreadable_files_are_clean_errors(tmp_path):
         load_scenario(medium)
     with pytest.raises(ScenarioError, match="is not a file"):
         load_scenario(tmp_path)
+    # an override is checked on its own (the rest is a valid scenario's): 2 levels of path + 31 of value
+    nested: list = []
+    for _ in range(29):  # 30 levels
+        nested = [nested]
+    with pytest.raises(ScenarioError, match=r"\(with overrides\): tables and arrays nest more than 32 levels deep"):
+        apply_overrides(load_scenario("paper"), {"controller.A": [nested]})
+    with pytest.raises(ScenarioError, match="controller.A"):  # 32 levels in all: the depth check passes, the schema refuses
+        apply_overrides(load_scenario("paper"), {"controller.A": nested})
 
 
 def test_huge_bad_values_are_shown_short():

@@ -789,8 +789,17 @@ def parse_scenario(data: dict, *, source: str = "") -> Scenario:
         raise ScenarioError(f"invalid scenario{f' {source}' if source else ''}: must be a table of settings, "
                             f"got {type(data).__name__}")
     if _depth(data, MAX_DEPTH) > MAX_DEPTH:
-        raise ScenarioError(f"invalid scenario{f' {source}' if source else ''}: tables and arrays nest more than "
-                            f"{MAX_DEPTH} levels deep (the schema needs 4)")
+        _too_deep(source)
+    return _validate(data, source)
+
+
+def _too_deep(source: str) -> None:
+    raise ScenarioError(f"invalid scenario{f' {source}' if source else ''}: tables and arrays nest more than "
+                        f"{MAX_DEPTH} levels deep (the schema needs 4)")
+
+
+def _validate(data: dict, source: str) -> Scenario:
+    """:func:`parse_scenario` after its depth check."""
     try:
         return Scenario.model_validate(data)
     except ValidationError as exc:
@@ -912,12 +921,15 @@ def apply_overrides(scenario: Scenario, overrides: dict[str, Any]) -> Scenario:
             else:
                 raise ScenarioError(f"`{path}`: `{'.'.join(parts[:i])}` is a value, not a table")
             if last:
+                # the rest of `data` is a valid scenario's (4 levels at most): only the new value can nest deeper
+                if len(parts) + _depth(value, MAX_DEPTH) > MAX_DEPTH:
+                    _too_deep("(with overrides)")
                 node[key] = value
             else:
                 if node[key] is None:
                     raise ScenarioError(f"`{path}`: `{'.'.join(parts[:i + 1])}` is not set in this scenario")
                 node = node[key]
-    return parse_scenario(data, source="(with overrides)")
+    return _validate(data, "(with overrides)")
 
 
 # ---------------------------------------------------------------------------- TOML out

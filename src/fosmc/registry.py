@@ -128,7 +128,14 @@ def load() -> None:
     A plug-in whose module was mid-import at that first pass registers on a later
     :func:`load_plugins`, which the schema calls when a scenario names something unknown.
     """
-    importlib.import_module(_SHIPPED)  # its first import registers the shipped controllers, then the plug-ins
+    global _loaded
+    if not _loaded:  # import_module costs ~60 µs even when done, and every validation asks
+        importlib.import_module(_SHIPPED)  # its first import registers the shipped controllers, then the plug-ins
+        _loaded = True
+
+
+#: Whether :func:`load` has imported the shipped controllers.
+_loaded = False
 
 
 def load_plugins() -> list[str]:
