@@ -41,23 +41,13 @@ __all__ = ["UNREAD", "controller_sections", "gain_sections", "ignored_fields", "
 #: Top-level scenario fields that no simulation reads.
 UNREAD = ("name", "description", "controllers", "uncertainty")
 
-# The shipped controllers' gain sections (used when a registry entry declares none).
-_SHIPPED = {"proposed": ("controller",), "proposed_delta0": ("controller",), "proposed_integer": ("controller",),
-            "proposed_no_nn": ("controller",), "proposed_delta0_matched": ("controller",),
-            "proposed_no_nn_matched": ("controller",), "ntsmc": ("ntsmc",)}
-
-
 def controller_sections(name: str) -> tuple[str, ...] | None:
-    """The top-level scenario sections holding ``name``'s gains, or None if unknown (reads anything)."""
+    """The top-level scenario section holding ``name``'s gains, or None when it declares none
+    (an unknown controller, or one that may read any field)."""
     from fosmc.controllers import CONTROLLERS
 
-    spec = CONTROLLERS.get(name)
-    for attribute in ("sections", "section"):
-        declared = getattr(spec, attribute, None)
-        if declared:
-            declared = (declared,) if isinstance(declared, str) else tuple(declared)
-            return tuple(s.split(".")[0] for s in declared)
-    return _SHIPPED.get(name)
+    section = getattr(CONTROLLERS.get(name), "section", None)
+    return (section,) if section else None
 
 
 def gain_sections() -> set[str]:
