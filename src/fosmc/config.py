@@ -51,6 +51,7 @@ __all__ = [
     "shipped_scenarios",
     "apply_overrides",
     "get_path",
+    "per_run",
     "gain_sections",
     "register_gain_section",
     "STRUCTURAL",
@@ -894,6 +895,13 @@ def get_path(scenario: Scenario, path: str) -> Any:
         else:
             raise ScenarioError(f"`{path}` is not a field of the scenario")
     return _plain(node)
+
+
+def per_run(runs, path: str):
+    """The value at ``path`` of each scenario of ``runs``, stacked along a leading batch axis (floats)."""
+    import numpy as np
+
+    return np.array([get_path(run, path) for run in runs], dtype=float)
 
 
 def apply_overrides(scenario: Scenario, overrides: dict[str, Any]) -> Scenario:

@@ -19,7 +19,7 @@ from typing import Sequence
 
 import numpy as np
 
-from fosmc.config import Scenario, get_path, structural_fields, structural_paths
+from fosmc.config import Scenario, get_path, per_run, structural_fields, structural_paths
 from fosmc.disturbances import (
     BandLimitedNoise,
     Decaying,
@@ -81,7 +81,7 @@ def robots(scenarios: Sequence[Scenario]) -> tuple[RobotParams, RobotParams]:
     true : RobotParams
         The nominal robot × (1 + ``[mismatch]``), with the friction of ``[friction]``.
     """
-    col = lambda path: np.array([get_path(r, path) for r in scenarios], dtype=float)  # noqa: E731
+    col = lambda path: per_run(scenarios, path)  # noqa: E731
     nominal = RobotParams(
         mass=col("robot.mass"), inertia=col("robot.inertia"), wheel_radius=col("robot.wheel_radius"),
         half_axle=col("robot.half_axle"), com_offset=col("robot.com_offset"),
@@ -240,7 +240,7 @@ class Problem:
                              "band), torque-limit presence and, with random RBF centres, seed; group runs with "
                              "fosmc.problem.batch_key")
         first = runs[0]
-        col = lambda path: np.array([get_path(r, path) for r in runs], dtype=float)  # noqa: E731
+        col = lambda path: per_run(runs, path)  # noqa: E731
 
         nominal, true = robots(runs)
         reference = build_reference(first.reference) if reference is None else reference

@@ -42,7 +42,7 @@ from typing import TYPE_CHECKING, Sequence
 
 import numpy as np
 
-from fosmc.config import Scenario, get_path
+from fosmc.config import Scenario, get_path, per_run  # per_run: re-exported, the builders' helper
 from fosmc.controllers.base import Controller, ControllerState, Measurement, switching_function
 from fosmc.controllers.gains import NTSMCSettings, ProposedSettings
 from fosmc.registry import CONTROLLERS, ENTRY_POINT_GROUP, ControllerSpec, load_plugins, register
@@ -103,11 +103,6 @@ def same_in_batch(runs: Sequence[Scenario], path: str):
                 f"got {first!r} in run 0 and {other!r} in run {i}; run them in separate batches"
             )
     return first
-
-
-def per_run(runs: Sequence[Scenario], path: str) -> np.ndarray:
-    """The value at ``path`` of each scenario, stacked along a leading batch axis."""
-    return np.array([get_path(run, path) for run in runs], dtype=float)
 
 
 def _reference_grid(problem: Problem):
