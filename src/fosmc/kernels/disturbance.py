@@ -1,10 +1,9 @@
 """τ_d(t) at any time, for one run: what an adaptive integrator needs between the tabulated
 times, and (:func:`tau_d_table`) the table of τ_d at the RK4 stage times that the fixed-step
-loop reads, the multisine's sines by angle addition from a per-problem table
-(:func:`rotations`); a
-disturbance term that is not one of the shipped kinds is tabulated by its own
-:meth:`fosmc.disturbances.Disturbance.sample_grid` instead (``tests/test_kernels.py`` holds
-all three equal to rounding).
+loop reads, the multisine's and the sinusoids' sines by angle addition from the tables of
+:func:`rotations`; a disturbance term that is not one of the shipped kinds
+(:func:`has_kernel`) is tabulated by its own :meth:`fosmc.disturbances.Disturbance.sample_grid`
+instead (``tests/test_kernels.py`` holds all three equal to rounding).
 
 The terms of a :class:`~fosmc.disturbances.Sum` are packed by :func:`pack` into ``KIND``
 (n_terms,), ``PAR`` (n_terms, B or 1, 3, W) and ``SHARED`` (n_terms, 2, W)::
