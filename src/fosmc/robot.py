@@ -525,7 +525,7 @@ class ChartY:
         p = self.params
         self._half_rw = np.asarray(p.wheel_radius) / 2.0
         self._inv_R = 1.0 / np.asarray(p.half_axle)
-        self._half_rw_cache: np.ndarray | None = None
+        self._torque_cache: tuple[np.ndarray, np.ndarray] | None = None
 
     # ------------------------------------------------------------------ geometry
     @staticmethod
@@ -610,18 +610,19 @@ class ChartY:
         u = np.ascontiguousarray(u, dtype=np.float64)
         B = u.shape[0]
         theta = np.ascontiguousarray(np.broadcast_to(np.asarray(theta, dtype=np.float64), (B,)))
-        half_rw = self._half_rw_pair(B)[:, 0].copy()
-        inv_R = np.ascontiguousarray(np.broadcast_to(np.asarray(self._inv_R, dtype=np.float64).reshape(-1), (B,)))
+        half_rw, inv_R = self.torque_constants(B)
         tau = np.empty_like(u)
         _kp.torque_batch(theta, u, half_rw, inv_R, half_rw, False, tau, np.empty_like(u))
         return tau
 
-    def _half_rw_pair(self, batch: int) -> np.ndarray:
-        """r_w / 2 broadcast to (B, 2), contiguous, cached for the last batch size."""
-        cached = self._half_rw_cache
-        if cached is None or cached.shape[0] != batch:
-            cached = np.ascontiguousarray(np.broadcast_to(_col(self._half_rw), (batch, 2)))
-            self._half_rw_cache = cached
+    def torque_constants(self, batch: int) -> tuple[np.ndarray, np.ndarray]:
+        """r_w / 2 and 1 / R per run, (B,) contiguous each: the constants of the compiled torque
+        map :func:`fosmc.kernels.plant.torque_batch` (read-only; cached for the last batch size)."""
+        cached = self._torque_cache
+        if cached is None or cached[0].shape[0] != batch:
+            run = lambda value: np.ascontiguousarray(  # noqa: E731
+                np.broadcast_to(np.asarray(value, dtype=np.float64).reshape(-1), (batch,)))
+            cached = self._torque_cache = (run(self._half_rw), run(self._inv_R))
         return cached
 
     def check(self, theta: np.ndarray) -> None:

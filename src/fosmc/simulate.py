@@ -43,7 +43,7 @@ from fosmc.kernels import loop as _kl
 from fosmc.kernels import plant as _kp
 from fosmc.problem import Problem
 from fosmc.result import Result
-from fosmc.trajectories import ReferenceSample
+from fosmc.trajectories import ReferenceSample, ReferenceTable
 
 __all__ = ["simulate", "SimulationError", "DEFAULT_SERIES"]
 
@@ -97,24 +97,11 @@ class _Tables:
                 self._rot = _kd.rotations(self._pack[0], self._pack[1], self._pack[2], 0.5 * (problem.h / substeps),
                                           2 * substeps * _BLOCK + 1)
 
-        self._ref_start, self._ref, self.grid = 0, np.empty((0, 3, 2)), None
-
-    def _reference(self, n0: int, nb: int) -> np.ndarray:
-        """REF of samples n0 … n0 + nb − 1, from a table of ``_REF_CHUNK`` samples (the
-        reference is sampled per time, so a chunk holds the values a block would get)."""
-        if not (self._ref_start <= n0 and n0 + nb <= self._ref_start + self._ref.shape[0]):
-            n_total = self.problem.n_steps + 1
-            t = np.arange(n0, min(n0 + _REF_CHUNK, n_total)) * self.problem.h  # t_n = n h, as float(n) * h
-            g = self.problem.reference.sample_grid(t)
-            self._ref_start = n0
-            self._ref = np.ascontiguousarray(np.stack([g.chi[:, 0], g.chi_dot[:, 0], g.chi_ddot[:, 0]], axis=1))
-            if n0 == 0 and t.size == n_total:
-                self.grid = g  # the whole horizon: simulate's series reuse it (every = 1)
-        return self._ref[n0 - self._ref_start:n0 - self._ref_start + nb]
+        self.reference = ReferenceTable(problem.reference, problem.h, chunk=_REF_CHUNK, n_total=problem.n_steps + 1)
 
     def block(self, n0: int, nb: int):
         p, h = self.problem, self.problem.h
-        ref = self._reference(n0, nb)
+        ref = self.reference.rows(n0, nb)
         dist = None
         if self.substeps is not None:
             if p.disturbance is None:
@@ -286,7 +273,7 @@ def simulate(
         stop_index[b] = -(-stop_n[b] // every)  # first recorded sample at or after the stop
 
     t_grid = np.arange(n_rec) * (h * every)
-    series = _derive(names, buffers, t_grid, problem, tables.grid if every == 1 else None)
+    series = _derive(names, buffers, t_grid, problem, tables.reference.grid if every == 1 else None)
     return finish_result(problem, ctrl, t_grid, series, alive, stop_index, messages, every, wall,
                          integrator=problem.integrator.describe(), driver="compiled" if compiled else "python")
 
@@ -321,10 +308,10 @@ def _common(problem: Problem):
     """Per-run constants both drivers pass to the kernels."""
     B = problem.batch_size
     chart = problem.chart
-    run = lambda value: np.array(np.broadcast_to(np.asarray(value, dtype=float).reshape(-1), (B,)))  # noqa: E731
-    half_rw, inv_R = run(chart._half_rw), run(chart._inv_R)
+    half_rw, inv_R = chart.torque_constants(B)
     has_limit = problem.torque_limit is not None
-    limit = run(problem.torque_limit) if has_limit else np.full(B, np.inf)
+    limit = np.array(np.broadcast_to(np.asarray(problem.torque_limit, dtype=float).reshape(-1), (B,))) if has_limit \
+        else np.full(B, np.inf)
     max_error = np.array(np.broadcast_to(problem.max_error, (B, 2)), dtype=float)
     return half_rw, inv_R, limit, has_limit, max_error
 

@@ -37,10 +37,7 @@ import numpy as np
 from fosmc.controllers import Controller, Measurement, build_controller
 from fosmc.kernels import plant as _kp
 from fosmc.robot import SINGULAR_SIN_THRESHOLD, ChartY, RobotParams, SingularChartError
-from fosmc.trajectories import ReferenceSample
-
-#: Samples of the reference tabulated at once by ``sample_grid`` (as :mod:`fosmc.simulate` does).
-_REF_BLOCK = 256
+from fosmc.trajectories import ReferenceTable
 
 if TYPE_CHECKING:
     from fosmc.config import Scenario
@@ -190,13 +187,11 @@ class Tracker:
             limit = np.ascontiguousarray(np.broadcast_to(spec.reshape(-1, 1) if spec.ndim else spec, (B, 2)))
         self._guard(chi[:, 1])
         self.batch, self._scalar, self._limit = B, scalar, limit
-        # τ = sat((TᵀB)⁻¹ u) by the compiled loop's kernel, its per-run constants made once
-        run = lambda value: np.ascontiguousarray(np.broadcast_to(np.asarray(value, dtype=float).reshape(-1), (B,)))  # noqa: E731
-        self._half_rw, self._inv_R = run(self.chart._half_rw), run(self.chart._inv_R)
         self._limit_row = np.full(B, np.inf) if limit is None else limit[:, 0].copy()
         self._n, self._t0 = 0, float(t0)
-        self._ref_start, self._ref_block = 0, None
-        self.state = self.controller.init(B, Measurement(chi, chi_dot), self._reference(0))
+        # the reference tabulated a few hundred samples ahead by sample_grid, as simulate samples it
+        self._table = ReferenceTable(self.reference, self.h, t0=self._t0)
+        self.state = self.controller.init(B, Measurement(chi, chi_dot), self._table.sample(0).batched(B))
         self.u = self.tau_command = self.tau = None
 
     def step(self, t, y, theta, y_dot, theta_dot):
@@ -260,28 +255,17 @@ class Tracker:
         if check:
             self._guard(chi[:, 1])
         measurement = Measurement(chi, chi_dot)
-        u, self.state = self.controller.step(t_n, measurement, self._reference(self._n), self.state)
+        ref = self._table.sample(self._n).batched(self.batch)
+        u, self.state = self.controller.step(t_n, measurement, ref, self.state)
         u = np.ascontiguousarray(u, dtype=np.float64)
         tau_command, tau = np.empty((self.batch, 2)), np.empty((self.batch, 2))
-        # τ = (TᵀB)⁻¹ u with the nominal chart, then the torque limit
-        _kp.torque_batch(np.ascontiguousarray(chi[:, 1]), u, self._half_rw, self._inv_R, self._limit_row,
-                         self._limit is not None, tau_command, tau)
+        # τ = (TᵀB)⁻¹ u with the nominal chart, then the torque limit: the compiled loop's kernel
+        half_rw, inv_R = self.chart.torque_constants(self.batch)
+        _kp.torque_batch(np.ascontiguousarray(chi[:, 1]), u, half_rw, inv_R, self._limit_row, self._limit is not None,
+                         tau_command, tau)
         self.u, self.tau_command, self.tau = u, tau_command, tau
         self._n += 1
         return tau
-
-    def _reference(self, n: int) -> ReferenceSample:
-        """χ_d, χ̇_d, χ̈_d at sample n, t₀ + n h, as (B, 2) arrays, from a table of the next
-        :data:`_REF_BLOCK` samples (one ``sample_grid`` call per block, as ``simulate`` samples it)."""
-        block = self._ref_block
-        if block is None or not self._ref_start <= n < self._ref_start + _REF_BLOCK:
-            g = self.reference.sample_grid(self._t0 + np.arange(n, n + _REF_BLOCK) * self.h)
-            block = (g.chi[:, 0], g.chi_dot[:, 0], g.chi_ddot[:, 0])
-            self._ref_start, self._ref_block = n, block
-        i = n - self._ref_start
-        if self.batch == 1:
-            return ReferenceSample(block[0][i:i + 1].copy(), block[1][i:i + 1].copy(), block[2][i:i + 1].copy())
-        return ReferenceSample(*(np.repeat(a[i:i + 1], self.batch, axis=0) for a in block))
 
     @property
     def sample(self) -> int:

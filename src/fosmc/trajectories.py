@@ -48,6 +48,7 @@ from scipy.optimize import minimize_scalar
 
 __all__ = [
     "ReferenceSample",
+    "ReferenceTable",
     "ReferenceTrajectory",
     "Reference",
     "SingularReferenceError",
@@ -114,6 +115,39 @@ class ReferenceSample(NamedTuple):
         if self.chi.shape[0] == batch:
             return self
         return ReferenceSample(*(np.repeat(a, batch, axis=0) for a in self))
+
+
+class ReferenceTable:
+    """χ_d, χ̇_d, χ̈_d at the samples t_n = t₀ + n h of a control loop, tabulated by the
+    reference's ``sample_grid`` ``chunk`` samples at a time (one vectorised call per chunk,
+    not one :meth:`Reference.sample` per sample).
+
+    ``rows(n0, nb)`` is the (nb, 3, 2) table of samples n0 … n0 + nb − 1 (rows χ_d, χ̇_d,
+    χ̈_d), a view valid until the next call; ``sample(n)`` is sample n as a
+    :class:`ReferenceSample` of (1, 2) views. With ``n_total`` (the samples of the whole
+    horizon) a chunk ends there, and ``grid`` holds the whole horizon's ``sample_grid`` when one
+    chunk covered it (a recorder can reuse it).
+    """
+
+    def __init__(self, reference, h: float, *, t0: float = 0.0, chunk: int = 256, n_total: int | None = None):
+        self.reference, self.h, self.t0, self.chunk, self.n_total = reference, h, t0, chunk, n_total
+        self._start, self._table, self.grid = 0, np.empty((0, 3, 2)), None
+
+    def rows(self, n0: int, nb: int) -> np.ndarray:
+        if not (self._start <= n0 and n0 + nb <= self._start + self._table.shape[0]):
+            stop = n0 + max(self.chunk, nb)
+            if self.n_total is not None:
+                stop = min(stop, self.n_total)
+            g = self.reference.sample_grid(self.t0 + np.arange(n0, stop) * self.h)  # t_n = t₀ + float(n) h
+            self._start = n0
+            self._table = np.ascontiguousarray(np.stack([g.chi[:, 0], g.chi_dot[:, 0], g.chi_ddot[:, 0]], axis=1))
+            if n0 == 0 and stop == self.n_total:
+                self.grid = g
+        return self._table[n0 - self._start:n0 - self._start + nb]
+
+    def sample(self, n: int) -> ReferenceSample:
+        r = self.rows(n, 1)
+        return ReferenceSample(r[:, 0], r[:, 1], r[:, 2])
 
 
 def _vector(name: str, value) -> np.ndarray:
@@ -347,18 +381,23 @@ class Reference(ABC):
             raise ValueError(f"`tol` must be > 0, got {tol!r}")
         if t.size == 0:
             return np.empty(0)
+        return self._memoised("_x_memo", (t.tobytes(), x0, float(tol)), lambda: self._x_position(t, x0, tol)).copy()
+
+    def _memoised(self, memo_name: str, key, compute):
+        """``compute()``, remembered under ``key`` in the memo ``memo_name`` (its last
+        :data:`_X_MEMO_SIZE` results; arrays kept read-only) for a class that declares itself
+        ``_x_memoisable`` (immutable); computed afresh for any other."""
         if not vars(type(self)).get("_x_memoisable", False):  # declared by the class itself, not inherited
-            return self._x_position(t, x0, tol)
-        key = (t.tobytes(), x0, float(tol))
-        memo = self.__dict__.setdefault("_x_memo", {})
-        if key in memo:
-            return memo[key].copy()
-        x = self._x_position(t, x0, tol)
-        if len(memo) >= _X_MEMO_SIZE:
-            memo.pop(next(iter(memo)))
-        x.flags.writeable = False
-        memo[key] = x
-        return x.copy()
+            return compute()
+        memo = self.__dict__.setdefault(memo_name, {})
+        if key not in memo:
+            if len(memo) >= _X_MEMO_SIZE:
+                memo.pop(next(iter(memo)))
+            value = compute()
+            if isinstance(value, np.ndarray):
+                value.flags.writeable = False
+            memo[key] = value
+        return memo[key]
 
     def _x_position(self, t: np.ndarray, x0: float, tol: float) -> np.ndarray:
         nodes = np.unique(np.concatenate([[0.0], t]))
@@ -421,14 +460,8 @@ class Reference(ABC):
         t_final = _scalar("t_final", t_final)
         if t_final < 0:
             raise ValueError(f"`t_final` must be >= 0, got {t_final!r}")
-        if not vars(type(self)).get("_x_memoisable", False):  # as x_position: only an immutable shipped class
-            return self._min_abs_sin_between(0.0, t_final)
-        memo = self.__dict__.setdefault("_sin_memo", {})  # every Problem checks its chart: ~3 ms a search
-        if t_final not in memo:
-            if len(memo) >= _X_MEMO_SIZE:
-                memo.pop(next(iter(memo)))
-            memo[t_final] = self._min_abs_sin_between(0.0, t_final)
-        return memo[t_final]
+        # every Problem checks its chart: ~3 ms a search
+        return self._memoised("_sin_memo", t_final, lambda: self._min_abs_sin_between(0.0, t_final))
 
     def _min_abs_sin_between(self, t_start: float, t_final: float) -> tuple[float, float]:
         if t_final == t_start:
