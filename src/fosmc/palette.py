@@ -41,6 +41,11 @@ COLORS: dict[str, str] = {
     "lqr": "#666666",
     "nmpc": "#08306b",
     "adaptive_nn_smc": "#6a3d9a",
+    # the full-pose controllers: a tone of the colour of the chart controller of their role (the
+    # baseline light blue, the second method light orange, fosmc's own dark green), none of the above
+    "kanayama_pd": "#6baed6",
+    "backstepping": "#fdae6b",
+    "pose_fosmc": "#00441b",
 }
 #: The line style of each shipped controller (a curve that lies under another stays visible).
 LINESTYLES: dict[str, str] = {
@@ -58,6 +63,9 @@ LINESTYLES: dict[str, str] = {
     "lqr": (0, (1, 1)),
     "nmpc": (0, (8, 2, 2, 2)),
     "adaptive_nn_smc": (0, (4, 1, 1, 1, 1, 1)),
+    "kanayama_pd": "--",
+    "backstepping": "-.",
+    "pose_fosmc": "-",
 }
 #: The desired signals (references): black, drawn wide and faint under the controllers.
 REFERENCE = "black"
