@@ -226,7 +226,7 @@ def check_text_against_tables(text: str, folder, weight: float) -> int:
             assert int(row[0]) == r["rank"]
             assert _numbers(row[2]) == pytest.approx([r["l2"], r["l2_lo"], r["l2_hi"]], rel=5e-3)
             checked += 1
-        for row in _table(block, "**Paired with the proposed controller**"):
+        for row in _table(block, "**Paired with"):
             r = paired[(paired["scenario"] == scenario) & (paired["controller"] == labels[row[1]])
                        & (paired["plant"] == row[0])].iloc[0]
             assert _numbers(row[2]) == pytest.approx([round(100 * r["won"])])
@@ -235,7 +235,8 @@ def check_text_against_tables(text: str, folder, weight: float) -> int:
                 assert _numbers(row[4]) == pytest.approx([r["l2_ratio"], r["l2_ratio_lo"], r["l2_ratio_hi"]], rel=5e-3)
             checked += 1
         st = ranks[(ranks["scenario"] == scenario) & (ranks["plant"] == "model") & (ranks["w"] == weight)]
-        rank = int(st[st["controller"] == "proposed"]["rank"].iloc[0])
+        reference = T.FAMILIES[T.family_of(load_scenario(scenario))]["reference"]
+        rank = int(st[st["controller"] == reference]["rank"].iloc[0])
         assert f"ranks **{rank} of {len(st)}**" in block
     return checked
 
@@ -261,7 +262,15 @@ def test_the_docs_snapshot_agrees_with_its_tables():
     import json
 
     weight = json.loads((folder / "tournament.json").read_text())["spec"]["effort_weight"]
-    assert check_text_against_tables(text, folder, weight) >= 2 * 3 * 9
+    # per chart scenario 9 + 9 ranked rows, 9 matched, 16 paired; per pose scenario 3 + 3, 3, 4
+    assert check_text_against_tables(text, folder, weight) == 2 * (9 + 9 + 9 + 16) + 2 * (3 + 3 + 3 + 4)
+    board = read_table((folder / "leaderboard.csv").read_bytes())
+    assert set(board["scenario"]) == {"paper", "traction", "circle", "lemniscate"}
+    for family in T.FAMILIES.values():  # every entrant on every scenario of its family, on both plants
+        for scenario in family["scenarios"]:
+            tuned = board[(board["scenario"] == scenario) & (board["config"] == "tuned")]
+            assert {(c, p) for c, p in zip(tuned["controller"], tuned["plant"])} == \
+                {(c, p) for c in family["entrants"] for p in ("model", "mujoco")}
 
 
 def test_the_report_section_is_skipped_in_quick_mode_and_says_why_without_uncertainty(tmp_path):
@@ -345,10 +354,87 @@ def test_an_entrant_without_a_row_is_searched_around_its_gain_table(monkeypatch)
 @pytest.mark.parametrize("name", list(T.ENTRANTS))
 def test_every_search_box_lies_inside_the_gain_rules_and_plausible_ranges(name):
     """Both corners of an entrant's box make a valid scenario: no proposal of the sampler is refused."""
-    base = load_scenario("paper")
     e = T.ENTRANTS[name]
+    base = load_scenario(T.FAMILIES[e.family]["scenarios"][0])
     for corner in ("low", "high"):
         params = {p.path: getattr(p, corner) for p in e.space if isinstance(p, T.Param)}
         params.update({p.name: len(p.options) - 1 for p in e.space if isinstance(p, T.Choice)})
         s = base.replace(T.overrides_of(e, params))
         assert s.allow_implausible == []
+
+
+# ---------------------------------------------------------------------------- the full-pose family
+POSE = T.Budget(trials=4, per_round=2, draws=2, holdout=3, mujoco_draws=2, startup=2, final=0.5)
+
+
+@pytest.fixture(scope="module")
+def pose_finished(tmp_path_factory):
+    folder = tmp_path_factory.mktemp("pose-tournament")
+    return R.run(folder, T.Tournament(scenarios=("circle", "lemniscate"), budget=POSE), SerialExecutor())
+
+
+def test_the_default_tournament_has_both_families_each_on_its_own_scenarios():
+    tour = T.Tournament(budget=POSE)
+    assert [b.name for b in tour.scenarios] == ["paper", "traction", "circle", "lemniscate"]
+    for base in tour.scenarios:
+        family = "pose" if base.name in ("circle", "lemniscate") else "chart"
+        assert T.family_of(base) == family
+        assert tour.entrants_of(base) == T.FAMILIES[family]["entrants"]  # the reference first
+    assert tour.entrants_of(tour.scenarios[2])[0] == "pose_fosmc"
+    # naming only pose entrants picks the pose scenarios
+    assert [b.name for b in T.Tournament(entrants=("backstepping",), budget=POSE).scenarios] == ["circle", "lemniscate"]
+
+
+def test_the_pose_leaderboard_covers_every_entrant_scenario_and_plant(pose_finished):
+    result = pose_finished[0]
+    board = read_table((result.folder / "leaderboard.csv").read_bytes())
+    tuned = board[board["config"] == "tuned"]
+    keys = {(c, s, p) for c, s, p in zip(tuned["controller"], tuned["scenario"], tuned["plant"])}
+    assert keys == {(c, s, p) for c in ("pose_fosmc", "backstepping", "kanayama_pd")
+                    for s in ("circle", "lemniscate") for p in ("model", "mujoco")}
+    # the scored channels are the pose errors: their metrics and labels, none of the chart's
+    metrics = set(board["metric"])
+    for m in ("l2", "transient_l2", "steady_rms", "iae"):
+        assert {f"{m}_e_x", f"{m}_e_y", f"{m}_e_theta"} <= metrics
+    assert not metrics & {"l2_y", "l2_theta", "steady_rms_y"}
+    labels = dict(zip(board["metric"], board["label"]))
+    assert labels["l2"] == "L²[e_x] + L²[e_y] + L²[e_θ]" and labels["steady_rms_e_theta"] == "steady RMS[e_θ]"
+    # the three entrants of each scenario are scored with their shipped gains too
+    shipped = board[board["config"] == "shipped"]
+    assert set(zip(shipped["controller"], shipped["scenario"])) == {
+        (c, s) for c in ("pose_fosmc", "backstepping", "kanayama_pd") for s in ("circle", "lemniscate")}
+
+
+def test_the_pose_scores_are_the_pose_errors_of_an_independent_run(pose_finished):
+    """A held-out row's L² per channel equals L² (5.1) of Kanayama's pose error of the same draw with
+    the same gains, simulated here apart; its sum is the row's L² and J."""
+    from fosmc import metrics
+
+    result = pose_finished[0]
+    held = result.heldout
+    row = held[(held["scenario"] == "lemniscate") & (held["controller"] == "backstepping")
+               & (held["config"] == "tuned") & (held["plant"] == "model") & (held["draw"] == 1)].iloc[0]
+    base = next(b for b in result.tournament.scenarios if b.name == "lemniscate")
+    draw = T._draws(base, result.tournament.seed + 1, POSE.holdout)[1]
+    params = {c.removeprefix("param."): row[c] for c in held.columns
+              if c.startswith("param.backstepping") and np.isfinite(row[c])}
+    assert len(params) == T.ENTRANTS["backstepping"].dimensions
+    run = fosmc.simulate(draw.replace(T.overrides_of(T.ENTRANTS["backstepping"], params)), "backstepping",
+                         record=("pose_error", "tau"))
+    l2 = metrics.l2_norm(run, "pose_error")[0]
+    assert [row["l2_e_x"], row["l2_e_y"], row["l2_e_theta"]] == pytest.approx(l2, rel=1e-9)
+    assert row["l2"] == pytest.approx(l2.sum(), rel=1e-9)
+    assert row["seed"] == draw.seed
+
+
+def test_the_pose_section_names_its_reference_and_agrees_with_its_tables(pose_finished):
+    result, text, _, _ = pose_finished
+    # per scenario 3 + 3 ranked rows (model, MuJoCo), 3 matched, 2 + 2 paired
+    assert check_text_against_tables(text, result.folder, result.tournament.effort_weight) == 2 * (3 + 3 + 3 + 4)
+    assert "L²[e_x] + L²[e_y] + L²[e_θ]" in text and "L²[χ̄₁]" not in text
+    assert "**Paired with `pose_fosmc`**" in text and "proposed controller ranks" not in text
+    gains = (result.folder / "tuned_gains_circle.toml").read_text()
+    import tomllib
+
+    assert set(tomllib.loads(gains)) == {"pose_fosmc", "backstepping", "kanayama_pd"}
+    assert "J = L²[e_x] + L²[e_y] + L²[e_θ] + 10⁻³ C + 1 Ē" in gains

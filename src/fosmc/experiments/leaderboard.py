@@ -32,15 +32,17 @@ from __future__ import annotations
 
 import math
 import zlib
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
+from typing import Sequence
 
 import numpy as np
 import pandas as pd
 
 from fosmc.experiments.claims import bootstrap_median
-from fosmc.experiments.tournament import CHATTERING_WEIGHT, FAIL_SCORE, W_GRID
+from fosmc.experiments.tournament import CHANNEL_METRICS, CHATTERING_WEIGHT, FAIL_SCORE, W_GRID
 
-__all__ = ["LEVEL", "METRICS", "MetricInfo", "cvar", "leaderboard", "matched_ranking", "metric_info", "metric_names",
+__all__ = ["LEVEL", "METRICS", "MetricInfo", "cvar", "family_info", "leaderboard", "matched_ranking", "metric_info",
+           "metric_names", "sum_label",
            "objective_values", "paired", "rankings", "trial_table", "tuning_curves"]
 
 #: Confidence level of every interval.
@@ -82,32 +84,70 @@ METRICS: dict[str, MetricInfo] = {
 
 
 #: Labels of the per-channel metrics of a family other than the chart's (``<metric>_<channel>``).
-_CHANNEL_LABELS = {"l2": ("L²[e_{c}]", "(5.1) of the {c} error"), "transient_l2": ("transient L²[e_{c}]", "RMS {c} "
-                   "error over [0, t_s]"), "steady_rms": ("steady RMS[e_{c}]", "RMS {c} error over [t_s, T]"),
-                   "iae": ("IAE[e_{c}]", "∫|{c} error| dt")}
+_CHANNEL_LABELS = {"l2": ("L²[{c}]", "(5.1) of the {c} error"), "transient_l2": ("transient L²[{c}]", "RMS {c} "
+                   "error over [0, t_s]"), "steady_rms": ("steady RMS[{c}]", "RMS {c} error over [t_s, T]"),
+                   "iae": ("IAE[{c}]", "∫|{c} error| dt")}
+
+
+def _symbol(channel: str) -> str:
+    """A channel's symbol in labels: ``e_theta`` → e_θ; a bare name gets an ``e_``."""
+    c = channel.replace("theta", "θ")
+    return c if c.startswith("e_") else f"e_{c}"
 
 
 def metric_info(name: str) -> MetricInfo:
     """The :class:`MetricInfo` of a leaderboard metric: from :data:`METRICS`, or made for a family's
-    per-channel metric (``l2_x``, ``steady_rms_theta`` … of the full-pose task)."""
+    per-channel metric (``l2_e_x``, ``steady_rms_e_theta`` … of the full-pose task)."""
     if name in METRICS:
         return METRICS[name]
-    for base, (label, text) in _CHANNEL_LABELS.items():
+    for base in sorted(_CHANNEL_LABELS, key=len, reverse=True):  # "transient_l2_…" before "l2_…"
+        label, text = _CHANNEL_LABELS[base]
         if name.startswith(base + "_"):
             c = name[len(base) + 1:]
-            unit = "rad" if c == "theta" else "m"
-            return MetricInfo(label.format(c=c), unit + ("·s" if base == "iae" else ""), text.format(c=c))
+            unit = "rad" if c.endswith("theta") else "m"
+            return MetricInfo(label.format(c=_symbol(c)), unit + ("·s" if base == "iae" else ""),
+                              text.format(c=_symbol(c)))
     raise KeyError(f"no leaderboard metric {name!r}")
 
 
-def metric_names(rows: pd.DataFrame) -> list[str]:
-    """The leaderboard's metrics for these rows, in table order: the chart's where present, then any
-    other family's per-channel metrics, then the aggregates."""
+def sum_label(channels: Sequence[str]) -> tuple[str, str]:
+    """(label, unit) of the summed L² of a family's error channels: the chart's L²₁ + L²₂, else L²[e_x] + …"""
+    if tuple(channels) == ("y", "theta"):
+        return METRICS["l2"].label, METRICS["l2"].unit
+    units = sorted({"rad" if c.endswith("theta") else "m" for c in channels}, key=["m", "rad"].index)
+    return " + ".join(f"L²[{_symbol(c)}]" for c in channels), " + ".join(units)
+
+
+def metric_names(rows: pd.DataFrame, channels: Sequence[str] | None = None) -> list[str]:
+    """The leaderboard's metrics for these rows, in table order: the objective, L², the per-channel
+    metrics, the effort and grip metrics, then the failure rate and CVaR.
+
+    ``channels`` are the rows' family's error channels (:data:`fosmc.experiments.tournament.FAMILIES`);
+    without them, the chart's metrics present in ``rows`` and any other family's that are not all NaN.
+    """
+    if channels is not None:
+        per = [f"{m}_{c}" for m in CHANNEL_METRICS for c in channels]
+        return ["objective", "l2", *per, *(m for m, i in METRICS.items() if m != "l2" and i.aggregate == "median"
+                                            and not any(m.startswith(b + "_") for b in CHANNEL_METRICS)),
+                "failure_rate", "cvar95_l2"]
     names = [m for m, info in METRICS.items() if info.aggregate != "median" or m in rows]
     extra = [c for c in rows.columns if c not in METRICS and any(c.startswith(b + "_") for b in _CHANNEL_LABELS)
              and c != "l2"]
     head = [n for n in names if METRICS[n].aggregate == "objective"]
     return head + [n for n in names if n not in head] + [c for c in extra if not rows[c].isna().all()]
+
+
+def family_info(metric: str, channels: Sequence[str] | None = None) -> MetricInfo:
+    """:func:`metric_info`, with the summed L² (``l2``, ``cvar95_l2``, the objective's text) named for ``channels``."""
+    info = metric_info(metric)
+    if channels is None or tuple(channels) == ("y", "theta") or metric not in ("l2", "cvar95_l2", "objective"):
+        return info
+    label, unit = sum_label(channels)
+    if metric == "l2":
+        return replace(info, label=label, unit=unit, description=f"L² (5.1) of {len(channels)} channels, summed")
+    if metric == "cvar95_l2":
+        return replace(info, label=f"CVaR₉₅[{label}]", unit=unit)
+    return replace(info, description=f"the tuning objective {label} + ρC + wĒ, failures +∞")
 
 
 def _seed(*parts) -> int:
@@ -160,8 +200,11 @@ def _bootstrap(x: np.ndarray, stat, seed: int) -> tuple[float, float, float]:
     return value, float(lo), float(hi)
 
 
-def leaderboard(heldout: pd.DataFrame, weight: float, families: dict | None = None) -> pd.DataFrame:
+def leaderboard(heldout: pd.DataFrame, weight: float, channels: dict | None = None) -> pd.DataFrame:
     """One row per controller × scenario × plant × config × metric (see the module docstring).
+
+    ``channels`` maps a scenario to its family's error channels (the metrics and labels of its
+    rows: :func:`metric_names`, :func:`family_info`); a scenario not in it gets the metrics its rows have.
 
     Columns: ``controller``, ``scenario``, ``plant``, ``config``, ``metric``, ``label``, ``unit``,
     ``median``, ``lo``, ``hi``, ``n`` (draws in the statistic), ``failed`` (draws that stopped).
@@ -170,8 +213,9 @@ def leaderboard(heldout: pd.DataFrame, weight: float, families: dict | None = No
     keys = ["scenario", "plant", "controller", "config"]
     for key, rows in heldout.groupby(keys, sort=True):
         ok = rows["success"].to_numpy(bool)
-        for metric in metric_names(rows):
-            info = metric_info(metric)
+        chs = (channels or {}).get(key[0])
+        for metric in metric_names(rows, chs):
+            info = family_info(metric, chs)
             seed = _seed(*key, metric)
             if info.aggregate == "objective":
                 x = objective_values(rows, weight)

@@ -160,6 +160,12 @@ def _pair(path: str, low: float, high: float) -> tuple[Param, Param]:
     return Param(f"{path}.0", low, high), Param(f"{path}.1", low, high)
 
 
+def _kinematic(section: str) -> tuple[Param, Param, Param]:
+    """Kanayama's K_x (1/s), K_y (1/m²), K_θ (1/m) of a full-pose entrant: the same box for all three."""
+    return (Param(f"{section}.kinematic.K_x", 0.3, 100.0), Param(f"{section}.kinematic.K_y", 0.1, 1e3),
+            Param(f"{section}.kinematic.K_theta", 0.3, 300.0))
+
+
 #: The search spaces. Ranges are generous boxes by the gain's role, the same for the same role
 #: across entrants (a bandwidth λ or A in [0.3, 100] 1/s; a switching gain in χ̈ units in
 #: [0.01, 30]; a feedback gain on r in the units of u in [0.1, 1000]), never centred on tuned
@@ -191,6 +197,22 @@ ENTRANTS: dict[str, Entrant] = {
         *_pair("adaptive_nn_smc.lam", 0.3, 100.0), *_pair("adaptive_nn_smc.kv", 0.1, 1000.0),
         *_pair("adaptive_nn_smc.ks", 1e-3, 10.0), *_pair("adaptive_nn_smc.boundary", 1e-3, 1.0),
         Param("adaptive_nn_smc.network.learning_rate", 0.01, 100.0))),
+    # the full-pose family (docs/pose.md): Kanayama's kinematic gains in the same boxes for all three
+    # (K_x a bandwidth, 1/s; K_y, 1/m², and K_θ, 1/m, spanning the shipped and start gains by decades);
+    # the velocity loops by role: a bandwidth (K₄, A) in [0.3, 1000] 1/s, a feedback gain on the
+    # velocity error in the units of the force (K_P, P₁) in [1, 10⁴] = the robot's 10 kg × the same
+    # bandwidths, a switching gain (P₂) in [10⁻³, 10] N
+    "pose_fosmc": Entrant("pose_fosmc", "pose", (
+        *_kinematic("pose_fosmc"),
+        *_pair("pose_fosmc.A", 0.3, 1000.0), *_pair("pose_fosmc.P1", 1.0, 1e4), *_pair("pose_fosmc.P2", 1e-3, 10.0),
+        *_pair("pose_fosmc.Q", 0.1, 1000.0), Param("pose_fosmc.attenuation", 0.05, 10.0),
+        Param("pose_fosmc.network.learning_rate", 0.01, 100.0),
+        # α and the raw (the paper's) or Caputo form of D^{α+1}ζ, the options `fosmc tune` searches
+        Choice("alpha_initial", tuple({"pose_fosmc.alpha": a, "pose_fosmc.derivative.initial": i}
+                                      for a in (0.25, 0.5, 0.75) for i in ("none", "caputo"))))),
+    "backstepping": Entrant("backstepping", "pose", (*_kinematic("backstepping"), *_pair("backstepping.K4", 0.3, 1000.0))),
+    "kanayama_pd": Entrant("kanayama_pd", "pose", (
+        *_kinematic("kanayama_pd"), *_pair("kanayama_pd.kp", 1.0, 1e4), *_pair("kanayama_pd.kd", 1e-3, 100.0))),
 }
 
 #: Decades either side of a gain's default that :func:`entrant` searches for an entrant without a row above.
@@ -235,9 +257,10 @@ def entrant(name: str) -> Entrant:
     return Entrant(name, family, tuple(space))
 
 
-#: The families: the proposed controller every entrant is compared with, the entrants, the scenarios.
-#: The full-pose family of issue 18 joins with one entry here (its entrants get :func:`entrant`'s
-#: search space unless they have a row above).
+#: The families: the proposed controller every entrant is compared with, the entrants, the scenarios,
+#: the entrants also scored with their scenario gains, the scored error series and its channels, and
+#: the per-channel columns of the report's ranking table. A family joins with one entry here (its
+#: entrants get :func:`entrant`'s search space unless they have a row above).
 FAMILIES: dict[str, dict[str, Any]] = {
     "chart": {"reference": "proposed", "scenarios": ("paper", "traction"),
               "entrants": ("proposed", "ntsmc", "smc", "super_twisting", "ctc_pd", "ctc_pid", "lqr", "nmpc",
@@ -246,14 +269,23 @@ FAMILIES: dict[str, dict[str, Any]] = {
               # too, beside the ranking (not in it), to show what the tournament's budget costs them
               "shipped": ("proposed", "ntsmc"),
               # the error series scored and its channels: L² = Σ over them of (5.1)
-              "error": ("error", ("y", "theta"))},
+              "error": ("error", ("y", "theta")),
+              # the per-channel columns of the report's ranking table
+              "columns": ("transient_l2_y", "steady_rms_y")},
+    # the full pose (docs/pose.md): fosmc's FO-SMC on the velocity layer against Fierro & Lewis's
+    # backstepping and Kanayama's PD baseline; all three scenario gains came from one `fosmc tune`
+    "pose": {"reference": "pose_fosmc", "scenarios": ("circle", "lemniscate"),
+             "entrants": ("pose_fosmc", "backstepping", "kanayama_pd"),
+             "shipped": ("pose_fosmc", "backstepping", "kanayama_pd"),
+             # Kanayama's error in the robot frame, (e_x, e_y, e_θ): L² = L²[e_x] + L²[e_y] + L²[e_θ]
+             "error": ("pose_error", ("e_x", "e_y", "e_theta")),
+             "columns": ("steady_rms_e_x", "steady_rms_e_y", "steady_rms_e_theta")},
 }
 
 
 def family_of(scenario: Scenario) -> str:
-    """The family whose entrants can run ``scenario`` (today every scenario is the chart task's)."""
-    task = getattr(scenario, "task", None)
-    return task if task in FAMILIES else "chart"
+    """The family whose entrants can run ``scenario``: its reference's task ("chart" or "pose")."""
+    return scenario.reference.task
 
 
 # ============================================================================ the spec
@@ -318,7 +350,8 @@ class Tournament:
     Parameters
     ----------
     scenarios : sequence of str or Scenario
-        Base scenarios (names, TOML paths or Scenario objects); default the families' own.
+        Base scenarios (names, TOML paths or Scenario objects); default the families' own (those of
+        the families of ``entrants``, if given).
     entrants : sequence of str
         Controllers (keys of :data:`ENTRANTS`); default every entrant of each scenario's family.
         The family's proposed controller is always included (everything is compared with it).
@@ -336,7 +369,9 @@ class Tournament:
     effort_weight: float = EFFORT_WEIGHT
 
     def __post_init__(self) -> None:
-        names = tuple(self.scenarios) or FAMILIES["chart"]["scenarios"]
+        # default: the scenarios of every family (of the families of the named entrants, if any)
+        names = tuple(self.scenarios) or tuple(n for f in FAMILIES.values() for n in f["scenarios"]
+                                               if not self.entrants or set(self.entrants) & set(f["entrants"]))
         bases = []
         for item in names:
             base = item if isinstance(item, Scenario) else load_scenario(item)

@@ -35,7 +35,8 @@ from fosmc import palette
 from fosmc.controllers import CONTROLLERS
 from fosmc.experiments import leaderboard as lb
 from fosmc.experiments.tournament import (ENTRANTS, FAMILIES, MUJOCO_GRIP, REPORT, W_GRID, Tournament,
-                                          TournamentResult, entrant, family_of, overrides_of, run_tournament)
+                                          TournamentResult, entrant, error_of, family_of, overrides_of,
+                                          run_tournament)
 
 __all__ = ["TITLE", "LABELS", "markdown", "run", "section", "summary", "tuned_gain_tables", "write_outputs"]
 
@@ -48,6 +49,8 @@ LABELS = {
     "proposed": "proposed (H∞ adaptive FOSMC)", "ntsmc": "NTSMC (paper's baseline)", "smc": "SMC, boundary layer",
     "super_twisting": "super-twisting", "ctc_pd": "computed torque + PD", "ctc_pid": "computed torque + PID",
     "lqr": "LQR (scheduled)", "nmpc": "NMPC (CasADi/IPOPT)", "adaptive_nn_smc": "adaptive RBF-NN SMC",
+    "pose_fosmc": "pose FOSMC (fosmc's)", "backstepping": "backstepping (Fierro & Lewis)",
+    "kanayama_pd": "Kanayama + PD (baseline)",
 }
 
 
@@ -72,20 +75,37 @@ def _label(name: str) -> str:
     return LABELS.get(name, name)
 
 
+def _channels(result: TournamentResult) -> dict[str, tuple]:
+    """Scenario → its family's error channels."""
+    return {b.name: tuple(error_of(b)[1]) for b in result.tournament.scenarios}
+
+
+def _l2_label(data: dict, scenario: str) -> str:
+    """The summed L² of a scenario's family: L²₁ + L²₂ on the chart, L²[e_x] + L²[e_y] + L²[e_θ] on full pose."""
+    return lb.sum_label(data["channels"][scenario])[0]
+
+
+def _objective_text(channels, w: str = "w", name: str = "J_w") -> str:
+    """The objective written out for a family's channels: ``J_w = L²[χ̄₁] + L²[χ̄₂] + 10⁻³ C + w Ē`` on the chart."""
+    return f"{name} = {lb.sum_label(channels)[0].replace('L²₁ + L²₂', 'L²[χ̄₁] + L²[χ̄₂]')} + 10⁻³ C + {w} Ē"
+
+
 # ============================================================================ numbers
 def summary(result: TournamentResult) -> dict[str, Any]:
     """Every table of the section, from the tournament's rows (see :mod:`fosmc.experiments.leaderboard`)."""
     tour = result.tournament
     w = tour.effort_weight
     reference_of = {b.name: tour.reference_of(b) for b in tour.scenarios}
-    board = lb.leaderboard(result.heldout, w)
+    channels = _channels(result)
+    board = lb.leaderboard(result.heldout, w, channels)
     ranks = lb.rankings(result.heldout, W_GRID if w in W_GRID else tuple(sorted({*W_GRID, w})))
     matched = lb.matched_ranking(result.heldout, reference_of)
     pairs = lb.paired(result.heldout, reference_of, w)
     trials = lb.trial_table(result.trials, w)
     solves = _solve_costs(result)
     return {"leaderboard": board, "rankings": ranks, "matched": matched, "paired": pairs, "trials": trials,
-            "curves": lb.tuning_curves(result.trials, w), "reference_of": reference_of, "solves": solves}
+            "curves": lb.tuning_curves(result.trials, w), "reference_of": reference_of, "solves": solves,
+            "channels": channels, "family_of": {b.name: family_of(b) for b in tour.scenarios}}
 
 
 def _solve_costs(result: TournamentResult) -> dict:
@@ -114,7 +134,8 @@ def tuned_gain_tables(result: TournamentResult, scenario) -> str:
     lines = [f"# Gains tuned by `fosmc tournament` for the scenario {base.name!r}: each entrant's best trial of "
              f"{tour.budget.trials} (Optuna TPE, seed {tour.seed}),",
              f"# each trial scored on {tour.budget.draws} training draws of [uncertainty] by "
-             f"J = L²[χ̄₁] + L²[χ̄₂] + 10⁻³ C + {tour.effort_weight:g} Ē. Paste a table into a scenario file to use it.",
+             f"{_objective_text(error_of(base)[1], f'{tour.effort_weight:g}', 'J')}. Paste a table into a scenario "
+             "file to use it.",
              ""]
     sections_done = set()
     for name in tour.entrants_of(base):
@@ -173,7 +194,7 @@ def _front(effort: np.ndarray, error: np.ndarray) -> tuple[np.ndarray, np.ndarra
 
 
 def pareto_figure(data: dict, result: TournamentResult, scenario: str, path: Path) -> Path:
-    """Error (L²₁ + L²₂) against effort Ē: held-out medians with intervals, tuning trials and their fronts."""
+    """Error (the family's summed L²) against effort Ē: held-out medians with intervals, tuning trials and fronts."""
     import matplotlib
 
     matplotlib.use("Agg", force=False)
@@ -215,11 +236,13 @@ def pareto_figure(data: dict, result: TournamentResult, scenario: str, path: Pat
         J = ref.loc["l2", "median"] + w * ref.loc["effort", "median"]
         ys = J - w * xs
         keep = ys > ylim[0]
-        ax.plot(xs[keep], ys[keep], ls="--", color="0.4", lw=0.8, label=f"L² + {w:g} Ē = proposed's J")
+        ax.plot(xs[keep], ys[keep], ls="--", color="0.4", lw=0.8,
+                label=f"L² + {w:g} Ē = {data['reference_of'][scenario]}'s J")
     ax.set_xlim(xlim)
     ax.set_ylim(ylim)
     ax.set_xlabel("effort Ē = ∫‖τ‖² dt / (2 τ_max² T)   (log)")
-    ax.set_ylabel("L²[χ̄₁] + L²[χ̄₂] (m + rad, log)")
+    label, unit = lb.sum_label(data["channels"][scenario])
+    ax.set_ylabel(f"{label.replace('L²₁ + L²₂', 'L²[χ̄₁] + L²[χ̄₂]')} ({unit}, log)")
     ax.set_title(f"{scenario}, model plant: error against effort", fontsize=10)
     fig.text(0.1, 0.01, "markers: held-out medians, 95 % intervals (filled: tuned; hollow squares: matched effort); "
              "dots and steps: training trials and each entrant's front", fontsize=7.5, color="0.3")
@@ -244,7 +267,8 @@ def tuning_figure(data: dict, result: TournamentResult, scenario: str, path: Pat
         if (scenario, name) not in data["curves"]:
             continue
         _, best = data["curves"][(scenario, name)]
-        ax.plot(np.arange(1, best.size + 1), best, drawstyle="steps-post", lw=1.8 if name == "proposed" else 1.1,
+        ax.plot(np.arange(1, best.size + 1), best, drawstyle="steps-post",
+                lw=1.8 if name == data["reference_of"][scenario] else 1.1,
                 label=_label(name), **palette.line_style(name))
     for k in range(1, budget.rounds):
         ax.axvline(k * budget.per_round + 0.5, color="0.9", lw=0.8, zorder=0)
@@ -278,13 +302,18 @@ def _ranking_table(data, scenario, plant) -> list[str]:
     board, ranks = data["leaderboard"], data["rankings"]
     w = data["w"]
     part = ranks[(ranks["scenario"] == scenario) & (ranks["plant"] == plant) & (ranks["w"] == w)]
+    l2 = _l2_label(data, scenario)
     if plant == "model":
-        head = ["| rank | controller | J_w median [95 % CI] | L²₁ + L²₂ | transient L²[χ̄₁] | steady RMS[χ̄₁] | "
-                "max\\|τ\\| (N·m) | Ē | TV[τ] (N·m) | failures | CVaR₉₅[L²] |", "|---|---|---|---|---|---|---|---|---|---|---|"]
-        metrics = [("l2", True), ("transient_l2_y", False), ("steady_rms_y", False), ("peak_torque", False),
+        # the family's per-channel columns (FAMILIES[...]["columns"]), labelled by the leaderboard
+        columns = FAMILIES[data["family_of"][scenario]]["columns"]
+        head = ["| rank | controller | J_w median [95 % CI] | " + l2 + " | "
+                + " | ".join(lb.metric_info(c).label for c in columns)
+                + " | max\\|τ\\| (N·m) | Ē | TV[τ] (N·m) | failures | CVaR₉₅[L²] |",
+                "|---|---|---|---|" + "---|" * len(columns) + "---|---|---|---|---|"]
+        metrics = [("l2", True), *((c, False) for c in columns), ("peak_torque", False),
                    ("effort", False), ("tv_torque", False), ("failure_rate", False), ("cvar95_l2", False)]
     else:
-        head = ["| rank | controller | J_w median [95 % CI] | L²₁ + L²₂ | max\\|τ\\| (N·m) | peak grip used | failures |",
+        head = [f"| rank | controller | J_w median [95 % CI] | {l2} | max\\|τ\\| (N·m) | peak grip used | failures |",
                 "|---|---|---|---|---|---|---|"]
         metrics = [("l2", True), ("peak_torque", False), ("peak_grip", False), ("failure_rate", False)]
     lines = list(head)
@@ -338,8 +367,7 @@ def markdown(data: dict, result: TournamentResult, figures: Sequence[Path] = (),
         + ", ".join(f"`{n}`" for n in names) + " — each get the same tuning budget: "
         f"**{budget.trials} trials × {budget.draws} {draws}** (Optuna TPE, {budget.per_round} trials per "
         f"batched round, the first {min(budget.startup, budget.trials)} random, seeded by {tour.seed}), on draws of "
-        "each scenario's `[uncertainty]` table, and the same objective, minimised, "
-        f"`J_w = L²[χ̄₁] + L²[χ̄₂] + 10⁻³ C + w Ē` with w = {w:g}:")
+        "each scenario's `[uncertainty]` table, and the same objective, minimised, " + _objective_intro(tour, w))
     lines += ["",
               "L² of (5.1) over the whole horizon, C the full-range torque swings per second and Ē = "
               "∫‖τ‖² dt / (2 τ_max² T) the mean-square torque as a fraction of the limit's square (w = 1: 10 % of "
@@ -356,8 +384,10 @@ def markdown(data: dict, result: TournamentResult, figures: Sequence[Path] = (),
         scen = base.name
         ref = data["reference_of"][scen]
         lines += [f"{heading}# `{scen}`", ""]
+        who = _who(ref)
         st = _standing(data, scen, "model")
-        lines.append(f"**Equal budget, model plant.** The proposed controller ranks **{st['rank']} of {st['n']}**"
+        first = "The proposed controller" if ref == "proposed" else f"{who}, fosmc's FO-SMC on full pose and the family's reference,"
+        lines.append(f"**Equal budget, model plant.** {first} ranks **{st['rank']} of {st['n']}**"
                      + _ahead(st) + ".")
         lines += [""] + _ranking_table(data, scen, "model") + [""]
         lines += _shipped(data, scen, tour.shipped_of(base))
@@ -367,16 +397,17 @@ def markdown(data: dict, result: TournamentResult, figures: Sequence[Path] = (),
                      f"loses traction on half of the draws or more (median J = ∞), as {stm['n'] - stm['finite']} of "
                      f"the {stm['n']} entrants do; ranked by their failure rate it is {stm['rank']} of {stm['n']}")
             lines.append(f"**On MuJoCo, μ = {MUJOCO_GRIP:g}** (the first {budget.mujoco_draws} held-out draws, the "
-                         f"gains tuned on the model): the proposed controller {where}. "
+                         f"gains tuned on the model): {who} {where}. "
                          "A run stops when a wheel slips (it asks the floor for more than μ N r_w).")
             lines += [""] + _ranking_table(data, scen, "mujoco") + [""]
         part = matched[matched["scenario"] == scen].sort_values(["rank", "controller"])
         mine = part[part["controller"] == ref]
         lines.append(f"**At matched effort** (each rival's trial with the least training L² among those spending no "
-                     f"more Ē than the proposed controller's tuned gains, {_g(mine['effort'].iloc[0]) if len(mine) else 'n/a'}; "
-                     "scored on the same held-out draws): the proposed controller ranks "
+                     f"more Ē than {who}'s tuned gains, {_g(mine['effort'].iloc[0]) if len(mine) else 'n/a'}; "
+                     f"scored on the same held-out draws): {who} ranks "
                      f"**{int(mine['rank'].iloc[0]) if len(mine) else 'n/a'} of {len(part)}**.")
-        lines += ["", "| rank | controller | L²₁ + L²₂ [95 % CI] | Ē [95 % CI] | within the proposed's Ē | failures |",
+        lines += ["", f"| rank | controller | {_l2_label(data, scen)} [95 % CI] | Ē [95 % CI] | within {ref}'s Ē | "
+                  "failures |",
                   "|---|---|---|---|---|---|"]
         for _, r in part.iterrows():
             bold = "**" if r["controller"] == ref else ""
@@ -384,9 +415,9 @@ def markdown(data: dict, result: TournamentResult, figures: Sequence[Path] = (),
                          f"{_ci(r['l2'], r['l2_lo'], r['l2_hi'])} | {_ci(r['effort'], r['effort_lo'], r['effort_hi'])} "
                          f"| {'yes' if r['matched'] else 'no (no trial this frugal)'} | {_pct(r['failure_rate'])} |")
         lines.append("")
-        lines.append("**Paired with the proposed controller** (same held-out draws; tuned gains): the share of draws "
-                     "on which the proposed controller's J_w is lower, and the median ratios rival / proposed.")
-        lines += ["", "| plant | rival | proposed wins | loses | L² ratio [CI] | Ē ratio [CI] | J_w ratio [CI] |",
+        lines.append(f"**Paired with {who}** (same held-out draws; tuned gains): the share of draws "
+                     f"on which {who}'s J_w is lower, and the median ratios rival / {ref}.")
+        lines += ["", f"| plant | rival | {ref} wins | loses | L² ratio [CI] | Ē ratio [CI] | J_w ratio [CI] |",
                   "|---|---|---|---|---|---|---|"]
         for _, r in pairs[pairs["scenario"] == scen].sort_values(["plant", "won"]).iterrows():
             if r["both"] == 0:
@@ -400,7 +431,7 @@ def markdown(data: dict, result: TournamentResult, figures: Sequence[Path] = (),
         lines.append("")
         lines += _needed(data, scen)
         lines += ["**How the ranking depends on the effort price w** (the held-out runs rescored; the gains stay "
-                  f"those tuned at w = {w:g}):", "", "| w | proposed's rank | best |", "|---|---|---|"]
+                  f"those tuned at w = {w:g}):", "", f"| w | {ref}'s rank | best |", "|---|---|---|"]
         for wv, rank, best in st["by_w"]:
             lines.append(f"| {wv:g} | {rank} of {st['n']} | {_label(best)} |")
         lines.append("")
@@ -414,6 +445,25 @@ def markdown(data: dict, result: TournamentResult, figures: Sequence[Path] = (),
                  "of this section in `leaderboard.csv`, `rankings.csv`, `matched.csv` and `paired.csv`.")
     lines.append("")
     return "\n".join(lines)
+
+
+def _who(reference: str) -> str:
+    """How the prose names a family's reference: "the proposed controller" on the chart, else its name."""
+    return "the proposed controller" if reference == "proposed" else f"`{reference}`"
+
+
+def _objective_intro(tour: Tournament, w: float) -> str:
+    """The objective of the intro: one formula, or one per family when the tournament has several."""
+    families: dict[str, list[str]] = {}
+    for b in tour.scenarios:
+        families.setdefault(family_of(b), []).append(b.name)
+    if len(families) == 1:
+        return f"`{_objective_text(FAMILIES[next(iter(families))]['error'][1])}` with w = {w:g}:"
+    parts = [f"`{_objective_text(FAMILIES[f]['error'][1]).split(' + 10⁻³')[0].removeprefix('J_w = ')}` "
+             f"{'of χ̄ on the chart' if f == 'chart' else 'of the pose error in the robot frame'} "
+             f"({', '.join(names)}; the reference `{FAMILIES[f]['reference']}`)" for f, names in families.items()]
+    return (f"`J_w = L² + 10⁻³ C + w Ē` with w = {w:g}, L² the family's error summed over its channels: "
+            + "; ".join(parts) + ". The entrants of a family compete with each other, on its scenarios:")
 
 
 def _shipped(data, scenario, names) -> list[str]:
