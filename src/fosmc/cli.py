@@ -921,10 +921,11 @@ def sweep_command(
 @app.command("tournament")
 def tournament_command(
     scenario: Optional[List[str]] = typer.Option(None, "--scenario", "-s", help="Scenario name or TOML with an "
-                                                 "uncertainty table (repeatable). Default: paper and traction."),
+                                                 "uncertainty table (repeatable). Default: paper and traction (the chart's) and "
+                                                 "circle and lemniscate (full pose), or those of the named entrants' families."),
     controller: Optional[List[str]] = typer.Option(None, "--controller", "-c", help="Entrant (repeatable); default "
-                                                   "every entrant of the scenario's family. The proposed controller "
-                                                   "always takes part."),
+                                                   "every entrant of the scenario's family. The family's reference "
+                                                   "(proposed; pose_fosmc on full pose) always takes part."),
     out: Optional[Path] = typer.Option(None, "--out", "-o", help="Study folder (default results/tournament, "
                                        "results/tournament-quick with --quick); rerun to resume."),
     quick: bool = typer.Option(False, "--quick", help="A 5 s horizon and a token budget (≤ 2 min): a smoke test."),

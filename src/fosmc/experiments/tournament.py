@@ -2,10 +2,14 @@
 
 **Entrants** (:data:`ENTRANTS`) are registered controllers with a search space over their gain
 table; a family (:data:`FAMILIES`) groups the entrants that solve the same task, names the
-family's proposed controller (the one every other is compared with) and its scenarios. The
-chart family is the paper's: ``proposed``, its baseline ``ntsmc`` and the rivals ``smc``,
-``super_twisting``, ``ctc_pd``, ``ctc_pid``, ``lqr``, ``nmpc``, ``adaptive_nn_smc``
-(:mod:`fosmc.controllers`), on ``paper`` and ``traction``.
+family's proposed controller (its *reference*, the one every other is compared with), its
+scenarios and the error it is scored on. The chart family is the paper's: ``proposed``, its
+baseline ``ntsmc`` and the rivals ``smc``, ``super_twisting``, ``ctc_pd``, ``ctc_pid``, ``lqr``,
+``nmpc``, ``adaptive_nn_smc`` (:mod:`fosmc.controllers`), on ``paper`` and ``traction``, scored
+on χ̄ = [y, Θ]. The full-pose family (docs/pose.md) is fosmc's extension ``pose_fosmc`` against
+Fierro & Lewis's ``backstepping`` and the ``kanayama_pd`` baseline, on ``circle`` and
+``lemniscate``, scored on Kanayama's pose error (e_x, e_y, e_θ) in the robot frame. Entrants
+compete within their family.
 
 **Equal tuning** (safe-control-gym's discipline). Every entrant gets the same budget: ``trials``
 parameter sets, each simulated on the same ``draws`` *training* draws of the scenario's
@@ -19,7 +23,7 @@ kill proposes exactly what the uninterrupted one would have.
 
 **The objective** (minimised; the mean over the training draws of)::
 
-    J_w = L²[χ̄₁] + L²[χ̄₂] + ρ C + w Ē,
+    J_w = L²[χ̄₁] + L²[χ̄₂] + ρ C + w Ē   (full pose: L²[e_x] + L²[e_y] + L²[e_θ] + ρ C + w Ē),
 
 L² of (5.1) over the whole horizon (m + rad: the paper's figure of merit, in which the
 transient weighs as it lasts), C = (TV[τ_R] + TV[τ_L]) / (4 τ_max T) full-range torque swings
@@ -427,7 +431,8 @@ class Tournament:
 
 # ============================================================================ the objective
 def objective(l2_sum, chattering_index, effort, success, weight: float = EFFORT_WEIGHT):
-    """J_w = L²[χ̄₁] + L²[χ̄₂] + ρ C + w Ē per run; :data:`FAIL_SCORE` for a run that failed (arrays)."""
+    """J_w = L² + ρ C + w Ē per run (L² summed over the family's channels: L²[χ̄₁] + L²[χ̄₂] on the chart);
+    :data:`FAIL_SCORE` for a run that failed (arrays)."""
     J = np.asarray(l2_sum, dtype=float) + CHATTERING_WEIGHT * np.asarray(chattering_index, dtype=float) \
         + weight * np.asarray(effort, dtype=float)
     return np.where(np.asarray(success, dtype=bool) & np.isfinite(J), J, FAIL_SCORE)
