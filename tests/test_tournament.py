@@ -238,6 +238,24 @@ def check_text_against_tables(text: str, folder, weight: float) -> int:
         reference = T.FAMILIES[T.family_of(load_scenario(scenario))]["reference"]
         rank = int(st[st["controller"] == reference]["rank"].iloc[0])
         assert f"ranks **{rank} of {len(st)}**" in block
+        # the standing's sentences: the reference's J_w and L² with their intervals, and each entrant ahead of it
+        line = next(x for x in block.splitlines() if x.startswith("**Equal budget, model plant.**"))
+        mine = st[st["controller"] == reference].iloc[0]
+        if math.isfinite(mine["median"]):
+            assert _numbers(line.split("(median J_w", 1)[1])[:3] == pytest.approx(
+                [mine["median"], mine["lo"], mine["hi"]], rel=5e-3)
+        for _, r in st[st["rank"] < rank].iterrows():
+            after = line.split("ahead of it:", 1)[1].split(R.LABELS[r["controller"]], 1)[1]
+            assert _numbers(after)[:3] == pytest.approx([r["median"], r["lo"], r["hi"]], rel=5e-3)
+        line = next(x for x in block.splitlines() if x.startswith("**At matched effort**"))
+        m = matched[(matched["scenario"] == scenario) & (matched["controller"] == reference)].iloc[0]
+        assert f"ranks **{int(m['rank'])} of" in line
+        assert _numbers(line.split(f"ranks **{int(m['rank'])} of", 1)[1])[1:7] == pytest.approx(
+            [m["l2"], m["l2_lo"], m["l2_hi"], m["effort"], m["effort_lo"], m["effort_hi"]], rel=5e-3)
+        for _, r in matched[(matched["scenario"] == scenario) & (matched["rank"] < m["rank"])].iterrows():
+            after = line.split("ahead of it:", 1)[1].split(R.LABELS[r["controller"]], 1)[1]
+            assert _numbers(after)[:6] == pytest.approx(
+                [r["l2"], r["l2_lo"], r["l2_hi"], r["effort"], r["effort_lo"], r["effort_hi"]], rel=5e-3)
     return checked
 
 

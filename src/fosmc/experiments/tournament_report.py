@@ -336,7 +336,11 @@ def _standing(data, scenario, plant) -> dict:
     ahead = [r["controller"] for _, r in part.iterrows() if (r["median"], r["failure_rate"]) < mine_key]
     out = {"n": int(len(part)), "rank": int(mine["rank"].iloc[0]) if len(mine) else None, "beaten_by": ahead,
            "finite": int(np.isfinite(part["median"]).sum()),
-           "median": float(mine["median"].iloc[0]) if len(mine) else math.nan}
+           "median": float(mine["median"].iloc[0]) if len(mine) else math.nan,
+           "lo": float(mine["lo"].iloc[0]) if len(mine) else math.nan,
+           "hi": float(mine["hi"].iloc[0]) if len(mine) else math.nan,
+           "ahead": {r["controller"]: (float(r["median"]), float(r["lo"]), float(r["hi"]))
+                     for _, r in part.iterrows() if r["controller"] in ahead}}
     by_w = []
     for wv, p in ranks[(ranks["scenario"] == scenario) & (ranks["plant"] == plant)].groupby("w"):
         m = p[p["controller"] == ref]
@@ -347,7 +351,10 @@ def _standing(data, scenario, plant) -> dict:
 
 
 def _ahead(st) -> str:
-    return f"; ahead of it: {', '.join(_label(n) for n in st['beaten_by'])}" if st["beaten_by"] else ""
+    """"; ahead of it: X (J_w m [lo, hi]), …" from a :func:`_standing`."""
+    if not st["beaten_by"]:
+        return ""
+    return "; ahead of it: " + ", ".join(f"{_label(n)} ({_ci(*st['ahead'][n])})" for n in st["beaten_by"])
 
 
 def markdown(data: dict, result: TournamentResult, figures: Sequence[Path] = (), heading: str = "##",
@@ -387,8 +394,8 @@ def markdown(data: dict, result: TournamentResult, figures: Sequence[Path] = (),
         who = _who(ref)
         st = _standing(data, scen, "model")
         first = "The proposed controller" if ref == "proposed" else f"{who}, fosmc's FO-SMC on full pose and the family's reference,"
-        lines.append(f"**Equal budget, model plant.** {first} ranks **{st['rank']} of {st['n']}**"
-                     + _ahead(st) + ".")
+        lines.append(f"**Equal budget, model plant.** {first} ranks **{st['rank']} of {st['n']}** (median J_w "
+                     f"{_ci(st['median'], st['lo'], st['hi'])} over the held-out draws, 95 % CI)" + _ahead(st) + ".")
         lines += [""] + _ranking_table(data, scen, "model") + [""]
         lines += _shipped(data, scen, tour.shipped_of(base))
         if "mujoco" in tour.plants:
@@ -405,7 +412,10 @@ def markdown(data: dict, result: TournamentResult, figures: Sequence[Path] = (),
         lines.append(f"**At matched effort** (each rival's trial with the least training L² among those spending no "
                      f"more Ē than {who}'s tuned gains, {_g(mine['effort'].iloc[0]) if len(mine) else 'n/a'}; "
                      f"scored on the same held-out draws): {who} ranks "
-                     f"**{int(mine['rank'].iloc[0]) if len(mine) else 'n/a'} of {len(part)}**.")
+                     f"**{int(mine['rank'].iloc[0]) if len(mine) else 'n/a'} of {len(part)}**"
+                     + (f" (median {_l2_label(data, scen)} {_ci(*mine[['l2', 'l2_lo', 'l2_hi']].iloc[0])} at Ē "
+                        f"{_ci(*mine[['effort', 'effort_lo', 'effort_hi']].iloc[0])})" if len(mine) else "")
+                     + _matched_ahead(part, mine) + ".")
         lines += ["", f"| rank | controller | {_l2_label(data, scen)} [95 % CI] | Ē [95 % CI] | within {ref}'s Ē | "
                   "failures |",
                   "|---|---|---|---|---|---|"]
@@ -445,6 +455,18 @@ def markdown(data: dict, result: TournamentResult, figures: Sequence[Path] = (),
                  "of this section in `leaderboard.csv`, `rankings.csv`, `matched.csv` and `paired.csv`.")
     lines.append("")
     return "\n".join(lines)
+
+
+def _matched_ahead(part, mine) -> str:
+    """"; ahead of it: X (L² m [lo, hi] at Ē m [lo, hi]), …" at matched effort."""
+    if not len(mine):
+        return ""
+    better = part[part["rank"] < int(mine["rank"].iloc[0])]
+    if not len(better):
+        return ""
+    return "; ahead of it: " + ", ".join(
+        f"{_label(r['controller'])} (L² {_ci(r['l2'], r['l2_lo'], r['l2_hi'])} at Ē "
+        f"{_ci(r['effort'], r['effort_lo'], r['effort_hi'])})" for _, r in better.iterrows())
 
 
 def _who(reference: str) -> str:
