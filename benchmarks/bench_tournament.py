@@ -22,7 +22,8 @@ import numpy as np
 from fosmc.config import apply_overrides, load_scenario
 from fosmc.experiments.executors import LocalExecutor
 from fosmc.experiments.montecarlo import run_scenario
-from fosmc.experiments.tournament import DEFAULT, ENTRANTS, QUICK, REPORT, Chunk, Tournament, overrides_of, run_chunk
+from fosmc.experiments.tournament import (DEFAULT, ENTRANTS, FAMILIES, QUICK, REPORT, Chunk, Tournament, overrides_of,
+                                          run_chunk)
 from fosmc.experiments.tournament_report import run as run_tournament
 
 
@@ -48,7 +49,8 @@ def _end_to_end(budget, label: str, keep: str | None = None) -> tuple[list[str],
         parts = chunk_id.split("-")
         entrant = parts[2] if parts[0] == "tune" else parts[3]
         plant = "model" if parts[0] == "tune" else parts[2]
-        by_kind[(parts[0], plant, "nmpc" if entrant == "nmpc" else "others")] += seconds
+        group = "nmpc" if entrant == "nmpc" else "pose" if entrant in FAMILIES["pose"]["entrants"] else "chart others"
+        by_kind[(parts[0], plant, group)] += seconds
     busy = sum(result.chunk_walls.values())
     rows = [f"| {label} | {budget.trials} × {budget.draws}, {budget.holdout} + {budget.mujoco_draws} MuJoCo"
             f"{f', {budget.final:g} s horizon' if budget.final else ''} | {len(result.chunk_walls)} | **{wall:.0f} s** | "
@@ -135,7 +137,9 @@ def run() -> str:
     if os.environ.get("FOSMC_BENCH_TOURNAMENT") != "quick":
         full_rows, full = _end_to_end(DEFAULT, "default", os.environ.get("FOSMC_BENCH_TOURNAMENT_OUT"))
         rows += full_rows
-    lines += ["Both scenarios (paper, traction), all 9 chart entrants, 2 local worker processes, a fresh folder "
+    families = "; ".join(f"{name}: {', '.join(f['scenarios'])}, {len(f['entrants'])} entrants"
+                         for name, f in FAMILIES.items())
+    lines += [f"Every family ({families}), 2 local worker processes, a fresh folder "
               "(numba caches warm). *Chunks' own time* is the sum of the chunks' wall times on the workers "
               "(simulate + metrics); ÷ 2 is the wall two otherwise idle cores would need. Targets: default ≤ 20 min, "
               "`--quick` ≤ 2 min.", ""] + head + rows + [""]
