@@ -202,8 +202,10 @@ def pareto_figure(data: dict, result: TournamentResult, scenario: str, path: Pat
 
     board, trials = data["leaderboard"], data["trials"]
     fig, ax = plt.subplots(figsize=(9.0, 6.2))
-    fig.subplots_adjust(left=0.1, right=0.73, bottom=0.11, top=0.88)
+    fig.subplots_adjust(left=0.1, right=0.73, bottom=0.13, top=0.88)
     entrants = result.tournament.entrants_of(next(b for b in result.tournament.scenarios if b.name == scenario))
+    marks: list[float] = []  # the held-out markers' error and effort extents: the view is set around them
+    spent: list[float] = []
     for name in entrants:
         color = palette.color(name)
         t = trials[(trials["scenario"] == scenario) & (trials["controller"] == name)]
@@ -218,6 +220,8 @@ def pareto_figure(data: dict, result: TournamentResult, scenario: str, path: Pat
             if not len(rows) or not np.isfinite(rows.loc["l2", "median"]) or not rows.loc["effort", "median"] > 0:
                 continue
             x, y = rows.loc["effort"], rows.loc["l2"]
+            marks += [v for v in (y["median"], y["lo"], y["hi"]) if np.isfinite(v) and v > 0]
+            spent += [v for v in (x["median"], x["lo"], x["hi"]) if np.isfinite(v) and v > 0]
             xerr = [[max(x["median"] - x["lo"], 0)], [max(x["hi"] - x["median"], 0)]] if np.isfinite(x["lo"]) else None
             yerr = [[max(y["median"] - y["lo"], 0)], [max(y["hi"] - y["median"], 0)]] if np.isfinite(y["lo"]) else None
             ax.errorbar(x["median"], y["median"], xerr=xerr, yerr=yerr, fmt=marker, color=color, mfc=face,
@@ -229,6 +233,14 @@ def pareto_figure(data: dict, result: TournamentResult, scenario: str, path: Pat
     w = result.tournament.effort_weight
     ax.set_xscale("log")
     ax.set_yscale("log")
+    if marks:  # the markers fill the view; trials far above them (the sampler's misses) are left out of it
+        low, high = ax.get_ylim()
+        ax.set_ylim(max(low, min(marks) / 1.25), min(high, max(marks) * 3.0))
+    if spent:  # a decade either side of the markers' efforts (two decades at least: labelled powers of ten)
+        from matplotlib.ticker import NullFormatter
+
+        ax.set_xlim(min(spent) / 10.0, max(spent) * 10.0)
+        ax.xaxis.set_minor_formatter(NullFormatter())
     xlim, ylim = ax.get_xlim(), ax.get_ylim()
     if len(ref) and np.isfinite(ref.loc["l2", "median"]) and w > 0:
         # the proposed controller's iso-J_w curve, L² = J − wĒ: points below it beat it at this w
@@ -244,8 +256,10 @@ def pareto_figure(data: dict, result: TournamentResult, scenario: str, path: Pat
     label, unit = lb.sum_label(data["channels"][scenario])
     ax.set_ylabel(f"{label.replace('L²₁ + L²₂', 'L²[χ̄₁] + L²[χ̄₂]')} ({unit}, log)")
     ax.set_title(f"{scenario}, model plant: error against effort", fontsize=10)
-    fig.text(0.1, 0.01, "markers: held-out medians, 95 % intervals (filled: tuned; hollow squares: matched effort); "
-             "dots and steps: training trials and each entrant's front", fontsize=7.5, color="0.3")
+    fig.text(0.1, 0.005, "markers: held-out medians, 95 % intervals (filled: tuned; hollow squares: matched effort); "
+             "dots and steps:\ntraining trials and each entrant's front (the view: up to 3× above the markers' intervals, a "
+             "decade either side of their efforts)",
+             fontsize=7.5, color="0.3")
     ax.legend(fontsize=8, loc="upper left", bbox_to_anchor=(1.01, 1.0))
     _save(fig, path)
     plt.close(fig)
