@@ -430,7 +430,7 @@ def markdown(data: dict, result: TournamentResult, figures: Sequence[Path] = (),
                      + (f" (median {_l2_label(data, scen)} {_ci(*mine[['l2', 'l2_lo', 'l2_hi']].iloc[0])} at Ē "
                         f"{_ci(*mine[['effort', 'effort_lo', 'effort_hi']].iloc[0])})" if len(mine) else "")
                      + _matched_ahead(part, mine) + ".")
-        lines += ["", f"| rank | controller | {_l2_label(data, scen)} [95 % CI] | Ē [95 % CI] | within {ref}'s Ē | "
+        lines += ["", f"| rank | controller | {_l2_label(data, scen)}, median [95 % CI] | Ē [95 % CI] | within {ref}'s Ē | "
                   "failures |",
                   "|---|---|---|---|---|---|"]
         for _, r in part.iterrows():
