@@ -260,11 +260,11 @@ def run() -> str:
 
     short = scenario.replace({"time.final": 2.0})
     n_short = short.time.n_steps + 1
-    from fosmc.experiments.montecarlo import run_scenario
+    from fosmc.experiments.engine.montecarlo import run_scenario
 
     drawn = [run_scenario(short, 1, k)[0] for k in range(1000)]
     lines += ["### Batches of 2 s runs, one process (proposed, error and tau recorded)", "",
-              "Identical runs share one τ_d table; Monte Carlo runs (`fosmc.experiments.montecarlo.run_scenario` "
+              "Identical runs share one τ_d table; Monte Carlo runs (`fosmc.experiments.engine.montecarlo.run_scenario` "
               "of the paper scenario: per-run seeds, masses, friction, disturbance scales, frequencies and "
               "phases) each have their own.", "",
               "| batch B | runs | threads | wall | per run-step |", "|---|---|---|---|---|"]

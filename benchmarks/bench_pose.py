@@ -62,7 +62,7 @@ def run() -> str:
               "Monte Carlo draws of each scenario's `[uncertainty]` (per-run masses, friction, disturbance "
               "scales and phases, initial offsets).", "",
               "| scenario | controller | wall | CPU | per run-step (wall) | per run-step (CPU) |", "|---|---|---|---|---|---|"]
-    from fosmc.experiments.montecarlo import run_scenario
+    from fosmc.experiments.engine.montecarlo import run_scenario
 
     batch_cpu = {}
     for s in (circle, lemniscate):

@@ -2,12 +2,12 @@
 
 1. **Target**: a 1000-run Monte Carlo of the paper scenario (20 s horizon, h = 1 ms, the
    proposed controller with the "fast" derivative, metrics only) end to end through
-   :func:`fosmc.experiments.study.run_study` — planning, worker start,
+   :func:`fosmc.experiments.engine.study.run_study` — planning, worker start,
    simulation, metrics, chunk files, ``runs.csv`` and ``summary.md`` — against the issue's
    target of 8 s wall on this 2-core machine (issue 17; 6 s in issue 9), on local processes (the default) and
    on the ``threads`` executor. Measured once per configuration.
 2. **Throughput** in run-steps per second (runs × control steps / wall) of
-   :func:`fosmc.experiments.study.run_chunk` (simulate + metrics) against batch size
+   :func:`fosmc.experiments.engine.study.run_chunk` (simulate + metrics) against batch size
    B = 1, 10, 100, 1000 and worker count 1, 2: W chunks of B runs on a warm pool of W local
    processes (process start excluded, reported apart), 2 s horizon, median of repeats.
 3. **Overheads**: planning per run, local-pool and Dask LocalCluster start, Dask against local.
@@ -26,8 +26,8 @@ import time
 from pathlib import Path
 
 from fosmc.config import load_scenario, parse_scenario
-from fosmc.experiments.executors import DaskExecutor, LocalExecutor, SerialExecutor, ThreadExecutor
-from fosmc.experiments.study import Study, auto_chunk_size, make_chunks, plan_study, run_chunk, run_study
+from fosmc.experiments.engine.executors import DaskExecutor, LocalExecutor, SerialExecutor, ThreadExecutor
+from fosmc.experiments.engine.study import Study, auto_chunk_size, make_chunks, plan_study, run_chunk, run_study
 
 TARGET_S = 8.0
 RUNS = 1000
@@ -145,7 +145,7 @@ def run() -> str:
     # --- where the time of a chunk goes (one process)
     from fosmc.problem import Problem
     from fosmc.simulation import simulate
-    from fosmc.experiments.study import RECORD, _metrics
+    from fosmc.experiments.engine.study import RECORD, _metrics
 
     split_jobs = make_chunks(plan_study(Study(kind="montecarlo", scenario=scenario(), controllers=("proposed",),
                                               runs=100, seed=4)), 100)

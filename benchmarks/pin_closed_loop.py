@@ -16,7 +16,7 @@ import sys
 import numpy as np
 
 from fosmc.config import load_scenario
-from fosmc.experiments.montecarlo import run_scenario
+from fosmc.experiments.engine.montecarlo import run_scenario
 from fosmc.metrics import l2_norm
 from fosmc.simulation import simulate
 

@@ -1,7 +1,7 @@
 """A small Monte Carlo study: the paper scenario's [uncertainty] table, every controller on each draw.
 
 Runs on local processes by default; ``--executor dask`` starts a local Dask cluster, and
-``fosmc.experiments.executors.make_executor("dask", scheduler="tcp://HOST:8786")`` uses
+``fosmc.experiments.engine.executors.make_executor("dask", scheduler="tcp://HOST:8786")`` uses
 an existing one. The folder holds runs.csv, summary.md and figures; rerunning resumes.
 
     python examples/monte_carlo.py --runs 20 --final 5
@@ -11,8 +11,8 @@ import argparse
 from pathlib import Path
 
 import fosmc
-from fosmc.experiments.executors import make_executor
-from fosmc.experiments.study import Study, run_study
+from fosmc.experiments.engine.executors import make_executor
+from fosmc.experiments.engine.study import Study, run_study
 
 
 def main(argv=None):

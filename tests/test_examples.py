@@ -55,7 +55,7 @@ def test_the_example_controller_as_an_entry_point(tmp_path):
     scenario.write_text('controllers = ["computed_torque_pd", "ntsmc"]\n[time]\nfinal = 0.1\n', encoding="utf-8")
 
     def fosmc(*args):
-        proc = subprocess.run([sys.executable, "-m", "fosmc.cli", *args], capture_output=True, text=True, env=env,
+        proc = subprocess.run([sys.executable, "-m", "fosmc", *args], capture_output=True, text=True, env=env,
                               cwd=tmp_path, timeout=300)
         assert proc.returncode == 0, proc.stdout + proc.stderr
         return proc.stdout + proc.stderr
@@ -145,10 +145,10 @@ def test_the_compiled_controller_from_a_built_wheel(tmp_path):
     scenario = tmp_path / "s.toml"
     scenario.write_text('controllers = ["compiled_pd"]\n[time]\nfinal = 0.1\n[compiled_pd]\nkd = [12.0, 9.0]\n',
                         encoding="utf-8")
-    assert "compiled_pd" in python("-m", "fosmc.cli", "controllers")
-    python("-m", "fosmc.cli", "simulate", str(scenario), "--no-plot", "-o", str(tmp_path / "sim"))
+    assert "compiled_pd" in python("-m", "fosmc", "controllers")
+    python("-m", "fosmc", "simulate", str(scenario), "--no-plot", "-o", str(tmp_path / "sim"))
     assert (tmp_path / "sim" / "compiled_pd.npz").exists()
-    python("-m", "fosmc.cli", "montecarlo", str(scenario), "-n", "2", "--executor", "local", "--workers", "1",
+    python("-m", "fosmc", "montecarlo", str(scenario), "-n", "2", "--executor", "local", "--workers", "1",
            "--no-plot", "-o", str(tmp_path / "mc"))
     import pandas as pd
 

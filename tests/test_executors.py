@@ -12,7 +12,7 @@ import pandas as pd
 import pytest
 
 from fosmc.config import apply_overrides, parse_scenario
-from fosmc.experiments.executors import (
+from fosmc.experiments.engine.executors import (
     WORKER_ENV,
     DaskExecutor,
     ExecutorError,
@@ -21,7 +21,7 @@ from fosmc.experiments.executors import (
     ThreadExecutor,
     make_executor,
 )
-from fosmc.experiments.study import Study, StudyInterrupted, run_study
+from fosmc.experiments.engine.study import Study, StudyInterrupted, run_study
 
 BASE = {
     "name": "executor-test",
@@ -140,7 +140,7 @@ def test_ctrl_c_on_the_command_line_leaves_a_consistent_folder_that_resumes(seri
     scn = tmp_path / "scn.toml"
     scn.write_text(STUDY.scenario.to_toml())
     folder = tmp_path / "out"
-    cmd = [sys.executable, "-m", "fosmc.cli", "montecarlo", str(scn), "--runs", "10", "--seed", "21",
+    cmd = [sys.executable, "-m", "fosmc", "montecarlo", str(scn), "--runs", "10", "--seed", "21",
            "--out", str(folder), "--executor", "serial", "--chunk-size", "1", "--no-plot"]
     proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     try:

@@ -69,22 +69,23 @@ def test_no_number_of_the_readme_findings_lies_outside_a_generated_block():
 
 def test_the_snapshot_report_renders_from_its_json():
     """docs/report/report.md is what report.json renders to: every number of its prose comes from the JSON."""
-    from fosmc.report import build_report, render_markdown
+    from fosmc.render import render_markdown
+    from fosmc.experiments.reproduction.report import build_report
 
     analysis = json.loads((SNAPSHOT / "report.json").read_text(encoding="utf-8"))
     assert render_markdown(build_report(analysis)) == (SNAPSHOT / "report.md").read_text(encoding="utf-8")
 
 
 def test_the_physics_section_renders_from_its_numbers():
-    from fosmc.experiments.physics_report import markdown
+    from fosmc.experiments.physics import markdown
 
     analysis = json.loads((SNAPSHOT / "report.json").read_text(encoding="utf-8"))
-    section = next(s for s in analysis["sections"] if s["provider"].startswith("fosmc.experiments.physics_report"))
+    section = next(s for s in analysis["sections"] if s["provider"].startswith("fosmc.experiments.physics"))
     assert markdown(section["data"]) == section["markdown"]
 
 
 def test_the_snapshot_regimes_json_is_the_reports_section(data):
-    section = data.section["regimes_report"]
+    section = data.section["regimes"]
     assert json.dumps(section, sort_keys=True) == json.dumps(data.findings, sort_keys=True)
 
 

@@ -165,14 +165,14 @@ initial_error_theta = [0.1, 0.3]
 
 def _fosmc(*args):
     env = {**os.environ, "PYTHONWARNINGS": "error"}
-    return [sys.executable, "-m", "fosmc.cli", *args], env
+    return [sys.executable, "-m", "fosmc", *args], env
 
 
 def test_sigkill_of_a_real_montecarlo_loses_and_duplicates_nothing(tmp_path):
     from fosmc.config import load_scenario
-    from fosmc.experiments.executors import SerialExecutor
-    from fosmc.experiments.store import read_table
-    from fosmc.experiments.study import Study, run_study
+    from fosmc.experiments.engine.executors import SerialExecutor
+    from fosmc.experiments.engine.store import read_table
+    from fosmc.experiments.engine.study import Study, run_study
 
     path = tmp_path / "kill.toml"
     path.write_text(KILL_SCENARIO)

@@ -26,7 +26,7 @@ import numpy as np
 import pytest
 
 from fosmc.config import load_scenario
-from fosmc.experiments.reproduce import MAIN_CONTROLLERS, QUICK_FINAL
+from fosmc.experiments.reproduction.reproduce import MAIN_CONTROLLERS, QUICK_FINAL
 from fosmc.metrics import summary
 from fosmc.simulation import simulate
 

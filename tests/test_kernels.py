@@ -249,7 +249,7 @@ def test_entry_point_plugin_registers_a_controller(tmp_path):
     """)
     out = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True)
     assert out.returncode == 0 and out.stdout.strip() == "ok", out.stderr
-    cli = subprocess.run([sys.executable, "-m", "fosmc.cli", "controllers"], env=env, capture_output=True, text=True)
+    cli = subprocess.run([sys.executable, "-m", "fosmc", "controllers"], env=env, capture_output=True, text=True)
     assert "user_pd" in cli.stdout, cli.stdout + cli.stderr
 
 

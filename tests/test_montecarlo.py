@@ -9,11 +9,11 @@ import pytest
 from scipy import stats
 
 from fosmc.config import ScenarioError, apply_overrides, parse_scenario
-from fosmc.experiments.executors import SerialExecutor
-from fosmc.experiments.montecarlo import draw, draw_overrides, run_scenario, run_seed_of
-from fosmc.experiments.store import StudyFolderError, StudyStore, read_table
+from fosmc.experiments.engine.executors import SerialExecutor
+from fosmc.experiments.engine.montecarlo import draw, draw_overrides, run_scenario, run_seed_of
+from fosmc.experiments.engine.store import StudyFolderError, StudyStore, read_table
 from fosmc.outdir import OutputFolderError
-from fosmc.experiments.study import (
+from fosmc.experiments.engine.study import (
     ChunkJob,
     Study,
     StudyInterrupted,
@@ -413,7 +413,7 @@ def test_an_uncertainty_of_the_other_task_is_refused():
 
 
 def test_a_sweep_over_an_infeasible_path_is_refused_before_it_runs(tmp_path):
-    from fosmc.experiments.sweep import parse_grid
+    from fosmc.experiments.engine.sweep import parse_grid
 
     spec = Study("sweep", _pose_base(), controllers=("backstepping",),
                  grid=(parse_grid("reference.path.speed=0.4,3.0", _pose_base()),))

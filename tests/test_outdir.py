@@ -9,8 +9,8 @@ from typer.testing import CliRunner
 
 from fosmc import outdir
 from fosmc.cli import app
-from fosmc.experiments.executors import SerialExecutor
-from fosmc.experiments.study import Study, run_study
+from fosmc.experiments.engine.executors import SerialExecutor
+from fosmc.experiments.engine.study import Study, run_study
 from fosmc.config import parse_scenario
 
 runner = CliRunner()

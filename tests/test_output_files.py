@@ -4,9 +4,9 @@ import numpy as np
 import pandas as pd
 
 from fosmc.config import apply_overrides, load_scenario
-from fosmc.experiments.executors import SerialExecutor
-from fosmc.experiments.store import read_table
-from fosmc.experiments.study import Study, run_study
+from fosmc.experiments.engine.executors import SerialExecutor
+from fosmc.experiments.engine.store import read_table
+from fosmc.experiments.engine.study import Study, run_study
 
 
 def test_parquet_equals_csv(tmp_path):

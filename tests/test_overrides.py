@@ -194,7 +194,7 @@ def test_sweep_runs_with_set(tmp_path):
 
 
 def test_reproduce_passes_set_to_the_reproduction(monkeypatch, tmp_path):
-    import fosmc.experiments.reproduce as reproduce_module
+    import fosmc.experiments.reproduction.reproduce as reproduce_module
 
     seen = {}
 
@@ -216,7 +216,7 @@ def test_reproduce_passes_set_to_the_reproduction(monkeypatch, tmp_path):
 
 def test_reproduce_settings_reach_the_base_scenario(monkeypatch, tmp_path):
     """The real reproduce() applies `settings` before planning (stopped at the plan)."""
-    import fosmc.experiments.reproduce as reproduce_module
+    import fosmc.experiments.reproduction.reproduce as reproduce_module
 
     class Stop(Exception):
         pass

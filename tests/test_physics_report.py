@@ -4,7 +4,7 @@ import json
 
 import pytest
 
-from fosmc.experiments.physics_report import markdown, section
+from fosmc.experiments.physics import markdown, section
 
 
 @pytest.fixture(scope="module")

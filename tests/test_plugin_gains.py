@@ -162,7 +162,7 @@ def test_a_batch_with_per_run_gains(plugin):
 
 
 def test_sweep_reuse_uses_the_declared_section(plugin):
-    from fosmc.experiments import reuse
+    from fosmc.experiments.engine import reuse
 
     assert reuse.controller_sections("my_controller") == ("my_controller",)
     assert "my_controller" in reuse.ignored_fields("ntsmc")
@@ -183,7 +183,7 @@ def test_sweep_and_montecarlo_of_a_plugin_gain_on_two_local_workers(tmp_path):
                         '[my_controller]\ngain = 3.0\n', encoding="utf-8")
 
     def fosmc(*args, ok=True):
-        proc = subprocess.run([sys.executable, "-m", "fosmc.cli", *args], capture_output=True, text=True, env=env,
+        proc = subprocess.run([sys.executable, "-m", "fosmc", *args], capture_output=True, text=True, env=env,
                               cwd=tmp_path, timeout=300)
         assert (proc.returncode == 0) == ok, proc.stdout + proc.stderr
         return proc.stdout + proc.stderr

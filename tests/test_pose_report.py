@@ -5,8 +5,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from fosmc.experiments import pose_report
-from fosmc.experiments.sections import SECTIONS
+from fosmc.experiments import pose as pose_report
+from fosmc.experiments.reproduction.sections import SECTIONS
 
 
 @pytest.fixture(scope="module")
@@ -16,7 +16,7 @@ def quick(tmp_path_factory):
 
 
 def test_the_section_is_registered():
-    assert "fosmc.experiments.pose_report:section" in SECTIONS
+    assert "fosmc.experiments.pose:section" in SECTIONS
 
 
 def test_the_markdown_is_made_from_the_numbers_it_returns(quick):

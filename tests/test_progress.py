@@ -60,7 +60,7 @@ def test_a_cold_kernel_cache_is_told_apart_from_a_warm_one(tmp_path, monkeypatch
 
 
 def test_report_sections_name_the_ones_still_running(tmp_path):
-    from fosmc.experiments.sections import ReportContext, run_sections
+    from fosmc.experiments.reproduction.sections import ReportContext, run_sections
 
     calls = []
 

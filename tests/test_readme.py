@@ -47,7 +47,11 @@ def folder(tmp_path_factory) -> Path:
     assert run.returncode == 0, run.stdout[-3000:] + run.stderr[-3000:]
     out = cwd / "results" / "paper"
     assert out.is_dir() and [p.name for p in (cwd / "results").iterdir()] == ["paper"]  # no staging folder left
+    TERMINAL["stdout"] = run.stdout
     return out
+
+
+TERMINAL: dict[str, str] = {}
 
 
 def _decodes(data: bytes) -> np.ndarray:
@@ -138,6 +142,14 @@ def test_verdicts_come_from_the_distribution(analysis):
         h["proposed"]["disturbance_term"]
 
 
+def test_the_terminal_gives_each_verdict_with_its_basis(folder, analysis):
+    text = " ".join(TERMINAL["stdout"].split())  # the console may wrap a long claim
+    at = 0
+    for claim in analysis["claims"]:  # each verdict, then its basis, in order
+        at = text.index(f"[{claim['basis']}]", text.index(f"({claim['id']}) {claim['verdict']} ", at)) + 1
+    assert text.count(f"[{analysis['claims'][0]['basis']}]") == len(analysis["claims"]) == 7
+
+
 def test_the_report_says_what_the_ranking_rests_on(folder, analysis):
     report = (folder / "report.md").read_text(encoding="utf-8")
     summary = report[report.index("## In short"):report.index("## 1. Table 1")]
@@ -156,18 +168,19 @@ def test_the_report_says_what_the_ranking_rests_on(folder, analysis):
 
 def test_sections_state_their_numbers_in_report_json(analysis):
     data = {s["provider"]: s["data"] for s in analysis["sections"]}
-    physics = data["fosmc.experiments.physics_report:section"]
+    physics = data["fosmc.experiments.physics:section"]
     assert all(row["peak_friction_share"] == 1.0 for row in physics["rubber"]["rows"].values() if row["lost_traction"])
-    regimes = data["fosmc.experiments.regimes_report:section"]
+    regimes = data["fosmc.experiments.regimes.report:section"]
     share = regimes["notes"]["traction"]["network_rate"]["share"]["shipped"]
     assert max(share) > 0.1  # the traction network is a sizable part of u ...
-    section = next(s for s in analysis["sections"] if s["provider"].startswith("fosmc.experiments.regimes"))
+    section = next(s for s in analysis["sections"] if s["provider"].startswith("fosmc.experiments.regimes.report"))
     assert "a sizable part of u" in section["markdown"]  # ... and the section says so
     assert "well under 1 %" not in section["markdown"]
 
 
 def test_the_report_md_is_a_function_of_report_json(folder, analysis):
     """report.md holds no number that report.json does not: it renders from the JSON alone."""
-    from fosmc.report import build_report, render_markdown
+    from fosmc.render import render_markdown
+    from fosmc.experiments.reproduction.report import build_report
 
     assert render_markdown(build_report(analysis)) == (folder / "report.md").read_text(encoding="utf-8")

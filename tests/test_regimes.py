@@ -67,7 +67,7 @@ def test_matched_ablation_equals_proposed_when_q_is_zero(short):
 # ------------------------------------------------------------------ 11.2 regime maps
 def test_regime_map_cell_equals_the_point_simulated_alone(short):
     """A map cell (batched with its neighbours, per-run gains) equals that point run alone, bit for bit."""
-    from fosmc.experiments.regimes import AXES, axis_values, point_overrides, regime_maps
+    from fosmc.experiments.regimes.maps import AXES, axis_values, point_overrides, regime_maps
 
     maps = regime_maps(short, ("delta",), n=3, final=0.2)
     m = maps["delta"]
@@ -89,7 +89,7 @@ def test_regime_map_cell_equals_the_point_simulated_alone(short):
 # ------------------------------------------------------------------ 11.3 bootstrap
 def test_bootstrap_interval_covers_a_known_median_at_about_the_nominal_rate():
     """Lognormal ratios with median 0.52: one interval covers it, and ~95 % of 200 intervals do."""
-    from fosmc.experiments.claims import bootstrap_median
+    from fosmc.experiments.regimes.claims import bootstrap_median
 
     true = 0.52
     rng = np.random.default_rng(11)
@@ -111,7 +111,7 @@ def test_bootstrap_interval_covers_a_known_median_at_about_the_nominal_rate():
 def test_bootstrap_interval_agrees_with_scipy_percentile_bootstrap():
     from scipy.stats import bootstrap
 
-    from fosmc.experiments.claims import bootstrap_median
+    from fosmc.experiments.regimes.claims import bootstrap_median
 
     x = np.random.default_rng(5).gamma(3.0, size=150)
     _, lo, hi = bootstrap_median(x, n_resamples=20000, seed=2)
@@ -123,7 +123,7 @@ def test_bootstrap_interval_agrees_with_scipy_percentile_bootstrap():
 # ------------------------------------------------------------------ 11.4 sensitivity
 def test_sensitivity_ranks_a_synthetic_case_including_a_non_monotone_input():
     """Y = 3 x₁ + 2 x₂² + 0.3 x₃ + noise, x uniform on [−1, 1]: order x₁, x₂, x₃, then x₄ ≈ 0."""
-    from fosmc.experiments.claims import sensitivity
+    from fosmc.experiments.regimes.claims import sensitivity
 
     rng = np.random.default_rng(4)
     x = {f"x{i}": rng.uniform(-1, 1, 200) for i in range(1, 5)}
@@ -142,8 +142,8 @@ def test_sensitivity_ranks_a_synthetic_case_including_a_non_monotone_input():
 # ------------------------------------------------------------------ 11.5 the section
 def test_section_writes_its_figures_and_the_markdown_renders_as_report_blocks(tmp_path):
     """A tiny section (2 × 2 grids, 6 draws, 0.1 s): every figure exists, the text names each part."""
-    from fosmc.experiments.regimes_report import section
-    from fosmc.report import parse_markdown, render_html, render_markdown
+    from fosmc.experiments.regimes.report import section
+    from fosmc.render import parse_markdown, render_html, render_markdown
 
     md, figs, data = section({"folder": tmp_path, "scenario": "paper", "grid": 2, "draws": 6, "final": 0.1,
                               "workers": 1, "n_resamples": 200})
@@ -169,7 +169,7 @@ def test_section_writes_its_figures_and_the_markdown_renders_as_report_blocks(tm
 
 def test_section_survives_runs_that_stop_early(tmp_path):
     """Every map run stops at t = 0 (|χ̄(0)| = 0.3 m > 0.29 m); some draws do not: no warning, NaN shown as n/a."""
-    from fosmc.experiments.regimes_report import section
+    from fosmc.experiments.regimes.report import section
 
     scn = apply_overrides(load_scenario("paper"), {"time.final": 0.05, "stop.max_error": [0.29, 3.0]})
     md, figs, _ = section({"folder": tmp_path, "scenarios": [scn], "grid": 2, "draws": 4, "workers": 1,
@@ -199,8 +199,8 @@ def test_regimes_command_writes_its_folder_and_refuses_a_users_folder(tmp_path):
 @pytest.mark.parametrize("kind", ["local", "threads"])
 def test_maps_and_claims_side_by_side_on_a_shared_executor_equal_the_serial_numbers(tmp_path, kind):
     """With several workers the claims and the maps run at once on the caller's executor; nothing moves."""
-    from fosmc.experiments.executors import make_executor
-    from fosmc.experiments.regimes_report import RegimesContext, compute, to_json
+    from fosmc.experiments.engine.executors import make_executor
+    from fosmc.experiments.regimes.report import RegimesContext, compute, to_json
 
     sizes = dict(scenarios=("paper",), grid=2, draws=3, final=0.1, n_resamples=50)
     serial = compute(RegimesContext(folder=tmp_path, workers=1, **sizes))
@@ -215,7 +215,7 @@ def test_maps_and_claims_side_by_side_on_a_shared_executor_equal_the_serial_numb
 # ------------------------------------------------------------------ issue 16
 def test_the_matched_network_ablation_is_matched_on_the_run():
     """Its learning rate is λ × (median ‖ξ‖² along the cell's proposed run) / (mean along the reference)."""
-    from fosmc.experiments.regimes import (MATCHED_PAIR, reference_xi_squared, regime_maps, simulate_l2,
+    from fosmc.experiments.regimes.maps import (MATCHED_PAIR, reference_xi_squared, regime_maps, simulate_l2,
                                            xi_squared_median)
 
     base = apply_overrides(load_scenario("paper"), {"time.final": 0.5})
@@ -237,7 +237,7 @@ def test_the_matched_network_ablation_is_matched_on_the_run():
 
 
 def _claims_result(rows):
-    from fosmc.experiments.claims import ClaimsResult
+    from fosmc.experiments.regimes.claims import ClaimsResult
 
     return ClaimsResult("s", 10, 0, 1.0, {}, {}, {"x": ["holds"] * 10}, {"x": "x"},
                         [{"claim": "x", **r} for r in rows], [], 0.95)
@@ -261,8 +261,8 @@ def test_the_verdict_over_the_draws_comes_from_the_interval_of_the_median(rows, 
 
 def test_delta_attribution_splits_the_effect_per_cell():
     """share of r/(2π²) = 1 − (ρ_matched − 1)/(ρ_Δ=0 − 1) where Δ = 0 is worse by more than 1 %."""
-    from fosmc.experiments.regimes import MAPS, RegimeMap
-    from fosmc.experiments.regimes_report import delta_attribution
+    from fosmc.experiments.regimes.maps import MAPS, RegimeMap
+    from fosmc.experiments.regimes.report import delta_attribution
 
     l2p = np.ones((2, 2, 2))
     # rows: P₁ × 0.01, × 1; columns: π = 0.05, 1.17 (shipped)
@@ -285,7 +285,7 @@ def test_delta_attribution_splits_the_effect_per_cell():
 
 
 def test_figure_labels_use_mathtext():
-    from fosmc.experiments.regimes_report import tex
+    from fosmc.experiments.regimes.report import tex
 
     assert tex("learning rate Λ_H = λ") == r"learning rate $\Lambda_H = \lambda$"
     assert "$D^{\\alpha+1}\\bar\\chi$" in tex("fractional term D^(α+1)χ̄ of (3.1)")
@@ -293,7 +293,7 @@ def test_figure_labels_use_mathtext():
 
 def test_regime_maps_refuse_a_plane_path():
     from fosmc.config import load_scenario
-    from fosmc.experiments.regimes import regime_maps
+    from fosmc.experiments.regimes.maps import regime_maps
 
     with pytest.raises(ValueError, match="tracks a plane path.*use `fosmc sweep`"):
         regime_maps(load_scenario("circle"))

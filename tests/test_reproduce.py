@@ -19,8 +19,9 @@ from typer.testing import CliRunner
 from fosmc import outdir
 from fosmc.cli import app
 from fosmc.config import apply_overrides, load_scenario
-from fosmc.experiments import reproduce as rp
-from fosmc.experiments.paper import csv_name
+from fosmc.experiments.reproduction import paper_claims as pc
+from fosmc.experiments.reproduction import reproduce as rp
+from fosmc.experiments.reproduction.paper import csv_name
 from fosmc.metrics import summary
 from fosmc.result import Result
 
@@ -131,7 +132,7 @@ def test_second_run_in_one_process_gives_identical_numbers(quick, tmp_path):
     _, specs = quick_specs()
     assert f"simulations {len(specs)}/{len(specs)} runs" in [s for _, _, s in calls]
     stages = list(dict.fromkeys(s.split(":")[0] for _, _, s in calls if not s.startswith("simulations")))
-    from fosmc.experiments.sections import SECTIONS  # providers run (and report a stage) whenever listed
+    from fosmc.experiments.reproduction.sections import SECTIONS  # providers run (and report a stage) whenever listed
 
     assert stages == ["figures", "analysis"] + (["report sections"] if SECTIONS else []) + ["tables and report"]
     if SECTIONS:  # while they run, the stage names the sections still running
@@ -169,13 +170,13 @@ def _earlier_output(tmp_path):
 def test_interrupted_run_leaves_the_old_folder_untouched(quick, tmp_path, monkeypatch):
     out = _earlier_output(tmp_path)
     monkeypatch.setattr(rp, "run_all", _fake_run_all(quick))
-    import fosmc.report
+    import fosmc.experiments.reproduction.report
 
     def interrupted(folder, analysis):
         assert (Path(folder) / "table1.json").is_file()  # the tables were already written ... in the temporary folder
         raise KeyboardInterrupt
 
-    monkeypatch.setattr(fosmc.report, "write_report", interrupted)
+    monkeypatch.setattr(fosmc.experiments.reproduction.report, "write_report", interrupted)
     with pytest.raises(KeyboardInterrupt):
         rp.reproduce(out, quick=True, workers=1)
     assert sorted(p.name for p in out.iterdir()) == [outdir.MARKER, "old.txt"]
@@ -262,31 +263,31 @@ def test_scenario_comments_are_read_per_key():
 
 
 def test_verdicts():
-    assert rp._verdict([True, True]) == "holds"
-    assert rp._verdict([True, False]) == "partly"
-    assert rp._verdict([False, False]) == "does not hold"
-    assert rp._verdict([True, None]) == "not evaluated"
-    assert rp._less(1.0, 2.0) is True and rp._less(2.0, 1.0) is False and rp._less(math.nan, 1.0) is None
+    assert pc.verdict([True, True]) == "holds"
+    assert pc.verdict([True, False]) == "partly"
+    assert pc.verdict([False, False]) == "does not hold"
+    assert pc.verdict([True, None]) == "not evaluated"
+    assert pc.less(1.0, 2.0) is True and pc.less(2.0, 1.0) is False and pc.less(math.nan, 1.0) is None
     # Within 1 %: indistinguishable, which never supports a claim.
-    assert rp._less(1.0, 1.005) == rp.TIE and rp._less(1.005, 1.0) == rp.TIE
-    assert rp._verdict([rp.TIE, rp.TIE]) == "no measurable difference"
-    assert rp._verdict([True, rp.TIE]) == "partly"
-    assert rp._verdict([False, rp.TIE]) == "does not hold"
+    assert pc.less(1.0, 1.005) == rp.TIE and pc.less(1.005, 1.0) == rp.TIE
+    assert pc.verdict([rp.TIE, rp.TIE]) == "no measurable difference"
+    assert pc.verdict([True, rp.TIE]) == "partly"
+    assert pc.verdict([False, rp.TIE]) == "does not hold"
 
 
 def test_less_with_infinite_times():
     """A run that never settles (time = inf) is later than one that does, not a tie."""
     inf = math.inf
-    assert rp._less(5.0, inf) is True and rp._less(inf, 5.0) is False
-    assert rp._less(-inf, inf) is True and rp._less(inf, -inf) is False
-    assert rp._less(inf, inf) == rp.TIE and rp._less(-inf, -inf) == rp.TIE  # neither gets there
-    assert rp._less(inf, math.nan) is None
+    assert pc.less(5.0, inf) is True and pc.less(inf, 5.0) is False
+    assert pc.less(-inf, inf) is True and pc.less(inf, -inf) is False
+    assert pc.less(inf, inf) == rp.TIE and pc.less(-inf, -inf) == rp.TIE  # neither gets there
+    assert pc.less(inf, math.nan) is None
     # Claim (d): the proposed controller settles, the existing one never does.
     meas = {"proposed": {"settle_window_s": 2.0, "reach_y": 0.5, "reach_theta": 0.4, "settle_y": 1.0,
                          "settle_theta": 0.8},
             "ntsmc": {"reach_y": 0.9, "reach_theta": 0.9, "settle_y": inf, "settle_theta": inf}}
     derivative = {"scenario_form": "raw GL", "other_form": "initial-corrected (Caputo)", "other_key": None}
-    claim = next(c for c in rp._claims({}, meas, {}, derivative) if c["id"] == "d")
+    claim = next(c for c in pc.evaluate_claims({}, meas, {}, derivative) if c["id"] == "d")
     assert claim["verdict"] == "holds"
     assert not any("indistinguishable" in line for line in claim["evidence"])
     assert sum("∞ (never) s — sooner" in line for line in claim["evidence"]) == 2
@@ -300,10 +301,10 @@ def test_explanations_do_not_read_a_tie_as_lower():
     scn = load_scenario("paper")
 
     def notes(no_nn):
-        return " ".join(rp._explanations({"proposed": prop, "proposed_no_nn": no_nn}, {}, derivative, scn, claims))
+        return " ".join(pc.explanations({"proposed": prop, "proposed_no_nn": no_nn}, {}, derivative, scn, claims))
 
     tie = {"l2_y": 0.01234561, "l2_theta": 0.02345671}
-    assert rp._less(tie["l2_y"], prop["l2_y"]) == rp.TIE
+    assert pc.less(tie["l2_y"], prop["l2_y"]) == rp.TIE
     assert "without the network has a lower L²" not in notes(tie)
     assert "without the network has a lower L²" in notes({"l2_y": 0.006, "l2_theta": 0.01})
     assert "without the network has a lower L²" not in notes({"l2_y": 0.006, "l2_theta": 0.0234567})
@@ -415,7 +416,7 @@ def test_section_providers_add_to_the_report(quick, tmp_path, monkeypatch):
 
 
 def test_parse_markdown_reads_the_section_subset():
-    from fosmc.report import parse_markdown, render_markdown
+    from fosmc.render import parse_markdown, render_markdown
 
     text = "## Title\n\nline one\nline two\n\n- a\n- b\n  more\n\n| x | y |\n|---|---:|\n| 1 | 2 |\n\n> note\n\n![cap](f.png)\n"
     blocks = parse_markdown(text)
@@ -440,8 +441,8 @@ def test_no_import_circles_between_the_reproduction_modules():
                 found |= {a.name for a in node.names if a.name.startswith("fosmc")}
         return found
 
-    assert not {"fosmc.experiments.reproduce", "fosmc.experiments.analysis"} & imports("fosmc.report")
+    assert not {"fosmc.experiments.reproduction.reproduce", "fosmc.experiments.reproduction.analysis"} & imports("fosmc.experiments.reproduction.report")
     for piece in ("paper", "runplan", "analysis", "paper_claims", "scenario_text", "sections"):
-        assert "fosmc.experiments.reproduce" not in imports(f"fosmc.experiments.{piece}"), piece
-        assert "fosmc.report" not in imports(f"fosmc.experiments.{piece}"), piece
-    assert "fosmc.experiments.study" not in imports("fosmc.experiments.summary")
+        assert "fosmc.experiments.reproduction.reproduce" not in imports(f"fosmc.experiments.reproduction.{piece}"), piece
+        assert "fosmc.experiments.reproduction.report" not in imports(f"fosmc.experiments.reproduction.{piece}"), piece
+    assert "fosmc.experiments.engine.study" not in imports("fosmc.experiments.engine.summary")

@@ -6,10 +6,10 @@ import pytest
 
 from fosmc.config import parse_scenario
 from fosmc.controllers import CONTROLLERS, ControllerSpec, register
-from fosmc.experiments.executors import make_executor
-from fosmc.experiments.reuse import controller_sections, describe, ignored_fields, shared_runs
-from fosmc.experiments.study import Study, make_chunks, plan_study, run_study
-from fosmc.experiments.sweep import parse_grid
+from fosmc.experiments.engine.executors import make_executor
+from fosmc.experiments.engine.reuse import controller_sections, describe, ignored_fields, shared_runs
+from fosmc.experiments.engine.study import Study, make_chunks, plan_study, run_study
+from fosmc.experiments.engine.sweep import parse_grid
 from fosmc.metrics import summary
 from fosmc.simulation import simulate
 

@@ -4,8 +4,8 @@ import os
 from pathlib import Path
 
 from fosmc.config import load_scenario
-from fosmc.experiments.executors import LocalExecutor, SerialExecutor
-from fosmc.experiments.sections import ReportContext, offloaded, run_sections
+from fosmc.experiments.engine.executors import LocalExecutor, SerialExecutor
+from fosmc.experiments.reproduction.sections import ReportContext, offloaded, run_sections
 
 HERE = Path(__file__).stem  # this module, importable by the spawned workers (pytest puts tests/ on sys.path)
 

@@ -247,7 +247,7 @@ def test_threads_give_the_same_bits_and_a_run_alone_the_same_as_in_a_batch():
     its bits depend neither on the thread count nor on the other runs (per-run masses,
     friction, disturbance phases and frequencies, seeds: a Monte Carlo batch)."""
     from fosmc.config import load_scenario
-    from fosmc.experiments.montecarlo import run_scenario
+    from fosmc.experiments.engine.montecarlo import run_scenario
 
     base = load_scenario("paper").replace({"time.final": 0.3})
     runs = [run_scenario(base, 3, k)[0] for k in range(5)]

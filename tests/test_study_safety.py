@@ -12,11 +12,11 @@ import pandas as pd
 import pytest
 
 from fosmc.config import apply_overrides, parse_scenario
-from fosmc.experiments.executors import SerialExecutor
-from fosmc.experiments.store import LOCK, StudyFolderError, StudyLocked, StudyStore
-from fosmc.experiments.study import ChunkError, ChunkJob, Study, plan_study, run_chunk, run_study
-from fosmc.experiments.summary import statistics
-from fosmc.experiments.sweep import parse_grid
+from fosmc.experiments.engine.executors import SerialExecutor
+from fosmc.experiments.engine.store import LOCK, StudyFolderError, StudyLocked, StudyStore
+from fosmc.experiments.engine.study import ChunkError, ChunkJob, Study, plan_study, run_chunk, run_study
+from fosmc.experiments.engine.summary import statistics
+from fosmc.experiments.engine.sweep import parse_grid
 from fosmc.simulation import simulate
 
 BASE = parse_scenario({"name": "safety", "time": {"final": 0.05}, "controllers": ["ntsmc"],
@@ -255,7 +255,7 @@ def test_never_settled_is_counted_apart_not_averaged():
 
 def test_too_many_worker_processes_are_refused_before_any_starts(tmp_path, monkeypatch):
     import fosmc.memory
-    from fosmc.experiments.executors import LocalExecutor
+    from fosmc.experiments.engine.executors import LocalExecutor
     from fosmc.memory import WORKER_BYTES, MemoryRefused
 
     monkeypatch.setattr(fosmc.memory, "available_bytes", lambda: 10 * WORKER_BYTES)

@@ -9,9 +9,9 @@ from typer.testing import CliRunner
 
 from fosmc.cli import app
 from fosmc.config import ScenarioError, apply_overrides, parse_scenario
-from fosmc.experiments.executors import SerialExecutor
-from fosmc.experiments.study import Study, make_chunks, plan_study, run_study
-from fosmc.experiments.sweep import grid_points, grid_scenarios, parse_grid
+from fosmc.experiments.engine.executors import SerialExecutor
+from fosmc.experiments.engine.study import Study, make_chunks, plan_study, run_study
+from fosmc.experiments.engine.sweep import grid_points, grid_scenarios, parse_grid
 from fosmc.metrics import summary
 from fosmc.simulation import simulate
 
@@ -92,7 +92,7 @@ def test_every_combination_is_validated_before_anything_runs():
     with pytest.raises(ScenarioError, match="`--grid controller.alpha` is given more than once"):
         grid_points([parse_grid("controller.alpha=0.5", b), parse_grid("controller.alpha=0.6", b)])
     with pytest.raises(ScenarioError, match="`--grid controller.A.0` lies inside `--grid controller.A`"):
-        from fosmc.experiments.sweep import GridAxis
+        from fosmc.experiments.engine.sweep import GridAxis
 
         grid_points([GridAxis("controller.A", ((1.0, 1.0),), ""), parse_grid("controller.A.0=2", b)])
 
@@ -119,7 +119,7 @@ def test_structural_grid_fields_split_batches(sweep):
     s, _ = sweep
     jobs = make_chunks(plan_study(s), 10)
     # α is structural: two groups (α = 0.3, 0.7) for the proposed controller, two points each.
-    # NTSMC reads neither α nor π (fosmc.experiments.reuse): one run stands for all four points.
+    # NTSMC reads neither α nor π (fosmc.experiments.engine.reuse): one run stands for all four points.
     assert [(j.controller, j.keys, j.copies) for j in jobs] == [
         ("proposed", ((0, 0), (1, 0)), ()), ("proposed", ((2, 0), (3, 0)), ()),
         ("ntsmc", ((0, 0),), (((1, 0), (2, 0), (3, 0)),)),

@@ -30,6 +30,8 @@ import sys
 from pathlib import Path
 from typing import Callable
 
+from fosmc.experiments.reproduction.sections import short_name
+
 ROOT = Path(__file__).resolve().parents[1]
 SNAPSHOT = ROOT / "docs" / "report"
 #: The files that hold generated blocks.
@@ -99,8 +101,8 @@ class Data:
         self.rows = {r["key"]: r for r in self.report["table1"]}
         self.table = self.report["table_all"]
         self.claims = {c["id"]: c for c in self.report["claims"]}
-        self.section = {s["provider"].split(".")[-1].split(":")[0]: s["data"] for s in self.report["sections"]}
-        self.physics = self.section["physics_report"]
+        self.section = {short_name(s["provider"]): s["data"] for s in self.report["sections"]}
+        self.physics = self.section["physics"]
         self.findings = self.regimes["findings"]
 
     def comparison(self, claim: str, label_start: str) -> dict:

@@ -2,7 +2,7 @@
 
 LAPACK and multi-threaded BLAS split their sums by thread, so the last bits of an
 eigendecomposition or a large product change with the thread count. Worker processes run
-with one BLAS thread (:data:`fosmc.experiments.executors.WORKER_ENV`); wherever fosmc builds
+with one BLAS thread (:data:`fosmc.experiments.engine.executors.WORKER_ENV`); wherever fosmc builds
 numbers that feed a simulation with LAPACK, it pins the calling process to one thread for the
 duration, so a run in the main process equals the same run in a worker bit for bit.
 ``threadpoolctl`` is the dependency for this: it finds the BLAS libraries numpy and scipy

@@ -629,7 +629,7 @@ def plot_command(
 
 
 # ============================================================================ reproduce (begin)
-# The paper's Table 1 and Figures 1–5: fosmc.experiments.reproduce and fosmc.report.
+# The paper's Table 1 and Figures 1–5: fosmc.experiments.reproduction.reproduce and fosmc.experiments.reproduction.report.
 @app.command("reproduce")
 def reproduce_command(
     out: Path = typer.Option(Path("results/paper"), "--out", "-o",
@@ -654,7 +654,7 @@ def reproduce_command(
     import threading
 
     from fosmc.config import ScenarioError
-    from fosmc.experiments.reproduce import reproduce
+    from fosmc.experiments.reproduction.reproduce import reproduce
     from fosmc.memory import MemoryRefused
     from fosmc.outdir import OutputFolderError
     from fosmc.progress import kernels_cold
@@ -685,8 +685,8 @@ def reproduce_command(
 
 def _print_reproduction(rep, quick: bool) -> None:
     """Table 1 and the verdicts on stdout; the folder and any failure on stderr (exit 1)."""
-    from fosmc.experiments.reproduce import PAPER_LABELS
-    from fosmc.report import num  # NaN (a failed run) → "—", as in the report
+    from fosmc.experiments.reproduction.reproduce import PAPER_LABELS
+    from fosmc.render import num  # NaN (a failed run) → "—", as in the report
 
     a = rep.analysis
     title = "Table 1: L² norm (5.1), ours beside the paper" + (" [QUICK: not the paper's horizon]" if quick else "")
@@ -698,8 +698,9 @@ def _print_reproduction(rep, quick: bool) -> None:
                       num(row["l2_theta"]), num(row["paper_l2_theta"]), num(row["peak_torque"], 3),
                       "ok" if row["success"] else "FAILED")
     _stdout().print(table)
-    for claim in a["claims"]:
-        _stdout().print(Text(f"({claim['id']}) {claim['verdict']:>13s}  {claim['claim']}"))
+    for claim in a["claims"]:  # the verdict's basis beside it: the Monte Carlo draws where they exist
+        basis = claim.get("basis", "the Monte Carlo draws") if claim.get("distribution") else "one run per controller"
+        _stdout().print(Text(f"({claim['id']}) {claim['verdict']:>13s}  {claim['claim']}  [{basis}]"))
     say(f"wrote {rep.folder}/ (report.html, report.md, table1.*, figure1–5) in {rep.wall_time_s:.1f} s")
     if not rep.complete:
         lines = "; ".join(f"{f['key']}: {f['message']}" for f in rep.failed)
@@ -708,14 +709,14 @@ def _print_reproduction(rep, quick: bool) -> None:
 
 
 # ============================================================================ scale: montecarlo, sweep
-# Monte Carlo studies and parameter sweeps (fosmc.experiments.study); chunked, resumable,
+# Monte Carlo studies and parameter sweeps (fosmc.experiments.engine.study); chunked, resumable,
 # local processes by default or Dask. Everything of this section lives between these rules.
 _EXECUTOR_HELP = "Where chunks run: serial (this process), local (processes; default), threads (this process) or dask."
 
 
 def _study_executor(executor: Optional[str], workers: Optional[int], scheduler: Optional[str],
                     dask_workers: Optional[int]):
-    from fosmc.experiments.executors import EXECUTORS, make_executor
+    from fosmc.experiments.engine.executors import EXECUTORS, make_executor
 
     if executor is not None and executor not in EXECUTORS:
         fail(f"`--executor` must be one of {', '.join(EXECUTORS)}, got {executor!r}")
@@ -748,9 +749,9 @@ def _run_study_command(study_kwargs: dict, scenario: str, grid: list[str], out: 
 
     from fosmc import outdir
     from fosmc.config import ScenarioError
-    from fosmc.experiments.executors import ExecutorError
-    from fosmc.experiments.study import ChunkError, Study, StudyInterrupted, command_line, plan_study, run_study
-    from fosmc.experiments.sweep import parse_grid
+    from fosmc.experiments.engine.executors import ExecutorError
+    from fosmc.experiments.engine.study import ChunkError, Study, StudyInterrupted, command_line, plan_study, run_study
+    from fosmc.experiments.engine.sweep import parse_grid
     from fosmc.memory import MemoryRefused
 
     scn = _load_with_sets(scenario, sets)
@@ -775,7 +776,7 @@ def _run_study_command(study_kwargs: dict, scenario: str, grid: list[str], out: 
     what = (f"{study.runs} runs" if study.kind == "montecarlo" else f"{n_points} grid points × {max(study.runs, 1)} run(s)")
     say(f"{study.kind} of {scn.name!r}: {what} × {len(study.controllers)} controller(s) "
         f"= {plan.n_tasks} simulations on {executor.name} → {folder}/")
-    from fosmc.experiments.reuse import describe as describe_reuse
+    from fosmc.experiments.engine.reuse import describe as describe_reuse
 
     for line in describe_reuse(plan):  # controllers the swept fields cannot affect run once per group
         say(f"  {line}")
@@ -810,7 +811,7 @@ def _run_study_command(study_kwargs: dict, scenario: str, grid: list[str], out: 
 def _print_study_table(result) -> None:
     import numpy as np
 
-    from fosmc.experiments.summary import group_columns, groups, headline_channels
+    from fosmc.experiments.engine.summary import group_columns, groups, headline_channels
 
     study = result.plan.study
     columns = group_columns(result.plan)
@@ -937,7 +938,7 @@ def regimes_command(
     """
     from fosmc import outdir
     from fosmc.config import ScenarioError
-    from fosmc.experiments.regimes_report import run as run_regimes
+    from fosmc.experiments.regimes.report import run as run_regimes
     from fosmc.progress import kernels_cold
     from fosmc.progress import progress_bar as bar_for
 
@@ -961,13 +962,3 @@ for _typer in (app, scenarios_app):  # every command prints its help as written 
     for _info in _typer.registered_commands:
         if _info.cls in (None, typer.core.TyperCommand):
             _info.cls = _Command
-
-
-def run() -> None:  # pragma: no cover - console entry point wrapper
-    from fosmc.__main__ import main
-
-    main()
-
-
-if __name__ == "__main__":  # pragma: no cover
-    run()

@@ -64,7 +64,7 @@ __all__ = ["LEFTOVER_SUFFIX", "LOCK", "Ledger", "MARKER", "OutputFolderError", "
 
 #: The file that marks a folder as made by fosmc and holds its manifest.
 MARKER = ".fosmc-output.json"
-#: A study's lock file (the holder's pid, host and start time; see fosmc.experiments.store).
+#: A study's lock file (the holder's pid, host and start time; see fosmc.experiments.engine.store).
 LOCK = ".fosmc-lock"
 #: Suffix of the temporary files of fosmc.result.atomic_write_bytes.
 LEFTOVER_SUFFIX = ".fosmc-tmp"

@@ -12,7 +12,7 @@ sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), ".."
 import numpy as np
 from typer.testing import CliRunner
 from fosmc.cli import app
-from fosmc.config import _to_toml
+from fosmc.config import to_toml
 import test_fuzz as tf
 
 rng = random.Random(int(sys.argv[1]) if len(sys.argv) > 1 else 0)
@@ -65,7 +65,7 @@ def structural():
             else:
                 tf._mutate(data, ("set", rng.choice([p for p in tf.PATHS if p[0] == key]), value()))
         try:
-            text = _to_toml(data); tomllib.loads(text); return text.encode()
+            text = to_toml(data); tomllib.loads(text); return text.encode()
         except Exception:
             return None
     if MODE == "uncertainty":
@@ -74,7 +74,7 @@ def structural():
         for _ in range(rng.randint(1, 3)):
             tf._mutate(data, (rng.choice(["set", "set", "delete", "add"]), rng.choice(PATHS_U[:40]), value()))
         try:
-            text = _to_toml(data); tomllib.loads(text); return text.encode()
+            text = to_toml(data); tomllib.loads(text); return text.encode()
         except Exception:
             return None
     data = tf._copy(tf.BASE)
@@ -83,7 +83,7 @@ def structural():
         path = rng.choice(tf.PATHS)
         tf._mutate(data, (rng.choice(["set", "set", "set", "delete", "add"]), path, value()))
     try:
-        text = _to_toml(data)
+        text = to_toml(data)
         tomllib.loads(text)
         return text.encode()
     except Exception:
@@ -105,7 +105,7 @@ def extreme():
         else:
             node[path[-1]] = float(old or 1.0) * 10.0 ** rng.choice([-300, -100, -20, -8, -3, 3, 8, 20, 100, 300, 307])
     try:
-        text = _to_toml(data)
+        text = to_toml(data)
         tomllib.loads(text)
         return text.encode()
     except Exception:
@@ -114,7 +114,7 @@ def extreme():
 def textual():
     data = tf._copy(tf.BASE)
     data["time"]["final"] = 0.02
-    text = _to_toml(data).encode()
+    text = to_toml(data).encode()
     op = rng.choice(["flip", "cut", "dup", "insert", "latin1", "deep", "swap"])
     b = bytearray(text)
     if op == "flip":

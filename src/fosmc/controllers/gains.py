@@ -15,7 +15,7 @@ from typing import Annotated, Literal
 from pydantic import Field, model_validator
 
 from fosmc.config import (STRUCTURAL, Fraction, Integer, NonNegative, NonNegativePair, Number, Positive, PositivePair,
-                          _rule, _Settings, physical)
+                          rule, Settings, physical)
 
 #: Why a gain is bounded at all: the loop runs at 1 kHz with |τ| of a few N·m; far outside, a gain is a typo.
 _GAIN_WHY = "a gain that far from the tuned ones (fosmc.experiments.tuning) is a typo more often than a choice"
@@ -23,19 +23,19 @@ _GAIN_WHY = "a gain that far from the tuned ones (fosmc.experiments.tuning) is a
 __all__ = ["DerivativeSettings", "NetworkSettings", "NTSMCSettings", "ProposedSettings", "SwitchingSettings"]
 
 
-class DerivativeSettings(_Settings):
+class DerivativeSettings(Settings):
     """How D^{α+1} χ̄ is computed (Grünwald–Letnikov on the control grid)."""
 
     method: Literal["full", "short", "fast"] = "fast"
     initial: Literal["none", "caputo"] = Field(
         "none", description="'none' = raw GL as the paper states; 'caputo' = initial-condition corrected"
     )
-    tol: Annotated[Number, _rule(lambda v: 1e-12 <= v < 1, "must lie in [1e-12, 1)")] | None = Field(
+    tol: Annotated[Number, rule(lambda v: 1e-12 <= v < 1, "must lie in [1e-12, 1)")] | None = Field(
         None, description="error bound for 'short'/'fast' (units of h^-γ max|f|)"
     )
 
 
-class NetworkSettings(_Settings):
+class NetworkSettings(Settings):
     """The RBF network (3.6)–(3.7) and its update law (4.1)."""
 
     nodes: Annotated[Integer, Field(ge=1, le=4096)] = Field(9, json_schema_extra=STRUCTURAL)
@@ -54,7 +54,7 @@ class NetworkSettings(_Settings):
                                               json_schema_extra=STRUCTURAL)
 
 
-class SwitchingSettings(_Settings):
+class SwitchingSettings(Settings):
     """The switching function of the sliding-mode term."""
 
     kind: Literal["sign", "sat", "tanh"] = Field("sign", json_schema_extra=STRUCTURAL)
@@ -62,7 +62,7 @@ class SwitchingSettings(_Settings):
                                   why=_GAIN_WHY)
 
 
-class ProposedSettings(_Settings):
+class ProposedSettings(Settings):
     """Gains of the proposed H∞-based adaptive FOSMC (3.1), (3.10), (4.1) and its ablations.
 
     The defaults are the gains tuned for the ``paper`` scenario (see fosmc.experiments.tuning).
@@ -82,7 +82,7 @@ class ProposedSettings(_Settings):
     switching: SwitchingSettings = Field(default_factory=SwitchingSettings)
 
 
-class NTSMCSettings(_Settings):
+class NTSMCSettings(Settings):
     """Gains of the nonsingular terminal sliding mode baseline (Feng, Yu, Man 2002).
 
     The defaults are the gains tuned for the ``paper`` scenario (see fosmc.experiments.tuning).

@@ -13,7 +13,7 @@ from typing import Annotated, Literal
 
 from pydantic import Field
 
-from fosmc.config import (STRUCTURAL, Fraction, Integer, NonNegative, NonNegativePair, Positive, PositivePair, _Settings,
+from fosmc.config import (STRUCTURAL, Fraction, Integer, NonNegative, NonNegativePair, Positive, PositivePair, Settings,
                           physical)
 from fosmc.controllers.gains import DerivativeSettings, SwitchingSettings
 
@@ -24,7 +24,7 @@ __all__ = ["KinematicSettings", "KanayamaPDSettings", "BacksteppingSettings", "P
            "PoseNetworkSettings"]
 
 
-class KinematicSettings(_Settings):
+class KinematicSettings(Settings):
     """Kanayama's velocity law: v_c = v_d cos e_θ + K_x e_x, ω_c = ω_d + K_y v_d e_y + K_θ |v_d| sin e_θ."""
 
     K_x: Positive = physical(2.0, "1/s; the along-track gain", plausible=(1e-3, 1e3),
@@ -33,7 +33,7 @@ class KinematicSettings(_Settings):
     K_theta: Positive = physical(4.0, "1/m; the heading gain", plausible=(1e-3, 1e3), why=_GAIN_WHY)
 
 
-class KanayamaPDSettings(_Settings):
+class KanayamaPDSettings(Settings):
     """Kanayama's law with a PD loop on the velocity error (fosmc.controllers.kanayama_pd)."""
 
     kinematic: KinematicSettings = Field(default_factory=KinematicSettings)
@@ -45,7 +45,7 @@ class KanayamaPDSettings(_Settings):
                                            why="from a tenth of the 1 kHz loop's period to 10 s")
 
 
-class BacksteppingSettings(_Settings):
+class BacksteppingSettings(Settings):
     """Fierro & Lewis (1997) backstepping with computed torque (fosmc.controllers.backstepping)."""
 
     kinematic: KinematicSettings = Field(default_factory=KinematicSettings)
@@ -53,7 +53,7 @@ class BacksteppingSettings(_Settings):
                                 plausible=(1e-3, 1e4), why="the velocity error decays like e^(−K₄ t): 17 min to 0.1 ms")
 
 
-class PoseNetworkSettings(_Settings):
+class PoseNetworkSettings(Settings):
     """The RBF network of pose_fosmc over z = [ζ, e_ν, ν_d, ν̇_d] and its update law (4.1)."""
 
     nodes: Annotated[Integer, Field(ge=1, le=4096)] = Field(9, json_schema_extra=STRUCTURAL)
@@ -72,7 +72,7 @@ class PoseNetworkSettings(_Settings):
                                          json_schema_extra=STRUCTURAL)
 
 
-class PoseFOSMCSettings(_Settings):
+class PoseFOSMCSettings(Settings):
     """Gains of pose_fosmc, the paper's FO-SMC on the velocity layer (fosmc.controllers.pose_fosmc)."""
 
     kinematic: KinematicSettings = Field(default_factory=KinematicSettings)

@@ -56,7 +56,7 @@ Truncation: at t_N = T.
 Seeding. ``reset(seed=s)`` seeds the environment's generator, which draws the episode's
 scenario seed; that seed fixes the disturbance and sensor-noise realisations exactly as in
 ``simulate`` (:func:`fosmc.problem.run_seed`), and with ``randomize=True`` also the draw from
-the scenario's ``[uncertainty]`` table (:func:`fosmc.experiments.montecarlo.run_scenario`:
+the scenario's ``[uncertainty]`` table (:func:`fosmc.experiments.engine.montecarlo.run_scenario`:
 mismatch, friction, disturbance scale and phase, initial errors). The same seed and
 actions give the same episode bit for bit. ``reset(options={"scenario_seed": k})`` runs the
 scenario with seed k instead (k = the scenario's own ``seed`` is the episode ``fosmc
@@ -398,7 +398,7 @@ class TrackingEnv(gymnasium.Env):
     def episode_scenario(self, seed: int) -> Scenario:
         """The concrete scenario of an episode whose scenario seed is ``seed``."""
         if self.randomize:
-            from fosmc.experiments.montecarlo import run_scenario
+            from fosmc.experiments.engine.montecarlo import run_scenario
 
             return run_scenario(self.scenario, seed, 0)[0]
         return self.scenario if seed == self.scenario.seed else self.scenario.replace({"seed": seed})

@@ -334,7 +334,7 @@ class TrackingVectorEnv(gymnasium.vector.VectorEnv):
         """Compile the next ``pool_size`` realisations in one batch."""
         seeds = self.np_random.integers(0, 2**63 - 1, size=self.pool_size)
         if self.randomize:
-            from fosmc.experiments.montecarlo import run_scenario
+            from fosmc.experiments.engine.montecarlo import run_scenario
 
             runs = [run_scenario(self.scenario, int(s), 0)[0] for s in seeds]
         else:

@@ -381,10 +381,10 @@ def run_tasks(
 
     Runs are grouped by controller and :func:`fosmc.problem.batch_key`, split into chunks of
     at most ``chunk_size``, and handed to ``worker`` through ``executor`` (default: serial for
-    ``workers == 1``, else a :class:`fosmc.experiments.executors.LocalExecutor`). The worker
+    ``workers == 1``, else a :class:`fosmc.experiments.engine.executors.LocalExecutor`). The worker
     returns a dict of arrays with a leading run axis; each task gets its row of every array.
     """
-    from fosmc.experiments.executors import LocalExecutor, SerialExecutor
+    from fosmc.experiments.engine.executors import LocalExecutor, SerialExecutor
     from fosmc.problem import batch_key
 
     if chunk_size < 1:

@@ -37,13 +37,13 @@ import pandas as pd
 
 
 if TYPE_CHECKING:
-    from fosmc.experiments.store import StudyStore
+    from fosmc.experiments.engine.store import StudyStore
 
 
 class Plan(Protocol):
-    """What the summary reads of a study's plan (:class:`fosmc.experiments.study.Plan` is one).
+    """What the summary reads of a study's plan (:class:`fosmc.experiments.engine.study.Plan` is one).
 
-    Declared here so that this module does not import :mod:`fosmc.experiments.study`, which
+    Declared here so that this module does not import :mod:`fosmc.experiments.engine.study`, which
     imports this one: the dependency runs study → summary only.
     """
 
@@ -411,7 +411,7 @@ def write_outputs(plan: "Plan", store: "StudyStore", table: pd.DataFrame, plot: 
     import shutil
     import tempfile
 
-    from fosmc.experiments.store import FIGURES
+    from fosmc.experiments.engine.store import FIGURES
 
     stats = statistics(table, plan)
     paths = [store.write_table("runs.csv", table), store.write_file("runs.parquet", parquet_bytes(table)),

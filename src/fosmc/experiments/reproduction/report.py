@@ -1,329 +1,37 @@
-"""Tables and reports of the reproduction, in Markdown, CSV, JSON and self-contained HTML.
+"""The reproduction's report: Table 1, the figures, the claims, the effort and the appendix, as blocks.
 
-The report is built once as a list of blocks (headings, paragraphs, lists, tables, figures,
-collapsible appendices) from the analysis dict of :func:`fosmc.experiments.analysis.analyse`,
-then rendered twice: to ``report.md`` (figures linked) and to ``report.html`` (figures
-embedded as base64 PNG, inline CSS, no external resources). Both therefore say exactly the
-same thing. The results come first — the verdicts in short, Table 1, the figures, the claims
-— and what was run, with every setting and its reason, is an appendix (a ``<details>``
-element in the HTML).
-
-Extra sections from other modules (:mod:`fosmc.experiments.sections`) arrive as Markdown;
-:func:`parse_markdown` reads the subset the blocks can hold, so they render the same way.
-
-Inline markup inside block text: ``**bold**``, ```code```, ``[text](href)``, ``*emphasis*``.
+The report is built once as a list of blocks (:mod:`fosmc.render`) from the analysis dict of
+:func:`fosmc.experiments.reproduction.analysis.analyse`, then rendered twice: to ``report.md`` (figures
+linked) and to ``report.html`` (figures embedded). The results come first — the verdicts in
+short, Table 1, the figures, the claims — and what was run, with every setting and its
+reason, is an appendix (a ``<details>`` element in the HTML). Extra sections from other
+modules (:mod:`fosmc.experiments.reproduction.sections`) arrive as Markdown and are parsed into blocks.
+Table 1 is also written as Markdown and CSV.
 """
 
 from __future__ import annotations
 
-import base64
 import csv
-import html
 import io
 import json
 import math
-import re
-from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Sequence
+from typing import Sequence
 
 from fosmc._json import jsonable as _jsonable
-from fosmc.experiments.paper import TABLE_COLUMNS, csv_name
+from fosmc.experiments.reproduction.paper import TABLE_COLUMNS, csv_name
 from fosmc.plots import SHORT_NAMES
+from fosmc.render import (DETAILS, FIG, NOTE, UL, Block, H, P, T, num, parse_markdown, pct, render_html,
+                          render_markdown, secs)
 from fosmc.result import atomic_write_text
 
-__all__ = ["Block", "build_report", "parse_markdown", "render_markdown", "render_html", "table1_markdown",
-           "table1_csv", "write_report"]
+__all__ = ["build_report", "table1_markdown", "table1_csv", "write_report", "section_blocks", "ranking_basis"]
 
 DOCS = "docs/reproduction.md"
 PAPER = ("N. Kumar, K. S. Chaudhary, \"Position tracking control of nonholonomic mobile robots via H∞-based "
          "adaptive fractional-order sliding mode controller\", Mathematical Modelling and Control 5(1):121–130, "
          "2025, [doi:10.3934/mmc.2025009](https://doi.org/10.3934/mmc.2025009)")
 
-
-# ============================================================================ numbers
-def num(x: Any, digits: int = 4) -> str:
-    """A number for a table: ``digits`` significant digits; NaN → "—", inf → "∞"."""
-    if x is None or isinstance(x, str):
-        x = float("nan") if x in (None, "NaN") else float(x)
-    x = float(x)
-    if math.isnan(x):
-        return "—"
-    if math.isinf(x):
-        return "∞" if x > 0 else "−∞"
-    if x != 0 and (abs(x) >= 10 ** (digits + 2) or abs(x) < 1e-4):
-        return f"{x:.{digits - 1}e}"
-    return f"{x:.{digits}g}"
-
-
-def pct(x: Any) -> str:
-    x = float("nan") if x is None or x == "NaN" else float(x)
-    return "—" if math.isnan(x) else f"{100 * x:.3g} %"
-
-
-def _secs(x: Any) -> str:
-    x = float("nan") if x is None or x == "NaN" else float(x)
-    return "—" if math.isnan(x) else f"{x:.1f} s"
-
-
-# ============================================================================ blocks
-@dataclass
-class Block:
-    """One piece of the report: ``kind`` in h, p, ul, table, figure, note."""
-
-    kind: str
-    text: str = ""
-    level: int = 2
-    items: list = field(default_factory=list)
-    headers: list = field(default_factory=list)
-    rows: list = field(default_factory=list)
-    src: str = ""
-    children: list = field(default_factory=list)
-    alt: str = ""  # a figure's alternative text (its caption is ``text``)
-
-
-def H(level: int, text: str) -> Block:
-    return Block("h", text, level=level)
-
-
-def P(text: str) -> Block:
-    return Block("p", text)
-
-
-def UL(items: Sequence[str]) -> Block:
-    return Block("ul", items=list(items))
-
-
-def T(headers: Sequence[str], rows: Sequence[Sequence[Any]]) -> Block:
-    return Block("table", headers=list(headers), rows=[[str(c) for c in r] for r in rows])
-
-
-def FIG(src: str, caption: str, alt: str | None = None) -> Block:
-    """A figure: ``src`` relative to the report's folder, shown with ``caption`` once."""
-    return Block("figure", caption, src=src, alt=caption if alt is None else alt)
-
-
-def NOTE(text: str) -> Block:
-    return Block("note", text)
-
-
-def DETAILS(summary: str, children: Sequence[Block]) -> Block:
-    """A collapsible part: ``<details>`` in HTML, a heading and its blocks in Markdown."""
-    return Block("details", summary, children=list(children))
-
-
-def LINK(text: str) -> Block:
-    """A paragraph that is a link list (kept apart so the tests and readers find it)."""
-    return Block("p", text)
-
-
-# ============================================================================ Markdown in
-_TABLE_RULE = re.compile(r"^\|?\s*:?-{3,}:?\s*(\|\s*:?-{3,}:?\s*)*\|?\s*$")
-_IMAGE = re.compile(r"^!\[([^\]]*)\]\(([^)\s]+)\)\s*$")
-
-
-def _cells(line: str) -> list[str]:
-    line = line.strip()
-    if line.startswith("|"):
-        line = line[1:]
-    if line.endswith("|") and not line.endswith("\\|"):
-        line = line[:-1]
-    return [c.strip().replace("\\|", "|") for c in re.split(r"(?<!\\)\|", line)]
-
-
-def parse_markdown(text: str) -> list[Block]:
-    """Blocks from the Markdown subset of report sections.
-
-    Reads ATX headings (``#`` … ``######``), paragraphs (consecutive lines joined), ``-`` or
-    ``*`` list items (a line indented under an item continues it), pipe tables with a
-    ``---`` rule, ``>`` notes, and a line that is only an image ``![alt](file.png)`` (a
-    figure; a paragraph right after it that is all emphasis, ``*…*``, is its caption, else
-    the alt text is). Inline markup is left to the renderers. Anything else is a paragraph.
-    """
-    blocks: list[Block] = []
-    lines = text.replace("\r\n", "\n").split("\n")
-    i, para = 0, []
-
-    def flush() -> None:
-        if para:
-            blocks.append(P(" ".join(x.strip() for x in para)))
-            para.clear()
-
-    while i < len(lines):
-        line = lines[i]
-        stripped = line.strip()
-        if not stripped:
-            flush()
-            i += 1
-            continue
-        heading = re.match(r"^(#{1,6})\s+(.*?)\s*#*\s*$", stripped)
-        if heading:
-            flush()
-            blocks.append(H(len(heading.group(1)), heading.group(2)))
-            i += 1
-            continue
-        image = _IMAGE.match(stripped)
-        if image:
-            flush()
-            i += 1
-            j = i
-            while j < len(lines) and not lines[j].strip():
-                j += 1
-            k = j
-            while k < len(lines) and lines[k].strip() and not _IMAGE.match(lines[k].strip()):
-                k += 1
-            caption = " ".join(x.strip() for x in lines[j:k])
-            if k > j and re.fullmatch(r"\*[^*].*[^*]\*|\*[^*]\*", caption):
-                blocks.append(FIG(image.group(2), caption[1:-1], alt=image.group(1)))
-                i = k
-            else:
-                blocks.append(FIG(image.group(2), image.group(1)))
-            continue
-        if stripped.startswith("|") and i + 1 < len(lines) and _TABLE_RULE.match(lines[i + 1].strip()):
-            flush()
-            headers = _cells(stripped)
-            rows = []
-            i += 2
-            while i < len(lines) and lines[i].strip().startswith("|"):
-                rows.append(_cells(lines[i]))
-                i += 1
-            blocks.append(T(headers, rows))
-            continue
-        if stripped.startswith(">"):
-            flush()
-            quoted = []
-            while i < len(lines) and lines[i].strip().startswith(">"):
-                quoted.append(lines[i].strip()[1:].strip())
-                i += 1
-            blocks.append(NOTE(" ".join(q for q in quoted if q)))
-            continue
-        if re.match(r"^[-*]\s+", stripped):
-            flush()
-            items: list[str] = []
-            while i < len(lines):
-                current = lines[i]
-                if re.match(r"^\s*[-*]\s+", current) and not current.startswith((" " * 2, "\t")):
-                    items.append(re.sub(r"^\s*[-*]\s+", "", current).strip())
-                elif current.startswith((" ", "\t")) and current.strip() and items:
-                    items[-1] += " " + current.strip()
-                else:
-                    break
-                i += 1
-            blocks.append(UL(items))
-            continue
-        para.append(line)
-        i += 1
-    flush()
-    return blocks
-
-
-# ============================================================================ rendering
-def _md_cell(text: str) -> str:
-    return text.replace("|", "\\|").replace("\n", " ")
-
-
-def render_markdown(blocks: Sequence[Block]) -> str:
-    """GitHub-flavoured Markdown; figures as relative image links."""
-    out: list[str] = []
-    for b in blocks:
-        if b.kind == "h":
-            out.append("#" * b.level + " " + b.text)
-        elif b.kind == "p":
-            out.append(b.text)
-        elif b.kind == "note":
-            out.append("> " + b.text.replace("\n", "\n> "))
-        elif b.kind == "ul":
-            out.append("\n".join(f"- {item}" for item in b.items))
-        elif b.kind == "table":
-            lines = ["| " + " | ".join(_md_cell(h) for h in b.headers) + " |",
-                     "|" + "|".join("---" for _ in b.headers) + "|"]
-            lines += ["| " + " | ".join(_md_cell(c) for c in row) + " |" for row in b.rows]
-            out.append("\n".join(lines))
-        elif b.kind == "figure":
-            out.append(f"![{b.alt or b.text}]({b.src})\n\n*{b.text}*")
-        elif b.kind == "details":
-            out.append(f"## {b.text}")
-            out.append(render_markdown(b.children).rstrip("\n"))
-        else:  # pragma: no cover
-            raise ValueError(f"unknown block kind {b.kind!r}")
-    return "\n\n".join(out) + "\n"
-
-
-_INLINE = [
-    (re.compile(r"\*\*(.+?)\*\*"), r"<strong>\1</strong>"),
-    (re.compile(r"`([^`]+)`"), r"<code>\1</code>"),
-    (re.compile(r"\[([^\]]+)\]\(([^)\s]+)\)"), r'<a href="\2">\1</a>'),
-    (re.compile(r"(?<![\w*])\*([^*\s][^*]*?)\*(?![\w*])"), r"<em>\1</em>"),
-]
-
-
-def _inline(text: str) -> str:
-    s = html.escape(text, quote=False)
-    for pattern, repl in _INLINE:
-        s = pattern.sub(repl, s)
-    return s
-
-
-_CSS = """
-body{font-family:-apple-system,"Segoe UI",Helvetica,Arial,sans-serif;max-width:60rem;margin:2rem auto;padding:0 1rem;
-line-height:1.5;color:#1b1b1b}
-h1{font-size:1.6rem;border-bottom:2px solid #ddd;padding-bottom:.3rem}h2{font-size:1.3rem;margin-top:2rem;
-border-bottom:1px solid #eee}h3{font-size:1.1rem}
-table{border-collapse:collapse;margin:.8rem 0;font-size:.9rem}th,td{border:1px solid #ccc;padding:.25rem .5rem;
-text-align:left;vertical-align:top}th{background:#f3f3f3}tr:nth-child(even) td{background:#fafafa}
-code{background:#f2f2f2;padding:0 .2rem;border-radius:3px;font-size:.9em}
-blockquote{border-left:4px solid #d9822b;background:#fff7ee;margin:1rem 0;padding:.5rem 1rem}
-figure{margin:1rem 0}figure img{max-width:100%;border:1px solid #eee}figcaption{font-style:italic;font-size:.9rem}
-details{margin:2rem 0;border:1px solid #ddd;border-radius:4px;padding:.3rem .8rem}
-summary{font-size:1.3rem;font-weight:600;cursor:pointer;padding:.3rem 0}
-"""
-
-
-_MIME = {".png": "image/png", ".gif": "image/gif", ".jpg": "image/jpeg", ".jpeg": "image/jpeg", ".svg": "image/svg+xml"}
-
-
-def _html_blocks(blocks: Sequence[Block], folder: Path) -> list[str]:
-    out = []
-    for b in blocks:
-        if b.kind == "h":
-            out.append(f"<h{b.level}>{_inline(b.text)}</h{b.level}>")
-        elif b.kind == "p":
-            out.append(f"<p>{_inline(b.text)}</p>")
-        elif b.kind == "note":
-            out.append(f"<blockquote>{_inline(b.text)}</blockquote>")
-        elif b.kind == "ul":
-            out.append("<ul>" + "".join(f"<li>{_inline(i)}</li>" for i in b.items) + "</ul>")
-        elif b.kind == "table":
-            head = "".join(f"<th>{_inline(h)}</th>" for h in b.headers)
-            body = "".join("<tr>" + "".join(f"<td>{_inline(c)}</td>" for c in row) + "</tr>" for row in b.rows)
-            out.append(f"<table><thead><tr>{head}</tr></thead><tbody>{body}</tbody></table>")
-        elif b.kind == "figure":
-            path = folder / b.src
-            mime = _MIME.get(path.suffix.lower())
-            if path.is_file() and mime:
-                data = base64.b64encode(path.read_bytes()).decode("ascii")
-                img = f'<img alt="{html.escape(b.alt or b.text)}" src="data:{mime};base64,{data}">'
-            else:
-                img = f"<p>(figure {html.escape(b.src)} missing)</p>"
-            out.append(f"<figure>{img}<figcaption>{_inline(b.text)}</figcaption></figure>")
-        elif b.kind == "details":
-            out.append(f"<details><summary>{_inline(b.text)}</summary>")
-            out += _html_blocks(b.children, folder)
-            out.append("</details>")
-    return out
-
-
-def render_html(blocks: Sequence[Block], folder: Path, title: str) -> str:
-    """A self-contained HTML page: inline CSS, figures embedded as base64 data URIs."""
-    out = ["<!DOCTYPE html>", '<html lang="en"><head><meta charset="utf-8">',
-           '<meta name="viewport" content="width=device-width, initial-scale=1">',
-           f"<title>{html.escape(title)}</title><style>{_CSS}</style></head><body>"]
-    out += _html_blocks(blocks, Path(folder))
-    out.append("</body></html>")
-    return "\n".join(out) + "\n"
-
-
-# ============================================================================ Table 1
 def _banner(analysis: dict) -> list[str]:
     lines = []
     s = analysis["scenario"]
@@ -365,7 +73,7 @@ def table1_csv(analysis: dict) -> str:
     One header row and no units row, so every numeric column reads as numbers (pandas:
     float64); the unit is in the column's name (``L2_y_m``, ``peak_torque_Nm``; ``N2m2s`` is
     N²·m²·s). Columns: ``controller``, ``label``, the Table 1 metrics
-    (:data:`fosmc.experiments.paper.TABLE_COLUMNS`), the paper's two values, ``success``
+    (:data:`fosmc.experiments.reproduction.paper.TABLE_COLUMNS`), the paper's two values, ``success``
     (true/false), ``mode`` (quick/full), ``message``. A failed run's numbers are empty
     (NaN when read).
     """
@@ -684,8 +392,8 @@ def build_report(analysis: dict) -> list[Block]:
                    f"(Dormand–Prince, the paper's ODE45; rtol = {integ['rtol']:g}, atol = {integ['atol']:g}; restarted "
                    f"every control period because the torque is held constant between samples), over {horizon}."))
         b.append(T(["integrator", "L²[χ̄₁] (m)", "L²[χ̄₂] (rad)", "wall time"],
-                   [["RK4", num(integ["l2_y_rk4"], 8), num(integ["l2_theta_rk4"], 8), _secs(integ["wall_rk4_s"])],
-                    ["RK45", num(integ["l2_y_rk45"], 8), num(integ["l2_theta_rk45"], 8), _secs(integ["wall_rk45_s"])]]))
+                   [["RK4", num(integ["l2_y_rk4"], 8), num(integ["l2_theta_rk4"], 8), secs(integ["wall_rk4_s"])],
+                    ["RK45", num(integ["l2_y_rk45"], 8), num(integ["l2_theta_rk45"], 8), secs(integ["wall_rk45_s"])]]))
         b.append(P(f"Relative L² differences {pct(integ['rel_y'])} (χ̄₁) and {pct(integ['rel_theta'])} (χ̄₂); "
                    f"largest pointwise |y_RK4 − y_RK45| = {num(integ['max_chi_diff'][0])} m, |Θ_RK4 − Θ_RK45| = "
                    f"{num(integ['max_chi_diff'][1])} rad, |τ_RK4 − τ_RK45| = {num(integ['max_tau_diff'])} N·m."))
@@ -731,23 +439,23 @@ def build_report(analysis: dict) -> list[Block]:
     tm = analysis.get("timing", {})
     b.append(H(2, "5. Timing"))
     ph = tm.get("phases_s", {})
-    extra = "".join(f", {name} {_secs(ph[name])}" for name in ("figures after the runs", "report sections")
+    extra = "".join(f", {name} {secs(ph[name])}" for name in ("figures after the runs", "report sections")
                     if name in ph)
-    b.append(P(f"Wall time of the whole command up to this report: {_secs(tm.get('total_s'))} "
+    b.append(P(f"Wall time of the whole command up to this report: {secs(tm.get('total_s'))} "
                f"({tm.get('workers', '?')} worker process(es), executor `{tm.get('executor', 'local')}`, on "
                f"{tm.get('cpu_count', '?')} CPU(s)): simulations and figures (drawn in the main process as soon as "
-               f"their runs are saved, {_secs(tm.get('figures_s'))} of it) "
-               f"{_secs(ph.get('simulations and figures'))}, analysis of the saved series "
-               f"{_secs(ph.get('analysis'))}{extra}. Budget: ≤ 60 s for the full command, ≤ 10 s for `--quick`. Run "
+               f"their runs are saved, {secs(tm.get('figures_s'))} of it) "
+               f"{secs(ph.get('simulations and figures'))}, analysis of the saved series "
+               f"{secs(ph.get('analysis'))}{extra}. Budget: ≤ 60 s for the full command, ≤ 10 s for `--quick`. Run "
                "wall times are measured inside the worker processes and include saving the series."))
-    b.append(T(["run", "wall time", "CPU time"], [[f"`{r['key']}`", _secs(r["wall_time_s"]), _secs(r.get("cpu_time_s"))]
+    b.append(T(["run", "wall time", "CPU time"], [[f"`{r['key']}`", secs(r["wall_time_s"]), secs(r.get("cpu_time_s"))]
                                                 for r in analysis["runs"]]))
     cpu = sum(float(r.get("cpu_time_s") or 0.0) for r in analysis["runs"] if not _isnan(r.get("cpu_time_s")))
-    b.append(P(f"The runs used {_secs(cpu)} of CPU in all; wall times above CPU times mean the workers shared the "
+    b.append(P(f"The runs used {secs(cpu)} of CPU in all; wall times above CPU times mean the workers shared the "
                "cores with other processes."))
     if analysis.get("sections"):
         b.append(T(["report section", "wall time", "status"],
-                   [[f"`{x.get('provider') or x.get('key')}`", _secs(x.get("wall_time_s")),
+                   [[f"`{x.get('provider') or x.get('key')}`", secs(x.get("wall_time_s")),
                      "FAILED" if x.get("error") else "ok"] for x in analysis["sections"]]))
 
     # ------------------------------------------------------------------ 7. files
@@ -833,7 +541,7 @@ def _effort_blocks(analysis: dict) -> list[Block]:
 
 
 def section_blocks(analysis: dict) -> list[Block]:
-    """The blocks of the extra sections (:mod:`fosmc.experiments.sections`) in ``analysis["sections"]``.
+    """The blocks of the extra sections (:mod:`fosmc.experiments.reproduction.sections`) in ``analysis["sections"]``.
 
     Each section's Markdown is read by :func:`parse_markdown`; a figure it lists but does not
     show is appended; a section that failed is a visible note with the error.

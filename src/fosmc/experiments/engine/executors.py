@@ -17,7 +17,7 @@ completion order. It guarantees:
   Dask, so its worker finishes it and discards the result.
 
 Results must not depend on the executor: ``fn`` must be a pure function of its item. The
-study code (:mod:`fosmc.experiments.study`) relies on this for bit-for-bit invariance.
+study code (:mod:`fosmc.experiments.engine.study`) relies on this for bit-for-bit invariance.
 
 **Registry** (:data:`EXECUTORS`, :func:`make_executor`):
 
@@ -60,6 +60,7 @@ import contextlib
 import logging
 import multiprocessing
 import os
+import threading
 from abc import ABC, abstractmethod
 from typing import Any, Callable, ClassVar, Iterator, Sequence
 
@@ -199,11 +200,12 @@ class LocalExecutor(Executor):
         pool, self._pool = self._pool, None
         try:
             if pool is not None:
-                if interrupted:
-                    # Do not wait for chunks in flight: their results would be discarded anyway.
-                    for process in list(getattr(pool, "_processes", {}).values()):
-                        process.terminate()
-                pool.shutdown(wait=True, cancel_futures=True)
+                with _cancelled_race_quiet():
+                    if interrupted:
+                        # Do not wait for chunks in flight: their results would be discarded anyway.
+                        for process in list(getattr(pool, "_processes", {}).values()):
+                            process.terminate()
+                    pool.shutdown(wait=True, cancel_futures=True)
         finally:
             if self._env is not None:
                 self._env.restore()
@@ -219,21 +221,35 @@ class LocalExecutor(Executor):
 
 @contextlib.contextmanager
 def _sigint_blocked():
-    """Block SIGINT in this thread while worker processes are spawned: they start with it blocked.
+    """Hold off Ctrl-C (and SIGTERM) while worker processes are spawned: they start with SIGINT blocked.
 
-    A Ctrl-C meanwhile is not lost: it stays pending and is delivered when the block ends (or
-    reaches another thread, which hands it to the main thread as usual).
+    Blocking SIGINT in this thread keeps it from the children it spawns, but a Ctrl-C to the
+    process group may still reach another thread, and Python then raises ``KeyboardInterrupt``
+    in the main thread at once — possibly between a child's start and the write of its start-up
+    data, which the child then reports as a traceback (``EOFError``). So in the main thread the
+    handlers only note the signal meanwhile; it is raised as ``KeyboardInterrupt`` when the
+    spawning is done. Nothing is lost.
     """
     import signal
 
     if not hasattr(signal, "pthread_sigmask"):  # pragma: no cover - not POSIX
         yield
         return
+    caught: list[int] = []
+    handlers = {}
+    if threading.current_thread() is threading.main_thread():
+        for number in (signal.SIGINT, signal.SIGTERM):
+            if callable(signal.getsignal(number)):  # a Python handler; SIG_IGN, SIG_DFL or a C one is left alone
+                handlers[number] = signal.signal(number, lambda signum, frame: caught.append(signum))
     previous = signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGINT})
     try:
         yield
     finally:
-        signal.pthread_sigmask(signal.SIG_SETMASK, previous)
+        for number, handler in handlers.items():
+            signal.signal(number, handler)
+        signal.pthread_sigmask(signal.SIG_SETMASK, previous)  # a SIGINT still pending goes to the usual handler
+    if caught:
+        raise KeyboardInterrupt
 
 
 def worker_start(parent: int) -> None:
@@ -261,6 +277,29 @@ def _watch_parent(parent: int, every: float = 0.5) -> None:
     while os.getppid() == parent:
         time.sleep(every)
     os._exit(1)  # nobody is left to read this worker's results
+
+
+@contextlib.contextmanager
+def _cancelled_race_quiet():
+    """Silence CPython's gh-107219 race while a process pool is shut down after an interrupt.
+
+    Once its workers are terminated, the pool's manager thread may set an exception on a future
+    already cancelled and print the ``InvalidStateError`` traceback (CPython ignores it from 3.12
+    on). Nothing is lost: the future was cancelled on purpose. Any other thread error still prints.
+    """
+    from concurrent.futures import InvalidStateError
+
+    previous = threading.excepthook
+
+    def hook(args):
+        if not issubclass(args.exc_type, InvalidStateError):
+            previous(args)
+
+    threading.excepthook = hook
+    try:
+        yield
+    finally:
+        threading.excepthook = previous
 
 
 def _map_on_pool(pool, fn, items):

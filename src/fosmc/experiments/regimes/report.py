@@ -5,7 +5,7 @@
 command of its own (``fosmc regimes --out results/regimes``): it writes ``regimes.md``,
 ``regimes.json`` and the figures into a folder.
 
-What it computes (see :mod:`fosmc.experiments.regimes` and :mod:`fosmc.experiments.claims`):
+What it computes (see :mod:`fosmc.experiments.regimes.maps` and :mod:`fosmc.experiments.regimes.claims`):
 
 * the regime maps of each scenario (``grid`` points per axis), as heatmaps of the L² ratio
   ablation / proposed per channel, with the cells where the piece helps (or, on the Δ map,
@@ -116,9 +116,9 @@ class RegimesContext:
 def compute(ctx: RegimesContext) -> dict:
     """Run the maps and the Monte Carlo claims; every number of the section, in one dict."""
     from fosmc.config import Scenario, load_scenario
-    from fosmc.experiments.claims import claims_over_draws, sensitivity_table
-    from fosmc.experiments.executors import LocalExecutor, SerialExecutor
-    from fosmc.experiments.regimes import _NoClose, refuse_plane_path, regime_maps
+    from fosmc.experiments.regimes.claims import claims_over_draws, sensitivity_table
+    from fosmc.experiments.engine.executors import LocalExecutor, SerialExecutor
+    from fosmc.experiments.regimes.maps import _NoClose, refuse_plane_path, regime_maps
 
     t0 = time.perf_counter()
     bases = [s if isinstance(s, Scenario) else load_scenario(s) for s in ctx.scenarios]
@@ -176,7 +176,7 @@ def compute(ctx: RegimesContext) -> dict:
     # Each study's wall from its start (all start together with several workers) to its end.
     timing = {name: seconds[name] for name in [f"maps:{b.name}" for b in bases] + [f"claims:{b.name}" for b in mc_bases]}
     notes = {b.name: map_notes(b, maps[b.name], ctx.final) for b in bases}
-    from fosmc.experiments.regimes import n_runs as distinct_runs
+    from fosmc.experiments.regimes.maps import n_runs as distinct_runs
 
     cells = sum(int(np.prod(v.ok["proposed"].shape)) for m in maps.values() for v in m.values())
     map_runs = sum(distinct_runs(b, n=ctx.grid) for b in bases)
@@ -218,7 +218,7 @@ def delta_attribution(m) -> list[dict]:
     ``share_gain`` = 1 − (ρ_matched − 1)/(ρ_Δ=0 − 1): the part of Δ's effect that the extra gain
     r/(2π²) carries (the rest, 1 − share_gain, is Qχ̄'s); None elsewhere.
     """
-    from fosmc.experiments.regimes import TIE_RTOL
+    from fosmc.experiments.regimes.maps import TIE_RTOL
 
     d, g = m.ratio("proposed_delta0"), m.ratio("proposed_delta0_matched")
 
@@ -252,7 +252,7 @@ def map_notes(base, maps: dict, final: float | None) -> dict[str, dict]:
     the map's corner (smallest P₁, largest λ), with ρ of ``proposed_no_nn`` there and the
     median ‖ξ‖² factor k of the matched ablation at the shipped gains.
     """
-    from fosmc.experiments.regimes import point_overrides
+    from fosmc.experiments.regimes.maps import point_overrides
 
     notes: dict[str, dict] = {}
     m = maps.get("delta")
@@ -348,7 +348,7 @@ def map_figure(m, path: Path) -> Path:
     import matplotlib.pyplot as plt
     from matplotlib.colors import TwoSlopeNorm
 
-    from fosmc.experiments.regimes import AXES
+    from fosmc.experiments.regimes.maps import AXES
 
     abls = [a for a in m.spec.ablations if a in m.l2]
     xa, ya = AXES[m.spec.x], AXES[m.spec.y]
@@ -535,7 +535,7 @@ def _pct0(x: float) -> str:
 
 def _where(m, mask: np.ndarray) -> str:
     """The bounding box of a cell set, in axis terms."""
-    from fosmc.experiments.regimes import AXES
+    from fosmc.experiments.regimes.maps import AXES
 
     if not mask.any():
         return f"no cell of {mask.size}"
@@ -548,7 +548,7 @@ def _where(m, mask: np.ndarray) -> str:
 
 def map_summary(m) -> list[dict]:
     """Per ablation: where it helps, the best ratio and where, the ratio at the shipped gains."""
-    from fosmc.experiments.regimes import AXES
+    from fosmc.experiments.regimes.maps import AXES
 
     rows = []
     si = m.shipped_index()
@@ -615,7 +615,7 @@ def _opening(data: dict) -> str:
 def markdown(data: dict, figs: Sequence[Path], analysis: Mapping | None = None, heading: str = "##") -> str:
     """The section's Markdown (figures referenced by file name, relative to the section's folder)."""
     from fosmc.controllers import CONTROLLERS
-    from fosmc.experiments.regimes import AXES, MAPS
+    from fosmc.experiments.regimes.maps import AXES, MAPS
 
     fig_by = {Path(p).name: Path(p).name for p in figs}
     final = data["final"]
@@ -830,12 +830,12 @@ def markdown(data: dict, figs: Sequence[Path], analysis: Mapping | None = None, 
 def findings(data: dict) -> dict:
     """The section's numbers for ``report.json`` (the report's merged verdicts and the README read them).
 
-    ``claims_over_draws``: :meth:`~fosmc.experiments.claims.ClaimsResult.summary` of the first
+    ``claims_over_draws``: :meth:`~fosmc.experiments.regimes.claims.ClaimsResult.summary` of the first
     scenario's claims; ``claims``: the same for every scenario; ``shipped``: ρ of each ablation
     at the shipped gains (:func:`shipped_effects`); ``maps``: :func:`map_summary` per map (cell
     masks as counts); ``notes``: :func:`map_notes`; ``network``, ``sizes``.
     """
-    from fosmc.experiments.claims import as_json
+    from fosmc.experiments.regimes.claims import as_json
 
     maps = {s: {k: [{**{x: y for x, y in r.items() if x not in ("helps", "hurts")},
                      "helps": int(r["helps"].sum()), "hurts": int(r["hurts"].sum()), "cells": int(r["helps"].size)}
@@ -849,7 +849,7 @@ def findings(data: dict) -> dict:
 
 
 def to_json(data: dict) -> dict:
-    from fosmc.experiments.claims import as_json
+    from fosmc.experiments.regimes.claims import as_json
 
     out = {"maps": {s: {k: m.to_dict() for k, m in maps.items()} for s, maps in data["maps"].items()},
            "map_summary": {s: {k: [{**r, "helps": r["helps"].tolist(), "hurts": r["hurts"].tolist()}

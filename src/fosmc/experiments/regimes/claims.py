@@ -1,8 +1,8 @@
 """The paper's claims over a distribution of scenarios, not one run: fractions and intervals.
 
-The report tests each claim of the paper (:func:`fosmc.experiments.reproduce` — claims (a)–(g))
+The report tests each claim of the paper (:func:`fosmc.experiments.reproduction.reproduce` — claims (a)–(g))
 on one run per controller. Here the same checks run on every Monte Carlo draw of the
-scenario's ``[uncertainty]`` table (:mod:`fosmc.experiments.montecarlo`), with **common random
+scenario's ``[uncertainty]`` table (:mod:`fosmc.experiments.engine.montecarlo`), with **common random
 numbers**: draw i is the same robot, friction, disturbance and initial error for every
 controller, so each comparison is paired. For each claim this module reports
 
@@ -202,7 +202,7 @@ def _single(result, b: int, names: Sequence[str]):
                   success=result.success[b:b + 1], message=(result.message[b],), controller=result.controller)
 
 
-#: The series :func:`fosmc.experiments.analysis.hinf_inequality` reads.
+#: The series :func:`fosmc.experiments.reproduction.analysis.hinf_inequality` reads.
 _HINF_SERIES = ("error", "chi", "r", "tau_d")
 
 
@@ -215,7 +215,7 @@ def simulate_claims(job: tuple[str, list[Scenario]]) -> dict:
     ``saturated``, ``r0`` and the terms of the H∞ inequality (3.9) ``hinf_*`` (B,) (NaN for the
     other ablations, which need only L²).
     """
-    from fosmc.experiments.analysis import batch_measures, hinf_inequality
+    from fosmc.experiments.reproduction.analysis import batch_measures, hinf_inequality
     from fosmc.metrics import control_energy, l2_norm, peak_torque
     from fosmc.simulation import simulate
 
@@ -324,12 +324,12 @@ class ClaimsResult:
         """One comparison over the draws, from the bootstrap interval of its median paired ratio.
 
         True (the paper's way) when the whole interval lies below 1 − :data:`TIE_RTOL`; False when
-        it lies above 1 + TIE_RTOL; :data:`~fosmc.experiments.paper_claims.TIE` otherwise (the
+        it lies above 1 + TIE_RTOL; :data:`~fosmc.experiments.reproduction.paper_claims.TIE` otherwise (the
         typical draw cannot be told from a tie). For the bound (3.9) (``hinf*`` rows): True when
         the interval lies at or below 1, False when above, a tie when it straddles 1. None when
         the interval is not defined.
         """
-        from fosmc.experiments.paper_claims import TIE, TIE_RTOL
+        from fosmc.experiments.reproduction.paper_claims import TIE, TIE_RTOL
 
         lo, hi = row["lo"], row["hi"]
         if not (np.isfinite(lo) and np.isfinite(hi)):
@@ -347,7 +347,7 @@ class ClaimsResult:
         For (g) the contrast rows decide whether the bound discriminates: when the proposed
         rows hold and the Δ = 0 row holds too, the verdict is "does not discriminate".
         """
-        from fosmc.experiments.paper_claims import NOT_DISCRIMINATING, verdict
+        from fosmc.experiments.reproduction.paper_claims import NOT_DISCRIMINATING, verdict
 
         rows = [c for c in self.comparisons if c["claim"] == claim]
         checks = [self.outcome(c) for c in rows if c.get("measure") not in ("hinf_contrast", "hinf_free")]
@@ -358,7 +358,7 @@ class ClaimsResult:
         return v
 
     def summary(self) -> dict:
-        """The claims over the draws for the report (:func:`fosmc.experiments.paper_claims.merge_distribution`)."""
+        """The claims over the draws for the report (:func:`fosmc.experiments.reproduction.paper_claims.merge_distribution`)."""
         from collections import Counter
 
         out = {}
@@ -428,7 +428,7 @@ def claims_over_draws(
     final : float, optional
         Horizon in s (default the scenario's).
     workers, chunk_size, executor
-        As :func:`fosmc.experiments.regimes.run_tasks`.
+        As :func:`fosmc.experiments.regimes.maps.run_tasks`.
     level, n_resamples
         Bootstrap confidence level and resamples.
     runs : sequence of str
@@ -436,9 +436,10 @@ def claims_over_draws(
         :data:`DEFAULT_RUNS`.
     """
     from fosmc.controllers import CONTROLLERS
-    from fosmc.experiments.montecarlo import run_scenario
-    from fosmc.experiments.regimes import run_tasks
-    from fosmc.experiments.reproduce import _claims, _form_name, _other_initial
+    from fosmc.experiments.engine.montecarlo import run_scenario
+    from fosmc.experiments.regimes.maps import run_tasks
+    from fosmc.experiments.reproduction.paper_claims import evaluate_claims
+    from fosmc.experiments.reproduction.runplan import form_name, other_initial
 
     base = load_scenario(scenario) if not isinstance(scenario, Scenario) else scenario
     if base.uncertainty is None:
@@ -449,7 +450,7 @@ def claims_over_draws(
         base = apply_overrides(base, {"time.final": float(final)})
     seed = int(base.seed if seed is None else seed)
     initial = base.controller.derivative.initial
-    other = _other_initial(initial)
+    other = other_initial(initial)
     scen, inputs_list = [], []
     for i in range(draws):
         s, values = run_scenario(base, seed, i)
@@ -472,7 +473,7 @@ def claims_over_draws(
                for key in keys}
 
     # The report's verdicts, draw by draw.
-    derivative = {"scenario_form": _form_name(initial), "other_form": _form_name(other),
+    derivative = {"scenario_form": form_name(initial), "other_form": form_name(other),
                   "other_key": "proposed_other" if "proposed_other" in per_run else None}
     verdicts: dict[str, list[str]] = {}
     claim_text: dict[str, str] = {}
@@ -492,7 +493,7 @@ def claims_over_draws(
                 hinf[key] = {"lhs": v["hinf_lhs"][i], "rhs": v["hinf_rhs"][i], "r_term": v["hinf_r_term"][i],
                              "chi_term": v["hinf_chi_term"][i], "disturbance_term": v["hinf_dist"][i],
                              "ratio": v["hinf_lhs"][i] / v["hinf_rhs"][i], "holds": bool(v["hinf_lhs"][i] <= v["hinf_rhs"][i])}
-        for c in _claims(table, meas, hinf, derivative):
+        for c in evaluate_claims(table, meas, hinf, derivative):
             verdicts.setdefault(c["id"], []).append(c["verdict"])
             claim_text[c["id"]] = c["claim"]
 
@@ -547,9 +548,9 @@ def claims_over_draws(
 
 def _is_less(a: float, b: float) -> bool:
     """a < b by more than the report's tie tolerance (the paper's way); NaN is not."""
-    from fosmc.experiments.reproduce import _less
+    from fosmc.experiments.reproduction.paper_claims import less
 
-    return _less(a, b) is True
+    return less(a, b) is True
 
 
 def sensitivity_table(result: ClaimsResult, keys: Sequence[str] = ("ntsmc", "proposed_delta0", "proposed"),

@@ -17,7 +17,7 @@ group           runs
 ==============  ===========================================================================
 
 The runs are independent, deterministic simulations (every random stream is seeded by the
-scenario), so they run on the shared executors of :mod:`fosmc.experiments.executors`
+scenario), so they run on the shared executors of :mod:`fosmc.experiments.engine.executors`
 (in this process, local processes or Dask) and the numbers do not depend on which or on the
 worker count. Each run saves its :class:`~fosmc.result.Result` under ``runs/``; everything
 after is computed from the saved series.
@@ -34,8 +34,8 @@ from pathlib import Path
 from typing import Callable, Sequence
 
 from fosmc.config import Scenario, apply_overrides, parse_scenario
-from fosmc.experiments.executors import Executor, LocalExecutor, SerialExecutor
-from fosmc.experiments.paper import EFFORT_SCALES, MAIN_CONTROLLERS, NTSMC_L2_ONLY_GAIN, QUICK_INTEGRATOR_FINAL
+from fosmc.experiments.engine.executors import Executor, LocalExecutor, SerialExecutor
+from fosmc.experiments.reproduction.paper import EFFORT_SCALES, MAIN_CONTROLLERS, NTSMC_L2_ONLY_GAIN, QUICK_INTEGRATOR_FINAL
 from fosmc.plots import LABELS as PAPER_LABELS  # row labels as the paper writes them
 
 __all__ = ["RECORD_FULL", "RECORD_LEAN", "RunOutcome", "RunSpec", "execute_run", "form_name", "other_initial",
@@ -224,10 +224,10 @@ def run_all(
         Where each run's Result is saved.
     workers : int
         Without ``executor``: 1 runs everything in this process
-        (:class:`~fosmc.experiments.executors.SerialExecutor`), more a
-        :class:`~fosmc.experiments.executors.LocalExecutor` of that many processes.
+        (:class:`~fosmc.experiments.engine.executors.SerialExecutor`), more a
+        :class:`~fosmc.experiments.engine.executors.LocalExecutor` of that many processes.
     executor : Executor, optional
-        Any executor of :mod:`fosmc.experiments.executors` (each run saves its Result into
+        Any executor of :mod:`fosmc.experiments.engine.executors` (each run saves its Result into
         ``folder`` on the worker, so a Dask cluster on other machines needs ``folder`` on a
         shared file system), entered and closed here unless
         ``enter`` is False (the caller holds it open, to run more on the same workers).

@@ -1,11 +1,11 @@
 """The reproduction's analysis: figures of merit, the H∞ inequality, the checks, from the saved runs.
 
 :func:`analyse` turns the saved :class:`~fosmc.result.Result` of every run of the plan
-(:mod:`fosmc.experiments.runplan`) into one JSON-compatible dict: Table 1 beside the paper,
+(:mod:`fosmc.experiments.reproduction.runplan`) into one JSON-compatible dict: Table 1 beside the paper,
 the measures the claims use (:func:`measures`), both sides of (3.9)
 (:func:`hinf_inequality`), the derivative, ablation, time-step and integrator checks, the
-claims and their verdicts (:mod:`fosmc.experiments.paper_claims`) and the scenario's stated
-choices (:mod:`fosmc.experiments.scenario_text`). The report and the tables are rendered
+claims and their verdicts (:mod:`fosmc.experiments.reproduction.paper_claims`) and the scenario's stated
+choices (:mod:`fosmc.experiments.reproduction.scenario_text`). The report and the tables are rendered
 from this dict alone.
 
 References
@@ -25,10 +25,10 @@ from scipy.integrate import trapezoid
 
 from fosmc._version import __version__
 from fosmc.config import Scenario
-from fosmc.experiments.paper import MAIN_CONTROLLERS, PAPER_TABLE1, PHASE_SPLIT, STEP_TOLERANCE, TABLE_COLUMNS
-from fosmc.experiments.paper_claims import evaluate_claims, explanations
-from fosmc.experiments.runplan import RunOutcome, RunSpec, form_name, other_initial
-from fosmc.experiments.scenario_text import scenario_choices, scenario_notes
+from fosmc.experiments.reproduction.paper import MAIN_CONTROLLERS, PAPER_TABLE1, PHASE_SPLIT, STEP_TOLERANCE, TABLE_COLUMNS
+from fosmc.experiments.reproduction.paper_claims import evaluate_claims, explanations
+from fosmc.experiments.reproduction.runplan import RunOutcome, RunSpec, form_name, other_initial
+from fosmc.experiments.reproduction.scenario_text import scenario_choices, scenario_notes
 from fosmc.metrics import (DEFAULT_BAND, DEFAULT_SETTLE, control_energy, iae, ise, l2_norm, reaching_time,
                            settling_time, summary)
 from fosmc.plots import LABELS as PAPER_LABELS  # row labels as the paper writes them
@@ -148,7 +148,7 @@ def effort_probe(table: Mapping[str, dict], labels: Mapping[str, str]) -> dict:
     ``ranking_survives``: whether the proposed controller's L² is lower, by more than the tie
     tolerance, than that run's in both channels (None without a matched run).
     """
-    from fosmc.experiments.paper_claims import less
+    from fosmc.experiments.reproduction.paper_claims import less
 
     keys = ["proposed", "ntsmc"] + sorted((k for k in table if k.startswith("ntsmc_effort_x")),
                                          key=lambda k: float(k.rsplit("x", 1)[1]))

@@ -12,7 +12,7 @@ differ only in
 
 give the same result for that controller, bit for bit: :func:`fosmc.simulation.simulate` is
 deterministic and batch-invariant (its tests hold it so). :func:`shared_runs` groups such
-runs; :func:`fosmc.experiments.study.make_chunks` simulates one run per group and
+runs; :func:`fosmc.experiments.engine.study.make_chunks` simulates one run per group and
 :func:`expand` writes its row (and series) for every run of the group, so the table is
 exactly what rerunning would have given, only cheaper.
 
@@ -34,7 +34,7 @@ import numpy as np
 
 if TYPE_CHECKING:
     from fosmc.config import Scenario
-    from fosmc.experiments.study import ChunkJob, ChunkOutput, Plan
+    from fosmc.experiments.engine.study import ChunkJob, ChunkOutput, Plan
 
 __all__ = ["UNREAD", "controller_sections", "gain_sections", "ignored_fields", "shared_runs", "expand", "describe"]
 

@@ -1,10 +1,10 @@
 """Studies: many runs of a scenario — a Monte Carlo, a sweep, or both — chunked, executed, stored.
 
 A :class:`Study` is a base scenario, the controllers to compare, an optional parameter grid
-(:mod:`fosmc.experiments.sweep`) and a number of Monte Carlo draws per grid point
-(:mod:`fosmc.experiments.montecarlo`). :func:`run_study` turns it into runs, groups them into
-chunks, has an executor (:mod:`fosmc.experiments.executors`) simulate the chunks, and writes
-each finished chunk to the results folder (:mod:`fosmc.experiments.store`) as it arrives.
+(:mod:`fosmc.experiments.engine.sweep`) and a number of Monte Carlo draws per grid point
+(:mod:`fosmc.experiments.engine.montecarlo`). :func:`run_study` turns it into runs, groups them into
+chunks, has an executor (:mod:`fosmc.experiments.engine.executors`) simulate the chunks, and writes
+each finished chunk to the results folder (:mod:`fosmc.experiments.engine.store`) as it arrives.
 
 **Runs.** Grid point ``p`` (``p = 0`` when there is no grid) and run ``r`` make run
 ``(p, r)``; each controller simulates every run. With ``runs = 0`` (a plain sweep) there is
@@ -60,15 +60,15 @@ import numpy as np
 
 from fosmc._version import __version__
 from fosmc.config import Scenario, ScenarioError, apply_overrides
-from fosmc.experiments.executors import Executor, LocalExecutor
-from fosmc.experiments.montecarlo import replaced_paths, run_scenario
-from fosmc.experiments.sweep import GridAxis, grid_points, grid_scenarios
+from fosmc.experiments.engine.executors import Executor, LocalExecutor
+from fosmc.experiments.engine.montecarlo import replaced_paths, run_scenario
+from fosmc.experiments.engine.sweep import GridAxis, grid_points, grid_scenarios
 
 if TYPE_CHECKING:  # pandas (and the store, which needs it) only where tables are made: a worker
     # that runs chunks never imports it, so it starts about a second sooner.
     import pandas as pd
 
-    from fosmc.experiments.store import StudyStore
+    from fosmc.experiments.engine.store import StudyStore
 
 __all__ = [
     "RECORD",
@@ -329,7 +329,7 @@ class ChunkJob:
     #: The study's name of each run ("run 8", "run 2 of grid point 3"), for messages.
     labels: tuple[str, ...] = ()
     #: Per simulated run, the (point, run) keys of the runs that share its result
-    #: (fosmc.experiments.reuse); their rows are written from it.
+    #: (fosmc.experiments.engine.reuse); their rows are written from it.
     copies: tuple[tuple[tuple[int, int], ...], ...] = ()
 
 
@@ -362,7 +362,7 @@ def make_chunks(plan: Plan, chunk_size: int, done: set[tuple] = frozenset()) -> 
     """The chunks of the tasks not in ``done``: per controller and batch group, ``chunk_size`` runs each."""
     if int(chunk_size) != chunk_size or chunk_size < 1:
         raise ValueError(f"`--chunk-size` must be an integer >= 1, got {chunk_size!r}")
-    from fosmc.experiments.reuse import shared_runs
+    from fosmc.experiments.engine.reuse import shared_runs
 
     study = plan.study
     jobs = []
@@ -582,9 +582,9 @@ def run_study(
     ----------
     study : Study
     out : path
-        Results folder (see :mod:`fosmc.experiments.store` for its layout).
+        Results folder (see :mod:`fosmc.experiments.engine.store` for its layout).
     executor : Executor, optional
-        Where chunks run; default a :class:`~fosmc.experiments.executors.LocalExecutor`
+        Where chunks run; default a :class:`~fosmc.experiments.engine.executors.LocalExecutor`
         with one process per CPU. It is entered (started) and closed here.
     chunk_size : int, optional
         Runs per chunk; default :func:`auto_chunk_size`. Results do not depend on it.
@@ -614,7 +614,7 @@ def run_study(
         Before anything runs, for an invalid study.
     StudyFolderError
         If ``out`` holds another study or a damaged manifest and ``force`` is False, or another
-        process is writing it (:class:`~fosmc.experiments.store.StudyLocked`).
+        process is writing it (:class:`~fosmc.experiments.engine.store.StudyLocked`).
     OutputFolderError
         If ``out`` is not new and not a folder fosmc made (whatever ``force`` says).
     MemoryRefused
@@ -624,10 +624,10 @@ def run_study(
     StudyInterrupted
         On Ctrl-C; the folder keeps every finished chunk.
     """
-    from fosmc.experiments.reuse import expand
-    from fosmc.experiments.summary import write_outputs
+    from fosmc.experiments.engine.reuse import expand
+    from fosmc.experiments.engine.summary import write_outputs
 
-    from fosmc.experiments.store import StudyStore
+    from fosmc.experiments.engine.store import StudyStore
     from fosmc.memory import check_study
     from fosmc.outdir import claim
 

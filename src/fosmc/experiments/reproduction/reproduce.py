@@ -8,16 +8,16 @@ figures, an animation and the report. The work is split by idea:
 =======================================  ================================================
 module                                   holds
 =======================================  ================================================
-:mod:`fosmc.experiments.paper`           Table 1 of the paper, the table's columns, the
+:mod:`fosmc.experiments.reproduction.paper`           Table 1 of the paper, the table's columns, the
                                          quick horizons and tolerances
-:mod:`fosmc.experiments.runplan`         the runs (:func:`plan_runs`) and running them on
+:mod:`fosmc.experiments.reproduction.runplan`         the runs (:func:`plan_runs`) and running them on
                                          the shared executors (:func:`run_all`)
-:mod:`fosmc.experiments.analysis`        figures of merit, the H∞ inequality (3.9), the
+:mod:`fosmc.experiments.reproduction.analysis`        figures of merit, the H∞ inequality (3.9), the
                                          checks (:func:`analyse`)
-:mod:`fosmc.experiments.paper_claims`    the paper's claims as a table of comparisons
-:mod:`fosmc.experiments.scenario_text`   the reasons written in the scenario file
-:mod:`fosmc.experiments.sections`        extra report sections from other modules
-:mod:`fosmc.report`                      Markdown / HTML rendering
+:mod:`fosmc.experiments.reproduction.paper_claims`    the paper's claims as a table of comparisons
+:mod:`fosmc.experiments.reproduction.scenario_text`   the reasons written in the scenario file
+:mod:`fosmc.experiments.reproduction.sections`        extra report sections from other modules
+:mod:`fosmc.experiments.reproduction.report`                      Markdown / HTML rendering
 this module                              the command: plan → runs → figures → analysis →
                                          tables → report, published atomically
 =======================================  ================================================
@@ -57,10 +57,10 @@ from typing import Any, Callable, Mapping, Sequence, Union
 from fosmc import outdir
 from fosmc._json import jsonable as _jsonable
 from fosmc.config import Scenario, apply_overrides, load_scenario
-from fosmc.experiments import sections as report_sections
-from fosmc.experiments.analysis import analyse, hinf_inequality, measures, settle_window  # noqa: F401 (re-exported)
-from fosmc.experiments.executors import Executor, LocalExecutor, SerialExecutor
-from fosmc.experiments.paper import (  # noqa: F401 (re-exported)
+from fosmc.experiments.reproduction import sections as report_sections
+from fosmc.experiments.reproduction.analysis import analyse, hinf_inequality, measures, settle_window  # noqa: F401 (re-exported)
+from fosmc.experiments.engine.executors import Executor, LocalExecutor, SerialExecutor
+from fosmc.experiments.reproduction.paper import (  # noqa: F401 (re-exported)
     MAIN_CONTROLLERS,
     PAPER_TABLE1,
     QUICK_FINAL,
@@ -68,13 +68,8 @@ from fosmc.experiments.paper import (  # noqa: F401 (re-exported)
     STEP_TOLERANCE,
     TABLE_COLUMNS,
 )
-from fosmc.experiments.paper_claims import TIE, TIE_RTOL, evaluate_claims, merge_distribution  # noqa: F401
-from fosmc.experiments.paper_claims import explanations as _explanations  # noqa: F401 (re-exported)
-from fosmc.experiments.paper_claims import fmt as _g  # noqa: F401 (re-exported)
-from fosmc.experiments.paper_claims import less as _less  # noqa: F401 (re-exported)
-from fosmc.experiments.paper_claims import verdict as _verdict  # noqa: F401 (re-exported)
-from fosmc.experiments.paper_claims import word as _word  # noqa: F401 (re-exported)
-from fosmc.experiments.runplan import (  # noqa: F401 (re-exported)
+from fosmc.experiments.reproduction.paper_claims import TIE, TIE_RTOL, evaluate_claims, merge_distribution  # noqa: F401
+from fosmc.experiments.reproduction.runplan import (  # noqa: F401 (re-exported)
     RECORD_FULL,
     RECORD_LEAN,
     RunOutcome,
@@ -84,7 +79,7 @@ from fosmc.experiments.runplan import (  # noqa: F401 (re-exported)
     plan_runs,
     run_all,
 )
-from fosmc.experiments.scenario_text import scenario_choices, scenario_comments, scenario_notes, scenario_text
+from fosmc.experiments.reproduction.scenario_text import scenario_choices, scenario_comments, scenario_notes, scenario_text
 from fosmc.plots import LABELS as PAPER_LABELS  # noqa: F401 (re-exported: row labels as the paper writes them)
 from fosmc.result import Result, atomic_write_text
 
@@ -109,19 +104,10 @@ __all__ = [
 ]
 
 
-# Private names other modules used from here before the split (kept so their imports work).
-_form_name, _other_initial, _scenario_text = form_name, other_initial, scenario_text
-
-
-def _claims(table: dict, meas: dict, hinf: dict, derivative: dict) -> list[dict]:
-    """The paper's claims with their verdicts (:func:`fosmc.experiments.paper_claims.evaluate_claims`)."""
-    return evaluate_claims(table, meas, hinf, derivative)
-
-
 # ============================================================================ writing
 def write_tables(folder: Path, analysis: dict) -> list[Path]:
     """``table1.md``, ``table1.csv``, ``table1.json`` from ``analysis`` (full-precision numbers in CSV/JSON)."""
-    from fosmc.report import table1_csv, table1_markdown
+    from fosmc.experiments.reproduction.report import table1_csv, table1_markdown
 
     payload = {
         "title": "Table 1. L²-norm (5.1) for position tracking errors, with control effort",
@@ -263,7 +249,7 @@ def reproduce(
         not depend on it. Workers are *spawned*, so a script calling this with ``workers`` > 1
         needs the usual ``if __name__ == "__main__":`` guard (the ``fosmc`` command has it).
     executor : Executor, optional
-        Where the runs go (:mod:`fosmc.experiments.executors`: serial, local, Dask).
+        Where the runs go (:mod:`fosmc.experiments.engine.executors`: serial, local, Dask).
     integrator_final : float, optional
         Horizon of the RK4/RK45 comparison (default: the whole horizon; quick:
         :data:`QUICK_INTEGRATOR_FINAL`, 0.5 s).
@@ -276,8 +262,8 @@ def reproduce(
         Called with the run list and the base scenario before the runs start.
     sections : sequence, optional
         Report section providers (``"module:function"`` strings or callables, see
-        :mod:`fosmc.experiments.sections`); default
-        :data:`fosmc.experiments.sections.SECTIONS`.
+        :mod:`fosmc.experiments.reproduction.sections`); default
+        :data:`fosmc.experiments.reproduction.sections.SECTIONS`.
     animation : bool
         Also write ``animation.gif`` (the robot following its reference under the proposed
         controller, :func:`fosmc.animation.animate`), linked from the report.
@@ -413,7 +399,7 @@ def reproduce(
                               "cpu_count": os.cpu_count(), "phases_s": phases, "figures_s": figure_time[0]}
         atomic_write_text(tmp / "scenario.toml", base.to_toml())
         write_tables(tmp, analysis)
-        from fosmc.report import write_report
+        from fosmc.experiments.reproduction.report import write_report
 
         analysis["timing"]["total_s"] = time.perf_counter() - t0
         write_report(tmp, analysis)

@@ -1,35 +1,10 @@
-"""Scenarios: the TOML schema, validated by pydantic, immutable once built.
+"""The scenario schema: every table of a scenario file, validated by pydantic, immutable once built.
 
-A scenario says everything a run needs: the robot the controllers know (``[robot]``) and
-how the true plant differs from it (``[mismatch]``, ``[friction]``), the reference, the
-initial errors, the disturbance, sensor noise, the actuator limit, the time grid and the
-gains of every controller. Unknown keys and out-of-range values are errors whose message
-names the field by its dotted path and shows the bad value::
-
-    `controller.alpha` must lie in (0, 1), got 1.2
-
-Shipped scenarios live in ``fosmc/scenarios/*.toml`` and are reachable by name
-(``load_scenario("paper")``).
-
-Physical fields (:func:`physical`) carry a *plausible* range besides their hard rule: a wheel
-radius of 1e6 m is finite and positive, but not a robot. A value outside it is refused with
-the range and its reason, unless the top-level list ``allow_implausible`` names the field's
-path: the opt-out is per field, so leaving one range on purpose keeps every other check.
-User-written text is bounded (``name`` at most :data:`MAX_NAME` printable characters: it
-titles tables and figures), and so is ``seed`` (what every output writer stores).
-
-The controllers' gains are not part of this schema: every controller, shipped or plug-in,
-declares its own gain section with its registry entry (``ControllerSpec(section=...,
-gains=Model)``, kept by the leaf module :mod:`fosmc.registry`), and a scenario may carry that
-top-level table (``[controller]`` for the proposed family, ``[ntsmc]``, ``[my_controller]``),
-validated by ``Model`` with errors naming the field like the rest of the schema. Read it as
-an attribute (``scenario.controller``), with :meth:`Scenario.gains` or a dotted path
-(``get_path(s, "controller.alpha")``). This module never imports the controllers: it asks the
-registry, which loads them when a scenario is first validated.
-
-Fields marked :data:`STRUCTURAL` fix the structure of a batch: every run of a batch must agree
-on them (:func:`structural_paths` lists them, for the fixed schema and every declared gain
-section); every other value may differ run by run.
+The tables (``[time]``, ``[robot]``, ``[mismatch]``, ``[friction]``, ``[reference]``,
+``[initial]``, ``[disturbance]``, ``[sensor]``, ``[actuator]``, ``[stop]``, ``[plant]``,
+``[uncertainty]``) and :class:`Scenario`, which also carries the gain sections the registered
+controllers declare (:func:`gain_sections`). Value rules come from :mod:`fosmc.config.rules`,
+error text from :mod:`fosmc.config.errors`.
 """
 
 from __future__ import annotations
@@ -37,133 +12,76 @@ from __future__ import annotations
 import difflib
 import functools
 import math
-import tomllib
 import types
 import typing
-from importlib import resources
-from pathlib import Path
-from typing import Annotated, Any, Literal, Union
+from typing import Annotated, Any, ClassVar, Literal, Union
 
-from pydantic import (AfterValidator, BaseModel, BeforeValidator, ConfigDict, Field, PrivateAttr, Strict,
-                      ValidationError, model_validator)
+from pydantic import BaseModel, BeforeValidator, Field, PrivateAttr, Strict, ValidationError, model_validator
 
 from fosmc import registry
-from fosmc.registry import register_gain_section  # re-exported: its public home before fosmc.registry
+from fosmc.config.errors import error_details, raise_readable
+from fosmc.config.paths import apply_overrides
+from fosmc.config.rules import (MAX_ENGINE_SUBSTEPS, MAX_NAME, MAX_SEED, MAX_STEPS, MAX_TEXT, STRUCTURAL, Finite,
+                                FinitePair, FiniteTriple, Integer, NonNegative, NonNegativePair,
+                                NonNegativeTriple, Number, Positive, PositivePair, RelativeError, ScenarioError,
+                                Settings, is_finite, physical, rule)
+from fosmc.config.toml_writer import to_toml
 
 __all__ = [
+    "ActuatorSettings",
+    "CirclePath",
+    "DecayingTerm",
+    "Distribution",
+    "DisturbanceSettings",
+    "DisturbanceTerm",
+    "FigureEightPath",
+    "Flag",
+    "FrictionSettings",
+    "HarmonicsSettings",
+    "InitialSettings",
+    "LemniscatePath",
+    "LinePath",
+    "MismatchSettings",
+    "NoiseTerm",
+    "PathLimitSettings",
+    "PathSettings",
+    "PlantSettings",
+    "ReferenceSettings",
+    "RobotSettings",
     "Scenario",
-    "ScenarioError",
-    "load_scenario",
-    "parse_scenario",
-    "shipped_scenarios",
-    "apply_overrides",
-    "get_path",
-    "per_run",
+    "SensorSettings",
+    "SinusoidPath",
+    "SinusoidTerm",
+    "SplinePath",
+    "StepTerm",
+    "StopSettings",
+    "TimeSettings",
+    "UncertainValue",
+    "UncertaintySettings",
+    "WaypointSettings",
     "gain_sections",
-    "physical",
     "plausible_fields",
     "plausible_paths",
-    "register_gain_section",
-    "STRUCTURAL",
     "structural_fields",
     "structural_paths",
 ]
 
 
-class ScenarioError(ValueError):
-    """A scenario that cannot be used, with one line per problem naming the field and value."""
-
-
-# ---------------------------------------------------------------------------- value rules
-def _rule(test, text):
-    def check(value):
-        values = value if isinstance(value, (tuple, list)) else (value,)
-        for v in values:
-            if v is None or not test(v):
-                raise ValueError(text)
-        return value
-
-    return AfterValidator(check)
-
-
-def _finite(v) -> bool:
-    return math.isfinite(v)
-
-
-#: A number: an int or a float, never a bool or a string ("0.5" and true are errors, not 0.5 and 1.0).
-Number = Annotated[float, Strict()]
-#: An integer: never a bool, a float or a string.
-Integer = Annotated[int, Strict()]
-
-Finite = Annotated[Number, _rule(_finite, "must be finite")]
-Positive = Annotated[Number, _rule(lambda v: _finite(v) and v > 0, "must be > 0")]
-NonNegative = Annotated[Number, _rule(lambda v: _finite(v) and v >= 0, "must be >= 0")]
-Fraction = Annotated[Number, _rule(lambda v: 0 < v < 1, "must lie in (0, 1)")]
-RelativeError = Annotated[Number, _rule(lambda v: _finite(v) and v > -1, "must be > -1 (true = nominal × (1 + δ))")]
-PositivePair = Annotated[tuple[Number, Number], _rule(lambda v: _finite(v) and v > 0, "must be > 0 in both channels")]
-NonNegativePair = Annotated[tuple[Number, Number], _rule(lambda v: _finite(v) and v >= 0, "must be >= 0 in both channels")]
-FinitePair = Annotated[tuple[Number, Number], _rule(_finite, "must be finite")]
-FiniteTriple = Annotated[tuple[Number, Number, Number], _rule(_finite, "must be finite")]
-NonNegativeTriple = Annotated[tuple[Number, Number, Number], _rule(lambda v: _finite(v) and v >= 0, "must be >= 0")]
-
-
-#: Most control periods a scenario may ask for (10⁹: a day of compute per run at today's speed).
-MAX_STEPS = 10**9
-#: Most physics-engine steps per control period (``time.step / plant.timestep``).
-MAX_ENGINE_SUBSTEPS = 10_000
-#: Deepest nesting of tables and arrays a scenario file may have (the schema needs 4).
-MAX_DEPTH = 32
-
-#: ``Field(..., json_schema_extra=STRUCTURAL)`` marks a field every run of a batch must share:
-#: it shapes the computation (a time grid, a network layout), so it cannot vary along the batch axis.
-STRUCTURAL = {"structural": True}
-
-#: Largest seed: 2⁶³ − 1, what every writer of a study's table stores (Parquet's int64 among them).
-MAX_SEED = 2**63 - 1
-#: Longest ``name`` of a scenario (it titles tables and figures) and longest other text field.
-MAX_NAME = 100
-MAX_TEXT = 4000
-
-
-def _range_text(plausible) -> str:
-    pairs = plausible if isinstance(plausible[0], (list, tuple)) else [plausible]
-    return " and ".join(f"[{lo:g}, {hi:g}]" for lo, hi in pairs)
-
-
-def physical(default: Any = ..., description: str = "", *, plausible, why: str, **kwargs) -> Any:
-    """``Field`` of a physical quantity: ``plausible`` = (lo, hi), or one (lo, hi) per entry of a pair or triple.
-
-    A value outside the plausible range is refused (naming the field, the range and ``why``)
-    unless the scenario lists the field's path in its top-level ``allow_implausible``; the
-    field's own rule (finite, > 0, ...) holds in any case. The range and its reason are
-    appended to the description, so the scenario reference shows them.
-    """
-    extra = {**(kwargs.pop("json_schema_extra", None) or {}), "plausible": plausible, "plausible_why": why}
-    text = f"{description}; " if description else ""
-    return Field(default, description=f"{text}plausible {_range_text(plausible)}: {why}", json_schema_extra=extra,
-                 **kwargs)
-
-
-class _Settings(BaseModel):
-    model_config = ConfigDict(extra="forbid", frozen=True, validate_default=True)
-
-
-# ---------------------------------------------------------------------------- sections
 _MISMATCH_WHY = "true = nominal × (1 + δ): a tenth of the nominal to eleven times it; beyond, the model is another robot"
 _FORCE_WHY = "1e5 N is twice the weight of a 5 t cart"
 _FREQUENCY_WHY = "10 kHz, ten times the shipped 1 kHz control rate"
 
 
-class TimeSettings(_Settings):
+class TimeSettings(Settings):
     """The time grid and the plant integrator."""
 
-    step: Annotated[Number, _rule(lambda v: 0 < v <= 0.1, "must lie in (0, 0.1] s")] = Field(
+    step: Annotated[Number, rule(lambda v: 0 < v <= 0.1, "must lie in (0, 0.1] s")] = Field(
         1e-3, description="control period h in s; the Grünwald–Letnikov derivative needs this uniform grid"
     )
     final: Positive = Field(20.0, description="final time in s")
     integrator: Literal["rk4", "rk45"] = Field("rk4", description="fixed-step RK4, or scipy's RK45 (the paper's ODE45)")
     substeps: Annotated[Integer, Field(ge=1, le=1000)] = Field(1, description="RK4 steps per control period")
-    rtol: Annotated[Number, _rule(lambda v: 0 < v < 1, "must lie in (0, 1)")] = Field(1e-9, description="RK45 relative tolerance")
+    rtol: Annotated[Number, rule(lambda v: 0 < v < 1, "must lie in (0, 1)")] = Field(1e-9, description="RK45 relative tolerance")
     atol: Positive = Field(1e-11, description="RK45 absolute tolerance")
 
     @model_validator(mode="after")
@@ -183,7 +101,7 @@ class TimeSettings(_Settings):
         return round(self.final / self.step)
 
 
-class RobotSettings(_Settings):
+class RobotSettings(Settings):
     """The nominal robot: what the controllers know (Fierro & Lewis 1997 by default)."""
 
     mass: Positive = physical(10.0, "kg", plausible=(0.05, 5000.0),
@@ -197,7 +115,7 @@ class RobotSettings(_Settings):
                                   why="within a vehicle's length of the axle")
 
 
-class FrictionSettings(_Settings):
+class FrictionSettings(Settings):
     """Friction of the true plant (unknown to the controllers)."""
 
     viscous_v: NonNegative = physical(0.0, "N·s/m", plausible=(0.0, 1e4),
@@ -210,7 +128,7 @@ class FrictionSettings(_Settings):
                                        "than 10 is no longer Coulomb friction", json_schema_extra=STRUCTURAL)
 
 
-class MismatchSettings(_Settings):
+class MismatchSettings(Settings):
     """Relative parameter errors of the true plant: true = nominal × (1 + δ)."""
 
     mass: RelativeError = physical(0.0, plausible=(-0.9, 10.0), why=_MISMATCH_WHY)
@@ -218,7 +136,7 @@ class MismatchSettings(_Settings):
     wheel_radius: RelativeError = physical(0.0, plausible=(-0.9, 10.0), why=_MISMATCH_WHY)
 
 
-class HarmonicsSettings(_Settings):
+class HarmonicsSettings(Settings):
     """offset + Σ amplitude_k sin(2π frequency_k t + phase_k)."""
 
     offset: Finite = physical(0.0, plausible=(-1e6, 1e6), why="1000 km (in m) or 1e6 rad of heading")
@@ -238,7 +156,7 @@ class HarmonicsSettings(_Settings):
         return self
 
 
-class WaypointSettings(_Settings):
+class WaypointSettings(Settings):
     """Waypoints (t_k, y_k, Θ_k) of a C² cubic-spline reference (``kind = "waypoints"``).
 
     See :class:`fosmc.trajectories.WaypointReference`. The times must increase strictly and
@@ -263,7 +181,7 @@ _SPEED_WHY = "a millimetre a second to 360 km/h"
 _PERIOD_WHY = "10 ms to 11 days for one figure"
 
 
-class _PathPlacement(_Settings):
+class _PathPlacement(Settings):
     """Where a plane path's local curve goes in the plane, and the direction it is driven."""
 
     origin: FinitePair = physical((0.0, 0.0), "m; where the local origin goes (a circle's centre, a figure-eight's "
@@ -359,10 +277,9 @@ class SplinePath(_PathPlacement):
 
 PathSettings = Annotated[Union[CirclePath, FigureEightPath, LemniscatePath, LinePath, SinusoidPath, SplinePath],
                          Field(discriminator="kind")]
-_PATH_KINDS = ("circle", "figure8", "lemniscate", "line", "sinusoid", "spline")
 
 
-class PathLimitSettings(_Settings):
+class PathLimitSettings(Settings):
     """What a plane path may ask of the robot (fosmc.paths.DriveLimits), checked on the control grid
     when a run is built; each absent limit is not checked. The wheel torque the path needs is held to
     ``actuator.torque_limit`` × (1 − ``torque_margin``), the grip to ``plant.wheel_friction``."""
@@ -376,20 +293,20 @@ class PathLimitSettings(_Settings):
                                                      why="as the linear bound, at a lever of a decimetre")
     max_wheel_speed: Positive | None = physical(None, "|v_d ± R ω_d| / r_w, rad/s (the gear motor's speed)",
                                                 plausible=(1e-2, 1e4), why="100 000 rpm: beyond a motor's")
-    torque_margin: Annotated[Number, _rule(lambda v: 0 <= v < 1, "must lie in [0, 1)")] = Field(
+    torque_margin: Annotated[Number, rule(lambda v: 0 <= v < 1, "must lie in [0, 1)")] = Field(
         0.0, description="share of the torque limit kept for feedback")
     min_speed: Positive = physical(1e-3, "m/s; a path slower than this has no defined heading", plausible=(1e-9, 10.0),
                                    why="a nanometre a second is stopped; 36 km/h is a speed, not a stop")
     allow_reverse: Flag = Field(True, description="whether v_d < 0 is allowed")
 
 
-class ReferenceSettings(_Settings):
+class ReferenceSettings(Settings):
     """The desired trajectory: χ_d(t) = [y_d, Θ_d] on the paper's chart, or a plane path (kind = "path")."""
 
     kind: Literal["paper", "aggressive", "sinusoid", "constant", "waypoints", "path"] = "paper"
     y: HarmonicsSettings | None = Field(None, description="for kind = 'sinusoid' / 'constant'")
     theta: HarmonicsSettings | None = Field(None, description="for kind = 'sinusoid' / 'constant'")
-    min_abs_sin: Annotated[Number, _rule(lambda v: 0 < v < 1, "must lie in (0, 1)")] = Field(
+    min_abs_sin: Annotated[Number, rule(lambda v: 0 < v < 1, "must lie in (0, 1)")] = Field(
         0.2, description="reject a reference whose |sin Θ_d| comes below this (the chart is singular at 0)"
     )
 
@@ -499,7 +416,7 @@ def _check_task_fields(scenario: "Scenario") -> None:
                              "on the chart give `initial.error` and `initial.error_rate`")
 
 
-class InitialSettings(_Settings):
+class InitialSettings(Settings):
     """Initial tracking errors χ̄(0) = χ_d(0) − χ(0) and χ̄̇(0) (chart); the start pose and speed (plane path)."""
 
     error: FinitePair = physical((0.2, 0.2), "[m, rad]", plausible=((-1e3, 1e3), (-2 * math.pi, 2 * math.pi)),
@@ -515,14 +432,14 @@ class InitialSettings(_Settings):
                                     plausible=((-100.0, 100.0), (-100.0, 100.0)), why="360 km/h; 16 turns a second")
 
 
-class SinusoidTerm(_Settings):
+class SinusoidTerm(Settings):
     kind: Literal["sinusoid"]
     amplitude: FiniteTriple = physical(description="[N, N, N·m]", plausible=(-1e5, 1e5), why=_FORCE_WHY)
     frequency: NonNegativeTriple = physical(description="Hz", plausible=(0.0, 1e4), why=_FREQUENCY_WHY)
     phase: FiniteTriple = (0.0, 0.0, 0.0)
 
 
-class StepTerm(_Settings):
+class StepTerm(Settings):
     kind: Literal["step"]
     amplitude: FiniteTriple = physical(plausible=(-1e5, 1e5), why=_FORCE_WHY)
     start: NonNegative = Field(0.0, json_schema_extra=STRUCTURAL)
@@ -535,7 +452,7 @@ class StepTerm(_Settings):
         return self
 
 
-class NoiseTerm(_Settings):
+class NoiseTerm(Settings):
     kind: Literal["noise"]
     std: NonNegativeTriple = physical(description="RMS per channel [N, N, N·m]", plausible=(0.0, 1e5), why=_FORCE_WHY)
     cutoff: Positive = physical(description="band limit, Hz", plausible=(1e-3, 1e4), why=_FREQUENCY_WHY,
@@ -543,7 +460,7 @@ class NoiseTerm(_Settings):
     components: Annotated[Integer, Field(ge=1, le=1024)] = Field(32, json_schema_extra=STRUCTURAL)
 
 
-class DecayingTerm(_Settings):
+class DecayingTerm(Settings):
     kind: Literal["decaying"]
     amplitude: FiniteTriple = physical(plausible=(-1e5, 1e5), why=_FORCE_WHY)
     rate: Positive = physical(description="1/s; e^(−rate t) keeps τ_d in L²[0, ∞) (Property 2)", plausible=(1e-6, 1e6),
@@ -555,13 +472,13 @@ class DecayingTerm(_Settings):
 DisturbanceTerm = Annotated[Union[SinusoidTerm, StepTerm, NoiseTerm, DecayingTerm], Field(discriminator="kind")]
 
 
-class DisturbanceSettings(_Settings):
+class DisturbanceSettings(Settings):
     """τ_d(t) in q-coordinates, a sum of terms (``[[disturbance.terms]]`` in TOML)."""
 
     terms: list[DisturbanceTerm] = Field(default_factory=list)
 
 
-class SensorSettings(_Settings):
+class SensorSettings(Settings):
     """Additive Gaussian measurement noise (standard deviations)."""
 
     noise_chi: NonNegativePair = physical((0.0, 0.0), "[m, rad]", plausible=((0.0, 10.0), (0.0, math.pi)),
@@ -576,27 +493,27 @@ class SensorSettings(_Settings):
                                          why="a sensor noisier than that measures nothing")
 
 
-class ActuatorSettings(_Settings):
+class ActuatorSettings(Settings):
     """Symmetric wheel-torque limit, the same for every controller."""
 
     torque_limit: Positive | None = physical(None, "N·m per wheel; none = unlimited", plausible=(1e-3, 1e5),
                                              why="from a toy's motor to a tractor's")
 
 
-class StopSettings(_Settings):
+class StopSettings(Settings):
     """When a run is declared diverged and stopped."""
 
     max_error: PositivePair = physical((5.0, 3.0), "|χ̄| bound [m, rad]; on a plane path the position error "
                                        "‖p_d − p‖ (m) and the heading error (rad)",
                                        plausible=((1e-6, 1e6), (1e-6, 1e6)),
                                        why="from a micrometre to 1000 km (in m), or as many rad")
-    min_abs_sin: Annotated[Number, _rule(lambda v: 0 < v < 1, "must lie in (0, 1)")] = Field(
+    min_abs_sin: Annotated[Number, rule(lambda v: 0 < v < 1, "must lie in (0, 1)")] = Field(
         0.05, description="stop when the heading's |sin Θ| falls below this (the chart's singular band)",
         json_schema_extra=STRUCTURAL,
     )
 
 
-class PlantSettings(_Settings):
+class PlantSettings(Settings):
     """Which plant the controllers drive, and the physics-engine options (fosmc.plants.mujoco).
 
     ``kind = "model"`` integrates fosmc's own (v, ω) plant; ``kind = "mujoco"`` drives an
@@ -607,10 +524,10 @@ class PlantSettings(_Settings):
 
     kind: Literal["model", "mujoco"] = Field("model", description="the plant: fosmc's model or MuJoCo",
                                              json_schema_extra=STRUCTURAL)
-    wheel_friction: Annotated[Number, _rule(lambda v: _finite(v) and 0 < v <= 100, "must lie in (0, 100]")] = Field(
+    wheel_friction: Annotated[Number, rule(lambda v: is_finite(v) and 0 < v <= 100, "must lie in (0, 100]")] = Field(
         20.0, description="sliding friction μ of the wheel tread on the floor (the floor carries 0: MuJoCo takes the max)"
     )
-    timestep: Annotated[Number, _rule(lambda v: _finite(v) and 0 < v <= 0.01, "must lie in (0, 0.01] s")] = Field(
+    timestep: Annotated[Number, rule(lambda v: is_finite(v) and 0 < v <= 0.01, "must lie in (0, 0.01] s")] = Field(
         2.5e-4, description="MuJoCo time step in s; must divide `time.step` into whole substeps"
     )
     integrator: Literal["Euler", "implicitfast", "RK4"] = Field("implicitfast", description="MuJoCo integrator")
@@ -619,34 +536,34 @@ class PlantSettings(_Settings):
     )
     solver: Literal["Newton", "CG", "PGS"] = Field("Newton", description="MuJoCo constraint solver")
     iterations: Annotated[Integer, Field(ge=1, le=1000)] = Field(100, description="solver iterations")
-    tolerance: Annotated[Number, _rule(lambda v: _finite(v) and 0 <= v < 1, "must lie in [0, 1)")] = Field(
+    tolerance: Annotated[Number, rule(lambda v: is_finite(v) and 0 <= v < 1, "must lie in [0, 1)")] = Field(
         1e-8, description="solver tolerance (MuJoCo's default)"
     )
     noslip_iterations: Annotated[Integer, Field(ge=0, le=1000)] = Field(
         0, description="MuJoCo's no-slip post-pass iterations (0: off; removes the soft-contact creep)"
     )
-    impratio: Annotated[Number, _rule(lambda v: _finite(v) and v >= 1, "must be >= 1")] = physical(
+    impratio: Annotated[Number, rule(lambda v: is_finite(v) and v >= 1, "must be >= 1")] = physical(
         1.0, "friction-to-normal impedance ratio (elliptic cones)", plausible=(1.0, 1e3),
         why="MuJoCo's documentation uses values up to 100"
     )
-    contact_timeconst: Annotated[Number, _rule(lambda v: _finite(v) and 0 < v <= 1, "must lie in (0, 1] s")] | None = Field(
+    contact_timeconst: Annotated[Number, rule(lambda v: is_finite(v) and 0 < v <= 1, "must lie in (0, 1] s")] | None = Field(
         None, description="solref[0] of the contacts, s; none = 2 × `timestep`, the stiffest MuJoCo allows"
     )
-    contact_dampratio: Annotated[Number, _rule(lambda v: _finite(v) and 0 < v <= 10, "must lie in (0, 10]")] = Field(
+    contact_dampratio: Annotated[Number, rule(lambda v: is_finite(v) and 0 < v <= 10, "must lie in (0, 10]")] = Field(
         1.0, description="solref[1] of the wheel contacts (1 = critically damped, no bounce)"
     )
-    max_wheel_slip: Annotated[Number, _rule(lambda v: _finite(v) and v > 0, "must be > 0")] = physical(
+    max_wheel_slip: Annotated[Number, rule(lambda v: is_finite(v) and v > 0, "must be > 0")] = physical(
         0.5, "stop a run whose wheel slips (rim speed − ground speed) faster than this, m/s: traction lost",
         plausible=(1e-4, 100.0), why="from creep to a wheel spinning at 360 km/h"
     )
-    caster_share: Annotated[Number, _rule(lambda v: 0 <= v < 1, "must lie in [0, 1)")] = Field(
+    caster_share: Annotated[Number, rule(lambda v: 0 <= v < 1, "must lie in [0, 1)")] = Field(
         0.2, description="share of the weight the two sprung casters carry at rest (the wheels carry the rest)"
     )
-    caster_distance: Annotated[Number, _rule(lambda v: _finite(v) and v > 0, "must be > 0")] = physical(
+    caster_distance: Annotated[Number, rule(lambda v: is_finite(v) and v > 0, "must be > 0")] = physical(
         0.4, "casters sit this far ahead of and behind the axle, m", plausible=(0.01, 10.0),
         why="within a vehicle's length of the axle"
     )
-    wheel_mass: Annotated[Number, _rule(lambda v: _finite(v) and v > 0, "must be > 0")] = physical(
+    wheel_mass: Annotated[Number, rule(lambda v: is_finite(v) and v > 0, "must be > 0")] = physical(
         0.1, "mass of each wheel, kg (part of `robot.mass`)", plausible=(1e-4, 1e3),
         why="from a toy's wheel to a tractor's"
     )
@@ -673,7 +590,7 @@ def _as_distribution(value):
     raise ValueError('must be a range [lo, hi] or a table {kind = "normal", mean = ..., std = ..., range = [lo, hi]}')
 
 
-class Distribution(_Settings):
+class Distribution(Settings):
     """One uncertain quantity of ``[uncertainty]``: uniform on ``range``, or a normal truncated to it."""
 
     kind: Literal["uniform", "normal"] = "uniform"
@@ -685,12 +602,12 @@ class Distribution(_Settings):
 UncertainValue = Annotated[Distribution | None, BeforeValidator(_as_distribution)]
 
 
-class UncertaintySettings(_Settings):
+class UncertaintySettings(Settings):
     """What ``fosmc montecarlo`` randomises per run (each entry optional; absent = as the scenario says).
 
     ``[lo, hi]`` draws uniformly; ``{kind = "normal", mean, std, range}`` draws a normal
     truncated to ``range``. How each draw enters the run's scenario is documented in
-    :mod:`fosmc.experiments.montecarlo`.
+    :mod:`fosmc.experiments.engine.montecarlo`.
     """
 
     mass: UncertainValue = Field(None, description="relative δ, sets `mismatch.mass` (true = nominal × (1 + δ))")
@@ -745,16 +662,6 @@ def gain_sections() -> dict[str, type[BaseModel]]:
     """The gain sections the registered controllers declare: table name -> pydantic model."""
     registry.load()
     return dict(registry.GAIN_SECTIONS)
-
-
-def _error_details(errors, prefix: tuple = ()) -> list[dict]:
-    out = []
-    for e in errors:
-        d = {"type": e["type"], "loc": prefix + tuple(e["loc"]), "input": e.get("input")}
-        if "ctx" in e:
-            d["ctx"] = e["ctx"]
-        out.append(d)
-    return out
 
 
 def _plausible_fields(model: type[BaseModel], prefix: str):
@@ -832,15 +739,17 @@ def _check_plausible(scenario: "Scenario", gains: dict) -> None:
                          f"mean it, add {field!r} to the top-level list `allow_implausible`")
 
 
-class Scenario(_Settings):
+class Scenario(Settings):
     """A complete, validated simulation scenario (see the module docstring)."""
 
+    #: The declared gain sections are top-level tables of a scenario (error text looks them up).
+    takes_gain_sections: ClassVar[bool] = True
     _gains: dict = PrivateAttr(default_factory=dict)
 
-    name: Annotated[str, _rule(lambda v: 1 <= len(v) <= MAX_NAME and v.isprintable(),
+    name: Annotated[str, rule(lambda v: 1 <= len(v) <= MAX_NAME and v.isprintable(),
                                f"must be 1 to {MAX_NAME} printable characters (it titles tables and figures)")] = Field(
         "custom", description=f"titles the results; at most {MAX_NAME} characters")
-    description: Annotated[str, _rule(lambda v: len(v) <= MAX_TEXT, f"must be at most {MAX_TEXT} characters")] = Field(
+    description: Annotated[str, rule(lambda v: len(v) <= MAX_TEXT, f"must be at most {MAX_TEXT} characters")] = Field(
         "", description=f"one line for `fosmc scenarios`; at most {MAX_TEXT} characters")
     seed: Annotated[Integer, Field(ge=0, le=MAX_SEED)] = Field(
         0, description="seeds the disturbance and sensor noise; at most 2⁶³ − 1, what every output writer "
@@ -938,7 +847,7 @@ class Scenario(_Settings):
         if errors:
             if len(errors) == 1 and not errors[0][1]:
                 raise errors[0][0]
-            details = [d for exc, prefix in errors for d in _error_details(exc.errors(), prefix)]
+            details = [d for exc, prefix in errors for d in error_details(exc.errors(), prefix)]
             raise ValidationError.from_exception_data(cls.__name__, details)
         scenario.__pydantic_private__["_gains"] = gains
         _check_plausible(scenario, gains)
@@ -956,6 +865,24 @@ class Scenario(_Settings):
             return self.gains(name)
         return super().__getattr__(name)
 
+    @classmethod
+    def from_dict(cls, data: dict, source: str = "") -> "Scenario":
+        """Validate a dict (its nesting already checked) into a scenario; raise :class:`ScenarioError`."""
+        try:
+            return cls.model_validate(data)
+        except ValidationError as exc:
+            raise_readable(exc, cls, source)
+            raise  # unreachable
+
+    def declared_gains(self) -> dict[str, BaseModel]:
+        """The gain sections validated with this scenario: table name -> its gains (do not modify).
+
+        Read straight from pydantic's private storage: ``self._gains`` would go through
+        ``Scenario.__getattr__`` and pydantic's (~5 µs a call), and Monte Carlo batches ask
+        :func:`~fosmc.config.paths.get_path` for tens of paths per run.
+        """
+        return self.__pydantic_private__["_gains"]
+
     def gains(self, section: str) -> BaseModel:
         """The validated gains of a controller's declared section (``[section]`` in TOML).
 
@@ -969,7 +896,7 @@ class Scenario(_Settings):
         try:
             return declared[section].model_validate({})
         except ValidationError as exc:
-            _raise(ValidationError.from_exception_data("Scenario", _error_details(exc.errors(), (section,))),
+            raise_readable(ValidationError.from_exception_data("Scenario", error_details(exc.errors(), (section,))),
                    Scenario, "")
             raise  # unreachable
 
@@ -986,7 +913,7 @@ class Scenario(_Settings):
 
     def to_toml(self) -> str:
         """The scenario as TOML text that :func:`parse_scenario` reads back to an equal scenario."""
-        return _to_toml(self.to_dict())
+        return to_toml(self.to_dict())
 
 
 registry.reserve_sections(Scenario.model_fields)
@@ -1038,332 +965,3 @@ def structural_paths() -> tuple[str, ...]:
     return paths
 
 
-# ---------------------------------------------------------------------------- errors
-def _path(loc) -> str:
-    parts = []
-    for item in loc:
-        if isinstance(item, int):
-            parts.append(str(item))
-        elif item in ("sinusoid", "step", "noise", "decaying") and parts and parts[-1].isdigit():
-            continue  # the discriminated-union tag pydantic inserts into the location
-        elif parts[-2:] == ["reference", "path"] and item in _PATH_KINDS:
-            continue  # likewise for the plane path's kind
-        else:
-            parts.append(str(item))
-    return ".".join(parts)
-
-
-def _known_keys(model: type[BaseModel], loc: tuple) -> list[str]:
-    """Field names valid at the parent of ``loc`` (for 'did you mean' hints)."""
-    current: Any = model
-    sections = registry.GAIN_SECTIONS
-    if model is Scenario and len(loc) > 1 and loc[0] in sections:
-        current, loc = sections[loc[0]], loc[1:]
-    elif model is Scenario and len(loc) == 1:
-        return list(Scenario.model_fields) + list(sections)
-    annotation = None
-    for item in loc[:-1]:
-        if isinstance(item, int) or current is None:
-            continue
-        fields = getattr(current, "model_fields", None)
-        member = _tagged_member(annotation, item)
-        if member is not None:  # the tag pydantic puts in the location of a discriminated union
-            current = member
-            continue
-        if fields is None or item not in fields:
-            return []
-        annotation = fields[item].annotation
-        current = _first_model(annotation)
-    return list(getattr(current, "model_fields", {}) or [])
-
-
-def _tagged_member(annotation, tag):
-    """The model of a discriminated union whose ``kind`` is the literal ``tag``, or None."""
-    for arg in typing.get_args(annotation) or ():
-        if isinstance(arg, type) and issubclass(arg, BaseModel) and "kind" in arg.model_fields:
-            if typing.get_args(arg.model_fields["kind"].annotation) == (tag,):
-                return arg
-        else:
-            found = _tagged_member(arg, tag)
-            if found is not None:
-                return found
-    return None
-
-
-def _first_model(annotation):
-    if isinstance(annotation, type) and issubclass(annotation, BaseModel):
-        return annotation
-    for arg in getattr(annotation, "__args__", ()) or ():
-        found = _first_model(arg)
-        if found is not None:
-            return found
-    return None
-
-
-def _short(value, limit: int = 80) -> str:
-    """``repr(value)``, cut to ``limit`` characters (a bad value may be a huge or deeply nested list)."""
-    try:
-        text = repr(value)
-    except RecursionError:  # pragma: no cover - nesting is bounded by MAX_DEPTH before validation
-        text = f"<{type(value).__name__} nested too deeply to show>"
-    return text if len(text) <= limit else text[:limit - 3] + "..."
-
-
-def _depth(data, limit: int) -> int:
-    """Nesting depth of tables and arrays in ``data`` (iterative; stops counting past ``limit``)."""
-    deepest, stack = 0, [(data, 1)]
-    while stack:
-        node, depth = stack.pop()
-        if isinstance(node, (dict, list, tuple)):
-            deepest = max(deepest, depth)
-            if depth > limit:
-                return depth
-            stack.extend((child, depth + 1) for child in (node.values() if isinstance(node, dict) else node))
-    return deepest
-
-
-def _describe(error: dict, model: type[BaseModel]) -> str:
-    path = _path(error["loc"]) or "scenario"
-    kind = error["type"]
-    value = error.get("input")
-    if kind == "extra_forbidden":
-        known = _known_keys(model, tuple(x for x in error["loc"]))
-        hint = difflib.get_close_matches(str(error["loc"][-1]), known, n=1)
-        tip = f"; did you mean `{hint[0]}`?" if hint else (f"; known keys: {', '.join(known)}" if known else "")
-        return f"`{path}` is not a known key{tip}"
-    if kind == "missing":
-        return f"`{path}` is required"
-    message = error["msg"]
-    for prefix in ("Value error, ", "Assertion failed, "):
-        if message.startswith(prefix):
-            message = message[len(prefix):]
-    if message.startswith("`"):
-        # A model-level rule names its fields itself; say which table it is about if it does not.
-        where = _path(error["loc"])
-        return message if not where or message.startswith(f"`{where}") else f"`{where}`: {message}"
-    if kind in ("float_type", "int_type", "float_parsing", "int_parsing", "int_from_float") and isinstance(value, (bool, str)):
-        what = "a number" if kind.startswith("float") else "an integer"
-        why = "true/false is not a number" if isinstance(value, bool) else "text is not a number; drop the quotes"
-        return f"`{path}` must be {what} ({why}), got {_short(value)}"
-    if kind == "literal_error":
-        message = message.replace("Input should be", "must be")
-    elif message.startswith("Input should be"):
-        message = "must be" + message[len("Input should be"):]
-    return f"`{path}` {message}, got {_short(value)}"
-
-
-def _raise(exc: ValidationError, model: type[BaseModel], source: str) -> None:
-    lines = [_describe(err, model) for err in exc.errors()]
-    head = f"invalid scenario{f' {source}' if source else ''}:"
-    raise ScenarioError(head + "\n  " + "\n  ".join(lines) if len(lines) > 1 else f"{head} {lines[0]}") from None
-
-
-# ---------------------------------------------------------------------------- loading
-def parse_scenario(data: dict, *, source: str = "") -> Scenario:
-    """Validate a dict (parsed TOML) into a :class:`Scenario`; raise :class:`ScenarioError`."""
-    if not isinstance(data, dict):
-        raise ScenarioError(f"invalid scenario{f' {source}' if source else ''}: must be a table of settings, "
-                            f"got {type(data).__name__}")
-    if _depth(data, MAX_DEPTH) > MAX_DEPTH:
-        _too_deep(source)
-    return _validate(data, source)
-
-
-def _too_deep(source: str) -> None:
-    raise ScenarioError(f"invalid scenario{f' {source}' if source else ''}: tables and arrays nest more than "
-                        f"{MAX_DEPTH} levels deep (the schema needs 4)")
-
-
-def _validate(data: dict, source: str) -> Scenario:
-    """:func:`parse_scenario` after its depth check."""
-    try:
-        return Scenario.model_validate(data)
-    except ValidationError as exc:
-        _raise(exc, Scenario, source)
-        raise  # unreachable
-
-
-def shipped_scenarios() -> list[str]:
-    """Names of the scenarios shipped with the package."""
-    folder = resources.files("fosmc") / "scenarios"
-    return sorted(p.name[:-5] for p in folder.iterdir() if p.name.endswith(".toml"))
-
-
-def load_scenario(source: str | Path) -> Scenario:
-    """Load a scenario from a TOML file, or a shipped scenario by name (``"paper"``).
-
-    A file whose ``name`` is a shipped scenario's (a copy made with ``fosmc scenarios show
-    paper > mine.toml`` and left so) is named after the file (``mine``): its results must not
-    be titled as the shipped scenario's, whose values they may no longer have. A file saved
-    under the shipped name (``paper.toml``) keeps it.
-
-    Raises
-    ------
-    ScenarioError
-        If the file is missing or malformed, or a value is invalid; the message names the
-        field (dotted path) and the bad value.
-    """
-    path = Path(source)
-    if path.suffix != ".toml" and not path.exists():
-        folder = resources.files("fosmc") / "scenarios"
-        candidate = folder / f"{source}.toml"
-        if not candidate.is_file():
-            raise ScenarioError(
-                f"`scenario` {str(source)!r} is neither a file nor a shipped scenario ({', '.join(shipped_scenarios())})"
-            )
-        raw, label = candidate.read_bytes(), f"{source!r} (shipped)"
-    else:
-        if not path.exists():
-            raise ScenarioError(f"`scenario` file {str(path)!r} does not exist")
-        if not path.is_file():
-            raise ScenarioError(f"`scenario` {str(path)!r} is not a file")
-        try:
-            raw = path.read_bytes()
-        except OSError as exc:
-            raise ScenarioError(f"`scenario` file {str(path)!r} cannot be read: {exc.strerror or exc}") from None
-        label = str(path)
-    try:
-        text = raw.decode("utf-8")
-    except UnicodeDecodeError as exc:
-        raise ScenarioError(f"`scenario` {label} is not UTF-8 text (TOML must be): byte 0x{raw[exc.start]:02x} at "
-                            f"position {exc.start}") from None
-    try:
-        data = tomllib.loads(text)
-    except tomllib.TOMLDecodeError as exc:
-        raise ScenarioError(f"`scenario` {label} is not valid TOML: {exc}") from None
-    except RecursionError:  # tomllib parses nested arrays and inline tables recursively
-        raise ScenarioError(f"`scenario` {label} nests arrays or tables too deeply to read (the schema needs "
-                            f"4 levels)") from None
-    waypoint_file = ((data.get("reference") or {}).get("path") or {}) if isinstance(data.get("reference"), dict) else {}
-    if isinstance(waypoint_file, dict) and isinstance(waypoint_file.get("file"), str) and path.exists():
-        # a plane path's waypoint CSV named relative to the scenario file
-        waypoint_file["file"] = str((path.parent / waypoint_file["file"]).resolve())
-    scenario = parse_scenario(data, source=label)
-    if not label.endswith("(shipped)") and scenario.name != path.stem and scenario.name in shipped_scenarios():
-        stem = "".join(c if c.isprintable() else "_" for c in path.stem)[:MAX_NAME] or "custom"
-        scenario = apply_overrides(scenario, {"name": stem})
-    return scenario
-
-
-# ---------------------------------------------------------------------------- dotted paths
-def _plain(value):
-    """A settings value in the JSON-compatible form of :meth:`Scenario.to_dict`."""
-    if isinstance(value, BaseModel):
-        return value.model_dump(mode="json")
-    if isinstance(value, (list, tuple)):
-        return [_plain(v) for v in value]
-    return value
-
-
-def get_path(scenario: Scenario, path: str) -> Any:
-    """The value at a dotted path such as ``controller.alpha`` or ``controller.A.0``.
-
-    Tables come back as dicts and pairs as lists, as in :meth:`Scenario.to_dict`.
-    """
-    # The gain sections straight from pydantic's private storage: `scenario._gains` would go
-    # through Scenario.__getattr__ and pydantic's, ~5 µs a call, and Monte Carlo batches ask
-    # for tens of paths per run.
-    gains = scenario.__pydantic_private__["_gains"]
-    node: Any = scenario
-    for part in path.split("."):
-        if node is scenario and part in gains:
-            node = gains[part]
-        elif isinstance(node, BaseModel):
-            values = node.__dict__  # a model's field values (faster than getattr through pydantic)
-            if part not in values:
-                fields = list(type(node).model_fields)
-                hint = difflib.get_close_matches(part, fields, n=1)
-                tip = f"; did you mean `{hint[0]}`?" if hint else ""
-                raise ScenarioError(f"`{path}` is not a field of the scenario{tip}")
-            node = values[part]
-        elif isinstance(node, (list, tuple)):
-            if not part.isdigit() or int(part) >= len(node):
-                raise ScenarioError(f"`{path}`: {part!r} is not an index of a list of length {len(node)}")
-            node = node[int(part)]
-        else:
-            raise ScenarioError(f"`{path}` is not a field of the scenario")
-    return _plain(node)
-
-
-def per_run(runs, path: str):
-    """The value at ``path`` of each scenario of ``runs``, stacked along a leading batch axis (floats)."""
-    import numpy as np
-
-    return np.array([get_path(run, path) for run in runs], dtype=float)
-
-
-def apply_overrides(scenario: Scenario, overrides: dict[str, Any]) -> Scenario:
-    """A new scenario with the dotted-path fields in ``overrides`` replaced, validated again.
-
-    Paths reach into tables and lists: ``controller.alpha``, ``controller.A.0``,
-    ``disturbance.terms.1.amplitude``. A path that does not exist is an error (no new keys).
-    """
-    data = scenario.to_dict()  # a fresh dict: safe to edit
-    for path, value in overrides.items():
-        parts = path.split(".")
-        node: Any = data
-        for i, part in enumerate(parts):
-            last = i == len(parts) - 1
-            if isinstance(node, list):
-                if not part.isdigit() or int(part) >= len(node):
-                    raise ScenarioError(f"`{path}`: {part!r} is not an index of a list of length {len(node)}")
-                key: Any = int(part)
-            elif isinstance(node, dict):
-                if part not in node:
-                    hint = difflib.get_close_matches(part, list(node), n=1)
-                    tip = f"; did you mean `{'.'.join(parts[:i] + [hint[0]])}`?" if hint else ""
-                    raise ScenarioError(f"`{path}` is not a field of the scenario{tip}")
-                key = part
-            else:
-                raise ScenarioError(f"`{path}`: `{'.'.join(parts[:i])}` is a value, not a table")
-            if last:
-                # the rest of `data` is a valid scenario's (4 levels at most): only the new value can nest deeper
-                if len(parts) + _depth(value, MAX_DEPTH) > MAX_DEPTH:
-                    _too_deep("(with overrides)")
-                node[key] = value
-            else:
-                if node[key] is None:
-                    raise ScenarioError(f"`{path}`: `{'.'.join(parts[:i + 1])}` is not set in this scenario")
-                node = node[key]
-    return _validate(data, "(with overrides)")
-
-
-# ---------------------------------------------------------------------------- TOML out
-def _toml_value(value) -> str:
-    if isinstance(value, bool):
-        return "true" if value else "false"
-    if isinstance(value, (int, float)):
-        return repr(value)
-    if isinstance(value, str):
-        return '"' + value.replace("\\", "\\\\").replace('"', '\\"').replace("\n", "\\n") + '"'
-    if isinstance(value, (list, tuple)):
-        return "[" + ", ".join(_toml_value(v) for v in value) + "]"
-    raise TypeError(f"cannot write {type(value).__name__} as a TOML value")
-
-
-def _to_toml(data: dict, prefix: str = "") -> str:
-    scalars, tables, arrays = [], [], []
-    for key, value in data.items():
-        if value is None:
-            continue
-        if isinstance(value, dict):
-            tables.append((key, value))
-        elif isinstance(value, list) and value and all(isinstance(v, dict) for v in value):
-            arrays.append((key, value))
-        else:
-            scalars.append(f"{key} = {_toml_value(value)}")
-    out = []
-    if scalars:
-        if prefix:
-            out.append(f"[{prefix}]")
-        out.extend(scalars)
-        out.append("")
-    for key, value in tables:
-        out.append(_to_toml(value, f"{prefix}.{key}" if prefix else key))
-    for key, items in arrays:
-        name = f"{prefix}.{key}" if prefix else key
-        for item in items:
-            out.append(f"[[{name}]]")
-            out.extend(f"{k} = {_toml_value(v)}" for k, v in item.items() if v is not None)
-            out.append("")
-    return "\n".join(out)

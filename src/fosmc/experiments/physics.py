@@ -337,5 +337,5 @@ def section(context: Any = None) -> tuple[str, list[Path], dict]:
 
 
 #: Its MuJoCo runs are its own (serial, in the calling process): the reproduction runs the
-#: section on one of its workers beside the others (:func:`fosmc.experiments.sections.offloaded`).
+#: section on one of its workers beside the others (:func:`fosmc.experiments.reproduction.sections.offloaded`).
 section.offload = True

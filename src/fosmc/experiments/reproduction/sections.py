@@ -9,7 +9,7 @@ A **section provider** is a function ``section(context) -> (markdown, [figure pa
 * ``markdown`` is the section's text. It starts with a level-2 heading (``## Title``) and
   may use headings, paragraphs, ``-`` lists, ``|`` tables, ``>`` notes, ``**bold**``,
   ```code```, ``[links](…)`` and images ``![caption](file.png)`` (the subset
-  :func:`fosmc.report.parse_markdown` reads, rendered to both ``report.md`` and the
+  :func:`fosmc.render.parse_markdown` reads, rendered to both ``report.md`` and the
   self-contained ``report.html``);
 * the figure paths are the files the section wrote (PNG, inside ``context.folder``, or
   anywhere: a file outside the folder is copied in). A figure the markdown does not show
@@ -18,14 +18,14 @@ A **section provider** is a function ``section(context) -> (markdown, [figure pa
   ``report.json`` under the section (``sections[i]["data"]``), so that every number of the
   report's prose can be read back from ``report.json`` (the README's findings are generated
   from it, ``tools/findings.py``). A ``"claims_over_draws"`` entry (see
-  :func:`fosmc.experiments.paper_claims.merge_distribution`) gives the report's claims their
+  :func:`fosmc.experiments.reproduction.paper_claims.merge_distribution`) gives the report's claims their
   verdicts over a distribution instead of one run.
 
 **Wiring one in** is one line in :data:`SECTIONS`, a ``"module:function"`` string (imported
 only when the report is built)::
 
     SECTIONS = [
-        "fosmc.experiments.physics_report:section",
+        "fosmc.experiments.physics:section",
     ]
 
 A provider that raises does not lose the reproduction: its section in the report says it
@@ -50,13 +50,13 @@ from fosmc._json import jsonable
 from fosmc.config import Scenario
 from fosmc.result import Result
 
-__all__ = ["SECTIONS", "ReportContext", "SectionProvider", "resolve", "run_sections"]
+__all__ = ["SECTIONS", "ReportContext", "SectionProvider", "resolve", "run_sections", "short_name"]
 
 #: The section providers of the report, in order ("module:function" or a callable).
 SECTIONS: list[Union[str, Callable]] = [
-    "fosmc.experiments.physics_report:section",  # [physics] issue 10: the controllers on MuJoCo
-    "fosmc.experiments.regimes_report:section",  # [science] issue 11: where the paper's pieces matter
-    "fosmc.experiments.pose_report:section",  # [pose] issue 18: full pose on paths the chart cannot follow
+    "fosmc.experiments.physics:section",  # [physics] issue 10: the controllers on MuJoCo
+    "fosmc.experiments.regimes.report:section",  # [science] issue 11: where the paper's pieces matter
+    "fosmc.experiments.pose:section",  # [pose] issue 18: full pose on paths the chart cannot follow
 ]
 
 SectionProvider = Callable[["ReportContext"], tuple[str, Sequence[Union[str, Path]]]]
@@ -78,7 +78,7 @@ class ReportContext:
     workers : int
         Worker processes the reproduction used (a hint for a section's own runs).
     analysis : dict
-        The analysis of the main runs (:func:`fosmc.experiments.analysis.analyse`); read-only.
+        The analysis of the main runs (:func:`fosmc.experiments.reproduction.analysis.analyse`); read-only.
     runs : Path
         Folder of the saved runs (``<key>.npz`` + ``.json``).
     source : str
@@ -179,13 +179,15 @@ def offloaded(provider: Union[str, Callable]) -> bool:
         return False
 
 
-def _short_name(provider) -> str:
-    """"physics" for "fosmc.experiments.physics_report:section" (and its function), else the function's name."""
+def short_name(provider) -> str:
+    """"physics" for "fosmc.experiments.physics:section", "regimes" for "fosmc.experiments.regimes.report:section", else the function's name."""
     if isinstance(provider, str):
         module, _, name = provider.partition(":")
     else:
         module, name = getattr(provider, "__module__", ""), getattr(provider, "__name__", str(provider))
-    return module.rsplit(".", 1)[-1].removesuffix("_report") if name == "section" or not name else name
+    parts = module.split(".")
+    leaf = parts[-2] if len(parts) > 1 and parts[-1] == "report" else parts[-1]  # a study's package/report.py
+    return leaf.removesuffix("_report") if name == "section" or not name else name
 
 
 def run_sections(providers: Sequence[Union[str, Callable]], context: ReportContext,
@@ -205,7 +207,7 @@ def run_sections(providers: Sequence[Union[str, Callable]], context: ReportConte
     away = [i for i, p in enumerate(providers) if executor is not None and executor.workers > 1 and offloaded(p)]
     results: dict[int, dict[str, Any]] = {}
     worker = None
-    names = [_short_name(p) for p in providers]
+    names = [short_name(p) for p in providers]
 
     def said() -> None:
         if progress is not None:

@@ -4,7 +4,7 @@ Each claim of Kumar & Chaudhary (2025) that the reproduction tests is one row of
 :data:`CLAIMS`: its text, where the paper makes it, how it is measured, and the comparisons
 that decide it. A comparison says which run should have the *lower* value of a quantity
 (L², fluctuation, reaching or settling time, total variation); :func:`evaluate_claims` reads
-the numbers from the analysis (:mod:`fosmc.experiments.analysis`), compares them with
+the numbers from the analysis (:mod:`fosmc.experiments.reproduction.analysis`), compares them with
 :func:`less` (a relative difference within :data:`TIE_RTOL` is a tie) and writes one evidence
 line per comparison. Claim (g), the H∞ inequality (3.9), is a check of an inequality, not a
 comparison of runs, and has its own evaluator.
@@ -37,7 +37,7 @@ from typing import Mapping, Sequence
 import numpy as np
 
 from fosmc.config import Scenario
-from fosmc.experiments.paper import PAPER_TABLE1
+from fosmc.experiments.reproduction.paper import PAPER_TABLE1
 from fosmc.metrics import DEFAULT_BAND
 from fosmc.plots import SHORT_NAMES
 
@@ -117,7 +117,7 @@ class Comparison:
     """``quantity`` of run ``lower`` should be below that of run ``than``.
 
     ``quantity`` is ``l2`` (Table 1's L², per channel), ``fluct``, ``reach``, ``settle`` (per
-    channel, from :func:`fosmc.experiments.analysis.measures`) or ``tv`` (total variation of
+    channel, from :func:`fosmc.experiments.reproduction.analysis.measures`) or ``tv`` (total variation of
     both wheel torques, one number). ``text`` is the evidence line, formatted with ``sym``,
     ``unit``, ``band`` (the channel's), ``A`` (the value of ``lower``), ``B`` (of ``than``),
     ``name_b`` (short name of ``than``), ``t_s`` and ``word`` (``yes`` / ``no`` / a tie).
@@ -249,8 +249,8 @@ def evaluate_claims(table: dict, meas: dict, hinf: dict, derivative: dict,
     """Each claim with its measure, evidence lines and verdict (JSON-compatible dicts).
 
     ``table`` maps run keys to Table 1 metrics (``l2_y``, ...), ``meas`` to
-    :func:`~fosmc.experiments.analysis.measures`, ``hinf`` to
-    :func:`~fosmc.experiments.analysis.hinf_inequality`; ``derivative`` names the two
+    :func:`~fosmc.experiments.reproduction.analysis.measures`, ``hinf`` to
+    :func:`~fosmc.experiments.reproduction.analysis.hinf_inequality`; ``derivative`` names the two
     derivative forms and the key of the other form's run.
     """
     t_s = meas[P]["settle_window_s"] if P in meas else float("nan")
@@ -289,7 +289,7 @@ def merge_distribution(claims: list[dict], over: Mapping | None) -> list[dict]:
     """The claims with their verdicts over a distribution of runs, where one exists.
 
     ``over`` is the ``"claims_over_draws"`` entry of a report section's data
-    (:func:`fosmc.experiments.claims.ClaimsResult.summary`): ``{"scenario", "draws",
+    (:func:`fosmc.experiments.regimes.claims.ClaimsResult.summary`): ``{"scenario", "draws",
     "claims": {id: {"verdict", "verdicts", "comparisons"}}}``. Each claim it covers gets
     ``verdict`` = the verdict over the draws, ``single_run_verdict`` = the one-run verdict
     (Table 1's run, one draw), ``basis`` = "N draws" and ``distribution`` = its entry; a claim

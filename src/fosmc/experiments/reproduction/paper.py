@@ -1,7 +1,7 @@
 """What the paper reports, and the fixed settings of its reproduction (a leaf module: no fosmc imports).
 
 Table 1's rows and numbers, the columns of ``table1.*``, and the horizons and tolerances of
-:mod:`fosmc.experiments.reproduce`. The report (:mod:`fosmc.report`) and the reproduction both
+:mod:`fosmc.experiments.reproduction.reproduce`. The report (:mod:`fosmc.experiments.reproduction.report`) and the reproduction both
 read them from here, so neither imports the other for them.
 
 References
