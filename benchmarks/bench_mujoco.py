@@ -16,7 +16,7 @@ import mujoco
 import numpy as np
 
 from fosmc.config import load_scenario
-from fosmc.plants.mujoco import MujocoRobot, _scalar_params
+from fosmc.plants.mujoco import MujocoRobot, scalar_params
 from fosmc.problem import Problem
 from fosmc.simulation import simulate
 from fosmc.tracker import Tracker
@@ -40,7 +40,7 @@ def _wall(fn, repeats: int = 3) -> tuple[float, float]:
 def run() -> str:
     scn = load_scenario("paper")
     problem = Problem.from_scenarios(scn)
-    robot = MujocoRobot(_scalar_params(problem.plant.params, 0), scn.plant)
+    robot = MujocoRobot(scalar_params(problem.plant.params, 0), scn.plant)
     robot.place(*map(float, problem.x0[0]))
     m, d = robot.model, robot.data
     d.ctrl[:] = (0.3, 0.2)

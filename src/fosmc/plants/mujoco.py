@@ -119,7 +119,8 @@ _CASTER_STIFFNESS = 2.0e4  # N/m
 _SOLIMP = "0.95 0.99 0.001"
 
 
-def _scalar_params(params: RobotParams, b: int) -> dict[str, float]:
+def scalar_params(params: RobotParams, b: int) -> dict[str, float]:
+    """Run b's robot as the floats :class:`MujocoRobot` takes (name -> value, SI units)."""
     out = {}
     for name in ("mass", "inertia", "wheel_radius", "half_axle", "com_offset", "viscous_v", "viscous_omega",
                  "coulomb_v", "coulomb_omega"):
@@ -454,18 +455,35 @@ class MujocoPlant:
     problem : fosmc.problem.Problem
         The true robots (one MJCF each), the plant settings (the same for every run), x0, h
         and τ_d.
+    reuse : MujocoPlant, optional
+        A plant whose MuJoCo models may serve this one (a model is taken over for a run whose
+        true robot and plant settings are its run's); it must not be stepped any more.
+
+    Attributes
+    ----------
+    keys : list of tuple
+        Per run, what its model is built from (the robot's floats and the plant settings).
     """
 
     name = "mujoco"
     records = {"chi_dot": (2,), "lateral_slip": (), "wheel_slip": (2,), "traction": (2,), "normal_force": (2,)}
     tau_d_substeps = None  # τ_d at its own step times (below)
 
-    def __init__(self, problem) -> None:
+    def __init__(self, problem, *, reuse: "MujocoPlant | None" = None) -> None:
         self.problem = problem
         self.steps = _check_timestep(problem)  # MuJoCo steps per control period
         self.settings = problem.scenarios[0].plant
         true = problem.plant.params
-        self.robots = [MujocoRobot(_scalar_params(true, b), self.settings) for b in range(problem.batch_size)]
+        robots = [scalar_params(true, b) for b in range(problem.batch_size)]
+        settings = self.settings.model_dump_json()
+        self.keys = [(tuple(sorted(r.items())), settings) for r in robots]
+        # Building (and calibrating) a model is the costly part: take ``reuse``'s where a run's
+        # true robot and the plant settings are the same (each model serves one run).
+        spare: dict = {}
+        for key, robot in zip(reuse.keys, reuse.robots) if reuse is not None else ():
+            spare.setdefault(key, []).append(robot)
+        self.robots = [spare[key].pop() if spare.get(key) else MujocoRobot(r, self.settings)
+                       for key, r in zip(self.keys, robots)]
         self._table, self._table_start = None, 0
         self.reset()
 
@@ -589,7 +607,7 @@ def estimate_seconds(problem, calibration_steps: int = 400) -> tuple[float, int]
     plant = problem.scenarios[0].plant
     default = type(plant)()
     quick = plant.model_copy(update={"timestep": default.timestep, "contact_timeconst": None})
-    robot = MujocoRobot(_scalar_params(problem.plant.params, 0), quick)
+    robot = MujocoRobot(scalar_params(problem.plant.params, 0), quick)
     robot.place(*map(float, problem.x0[0]), settle=default.timestep)
     start = _time.perf_counter()
     robot.advance((0.0, 0.0), None, calibration_steps)
