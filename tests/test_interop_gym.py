@@ -290,3 +290,128 @@ def test_batched_randomized_realisations_are_the_single_environments():
         envs.step(action)
         x = np.array([env.step(action[b])[4]["x"] for b, env in enumerate(singles)])
         np.testing.assert_allclose(envs.state, x, rtol=0, atol=1e-12)
+
+
+# ---------------------------------------------------------------------------- the full-pose task (plane paths)
+def short_pose(name: str = "circle", final: float = 0.2, **overrides):
+    return fosmc.load_scenario(name).replace({"time.final": final, **overrides})
+
+
+@pytest.mark.parametrize("name", ["circle", "lemniscate"])
+def test_make_on_a_plane_path_passes_check_env_with_torques_and_a_pose_residual(name):
+    for controller in (None, "pose_fosmc", "kanayama_pd"):
+        env = gymnasium.make(fg.ENV_ID, scenario=short_pose(name), controller=controller)
+        assert env.unwrapped.task.task == "pose" and env.unwrapped.task.names == fg.POSE_OBSERVATION
+        check_env(env.unwrapped)
+        env.close()
+
+
+def test_check_env_passes_on_mujoco_on_a_plane_path():
+    env = gymnasium.make(fg.ENV_ID, scenario=short_pose(final=0.02), plant="mujoco", controller="backstepping")
+    check_env(env.unwrapped)
+    env.close()
+
+
+@pytest.mark.parametrize("plant, controller", [("model", "pose_fosmc"), ("model", "backstepping"),
+                                               ("mujoco", "kanayama_pd")])
+def test_zero_residual_on_a_pose_controller_reproduces_simulate(plant, controller):
+    """The env drives the plant through the same Stepper tables as simulate's driver: bit-equal."""
+    scn = short_pose(final=0.3 if plant == "model" else 0.05)
+    res = fosmc.simulate(scn.replace({"plant.kind": plant}), controller)
+    env = fg.TrackingEnv(scn, controller, plant=plant)
+    obs, _ = env.reset(options={"scenario_seed": scn.seed})
+    np.testing.assert_array_equal(obs[:3], res.series["pose_error"][0, 0].astype(np.float32))
+    taus, errors, xs = [], [], []
+    for n in range(scn.time.n_steps):
+        obs, reward, terminated, truncated, info = env.step(np.zeros(2, dtype=np.float32))
+        taus.append(info["tau"])
+        errors.append(info["error"])
+        xs.append(info["x"])
+        assert not terminated and truncated == (n == scn.time.n_steps - 1)
+    np.testing.assert_array_equal(np.array(taus), res.tau[:-1, 0])
+    np.testing.assert_allclose(np.array(errors), res.series["pose_error"][1:, 0], rtol=0, atol=1e-15)
+    np.testing.assert_allclose(np.array(xs), res.x[1:, 0], rtol=0, atol=1e-15)
+
+
+def test_pose_observation_and_reward_are_the_documented_ones():
+    scn = short_pose(final=0.1)
+    w, lam = (2.0, 0.5), 1e-2
+    env = fg.TrackingEnv(scn, error_weights=w, torque_weight=lam)
+    obs, _ = env.reset(seed=1)
+    assert [name for name, _ in fg.POSE_OBSERVATION][:3] == ["error_x", "error_y", "error_theta"]
+    for n in range(1, 6):
+        obs, reward, _, _, info = env.step(np.array([0.4, 0.1], dtype=np.float32))
+        x, ref = info["x"], env.task.reference[n]  # no sensor noise: the measurement is the true state
+        # Kanayama's error in the robot frame, by fosmc.pose (numpy) as an independent oracle
+        e = fosmc.pose.pose_error(x[:3], ref[:3])
+        np.testing.assert_allclose(obs[:3], np.float32(e), rtol=1e-6, atol=1e-7)
+        np.testing.assert_array_equal(obs[3:5], np.float32(x[3:5]))
+        np.testing.assert_array_equal(obs[5:9], np.float32(ref[3:7]))
+        assert obs[9] == np.float32(n / scn.time.n_steps) and env.observation_space.contains(obs)
+        tau = info["tau"]
+        expected = -scn.time.step * (w[0] * (e[0] ** 2 + e[1] ** 2) + w[1] * e[2] ** 2 + lam * tau @ tau)
+        assert reward == pytest.approx(expected, rel=1e-12)
+
+
+def test_pose_stop_rule_terminates_with_the_bound_cost():
+    scn = short_pose(final=2.0, **{"stop.max_error": [0.35, 3.0]})
+    env = fg.TrackingEnv(scn)
+    env.reset(seed=0)
+    for n in range(1, scn.time.n_steps + 1):
+        _, reward, terminated, truncated, info = env.step(np.array([-1.0, 1.0], dtype=np.float32))
+        if terminated:
+            break
+    assert terminated and not truncated and "stop.max_error" in info["stop"]
+    assert np.hypot(*info["error"][:2]) > 0.35
+    tau = info["tau"]
+    remaining = scn.time.n_steps - n + 1
+    assert reward == pytest.approx(-scn.time.step * (1e-3 * tau @ tau + remaining * (0.35**2 + 3.0**2)), rel=1e-12)
+
+
+def test_a_controller_of_the_other_task_is_refused_naming_the_argument():
+    with pytest.raises(ValueError, match="`controller` 'proposed' solves the chart task.*pose_fosmc"):
+        fg.TrackingEnv(short_pose(), controller="proposed")
+    with pytest.raises(ValueError, match="`controller` 'pose_fosmc' solves the pose task.*proposed"):
+        fg.TrackingEnv(short(), controller="pose_fosmc")
+
+
+@pytest.mark.parametrize("name", ["circle", "lemniscate"])
+def test_batched_pose_robots_are_the_single_environment(name):
+    """The compiled pose step against TrackingEnv, over autoresets: states to rounding (τ_d by
+    angle addition vs libm), observations to float32 rounding, the same stops."""
+    scn = short_pose(name, 0.05, **{"stop.max_error": [0.3004, 3.0]})
+    B = 3
+    envs = fv.TrackingVectorEnv(B, scn)
+    obs, _ = envs.reset(seed=5)
+    assert obs.shape == (B, 10) and envs.observation_space.contains(obs)
+    singles = [fg.TrackingEnv(scn) for _ in range(B)]
+    for b, env in enumerate(singles):
+        o, _ = env.reset(options={"scenario_seed": int(envs.episode_seeds[b])})
+        assert o.tobytes() == obs[b].tobytes()
+    rng = np.random.default_rng(0)
+    ended = np.zeros(B, dtype=bool)
+    stops = 0
+    for _ in range(3 * scn.time.n_steps):
+        actions = rng.uniform(-1, 1, (B, 2)).astype(np.float32)
+        obs, reward, terminated, truncated, _ = envs.step(actions)
+        for b, env in enumerate(singles):
+            if ended[b]:
+                o, _ = env.reset(options={"scenario_seed": int(envs.episode_seeds[b])})
+                assert o.tobytes() == obs[b].tobytes() and reward[b] == 0
+                ended[b] = False
+                continue
+            o, r, te, tr, info = env.step(actions[b])
+            np.testing.assert_allclose(o, obs[b], rtol=1e-6, atol=1e-7)
+            assert r == pytest.approx(reward[b], rel=1e-9) and (te, tr) == (terminated[b], truncated[b])
+            stops += int(te)
+            ended[b] = te or tr
+    assert stops >= 1  # the position error grows past 0.3004 m within an episode: the stop test ran both ways
+
+
+def test_batched_pose_sensor_noise_is_seeded():
+    scn = short_pose(final=0.05, **{"sensor.noise_pose": [0.01, 0.01, 0.01]})
+    oa, _ = fv.TrackingVectorEnv(3, scn).reset(seed=4)
+    ob, _ = fv.TrackingVectorEnv(3, scn).reset(seed=4)
+    assert oa.tobytes() == ob.tobytes()
+    clean, _ = fv.TrackingVectorEnv(3, short_pose(final=0.05)).reset(seed=4)
+    assert not np.allclose(oa[:, :3], clean[:, :3])

@@ -3,7 +3,9 @@
 ``gymnasium.make_vec("fosmc/Tracking-v0", num_envs=B, scenario=...)`` (after ``import
 fosmc.interop.gym``) builds this environment: the task of :class:`fosmc.interop.gym.TrackingEnv`
 — the same observation, action, reward, stop rules and truncation — for B independent robots
-on fosmc's model plant, with direct torque actions (``controller=None``). Each sub-environment
+on fosmc's model plant, with direct torque actions (``controller=None``), on the chart or on a
+plane path (``scenario="circle"``: the full-pose task's observation, cost and stop test,
+:func:`fosmc.kernels.pose.check` and :func:`fosmc.kernels.kinematic.pose_error`). Each sub-environment
 keeps its own clock: it resets on its own, gymnasium's *next-step* autoreset (the step after
 an episode ends returns the new episode's first observation with reward 0).
 
@@ -11,7 +13,8 @@ One :meth:`TrackingVectorEnv.step` is one compiled call over the B robots (numba
 shared among ``threads`` threads, the same bits for any thread count and any neighbours): per
 robot the action scaled and saturated, τ_d at the RK4 stage times of its own episode time,
 one control period of RK4 (:func:`fosmc.kernels.plant.rk4_period`), the stop test
-(:func:`fosmc.kernels.chart.stop_code`), the measurement (:func:`fosmc.kernels.plant.measure`), the
+(:func:`fosmc.kernels.chart.stop_code`; on a path :func:`fosmc.kernels.pose.check`), the
+measurement (:func:`fosmc.kernels.plant.measure`; on a path the pose plus its noise), the
 observation and the reward. No Python runs per robot.
 
 τ_d. The band-limited noise (a multisine, most of τ_d's cost) is evaluated as ``simulate``
@@ -59,9 +62,11 @@ from gymnasium.vector import AutoresetMode
 
 from fosmc.config import Scenario, per_run
 from fosmc.interop.gym import TrackingTask, scenario_for
-from fosmc.kernels import disturbance as _kd
 from fosmc.kernels import chart as _chart
+from fosmc.kernels import disturbance as _kd
+from fosmc.kernels import kinematic as _kin
 from fosmc.kernels import plant as _kp
+from fosmc.kernels import pose as _pose
 from fosmc.kernels._jit import njit
 from fosmc.kernels.stops import Stop
 from fosmc.problem import Problem
@@ -122,9 +127,67 @@ def _copy_rows(POOL, k, OUT, b):
                 OUT[q, b, i, j] = POOL[q, kp, i, j]
 
 
+@njit(inline="always")
+def _restart(b, POOL_IDX, POOL_X0, POOL_PP, POOL_PR, POOL_PM, POOL_MAXERR, POOL_LIMIT, X, PP, PR, PM, MAXERR, LIMIT,
+             STEP, RESET, has_d, KR, SR, SM, ROT, ANCHOR, DLAST, REW, TERM, TRUNC):
+    """Sub-environment b takes its next realisation of the pool (state, robot, τ_d, bounds), sample 0."""
+    k = POOL_IDX[b]
+    for j in range(5):
+        X[b, j] = POOL_X0[k, j]
+    for j in range(PP.shape[1]):
+        PP[b, j] = POOL_PP[k, j]
+    _copy_rows(POOL_PR, k, PR, b)
+    _copy_rows(POOL_PM, k, PM, b)
+    MAXERR[b, 0], MAXERR[b, 1] = POOL_MAXERR[k, 0], POOL_MAXERR[k, 1]
+    LIMIT[b] = POOL_LIMIT[k]
+    STEP[b] = 0
+    RESET[b] = False
+    if has_d:
+        _anchor(0.0, b, SM, ANCHOR)
+        _tau_d(0.0, 0, b, KR, PR, SR, PM, ROT, ANCHOR, DLAST[b])
+    REW[b], TERM[b], TRUNC[b] = 0.0, False, False
+
+
+@njit(inline="always")
+def _period(b, n, x, tau0, tau1, PP, PR, PM, KR, SR, SM, ROT, ANCHOR, block, has_d, h, S, DIST, DLAST):
+    """One control period of robot b from sample n, τ held: τ_d at its stage times, then RK4; the new state."""
+    if has_d:
+        # τ_d at the stage times t_n + q δ, δ = h / (2S), q = 0 … 2S, of the robot's own episode time
+        # (the times simulate tabulates): q = 0 is the last period's end, kept; q = 2S is t_{n+1} = (n + 1) h.
+        # The multisine's anchor moves every `block` periods, as simulate's tables do.
+        offset = 2 * S * (n % block)
+        delta = 0.5 * (h / S)
+        t_n = n * h
+        for i in range(S):
+            for j in range(3):
+                q = 2 * i + j
+                if q == 0:
+                    for c in range(3):
+                        DIST[b, 0, c] = DLAST[b, c]
+                elif j == 0:  # the previous substep's end: the same time
+                    for c in range(3):
+                        DIST[b, 3 * i, c] = DIST[b, 3 * i - 1, c]
+                else:
+                    _tau_d((n + 1) * h if q == 2 * S else t_n + q * delta, offset + q, b, KR, PR, SR, PM, ROT, ANCHOR,
+                           DIST[b, 3 * i + j])
+        for c in range(3):
+            DLAST[b, c] = DIST[b, 3 * S - 1, c]
+        if (n + 1) % block == 0:
+            _anchor((n + 1) * h, b, SM, ANCHOR)
+    return _kp.rk4_period(x, math.sin(x[2]), math.cos(x[2]), tau0, tau1, PP[b], DIST, b, has_d, h, S)
+
+
+@njit(inline="always")
+def _torques(ACTION, b, scale, limit):
+    """τ = sat(s a) of robot b's action (clipped to [−1, 1])."""
+    a0 = min(max(np.float64(ACTION[b, 0]), -1.0), 1.0)
+    a1 = min(max(np.float64(ACTION[b, 1]), -1.0), 1.0)
+    return min(max(scale * a0, -limit), limit), min(max(scale * a1, -limit), limit)
+
+
 @njit
 def _run_range(lo, hi, args):
-    """One step of sub-environments lo … hi − 1 (a reset for those flagged).
+    """One step of sub-environments lo … hi − 1 (a reset for those flagged), on the chart.
 
     The arguments are unpacked once for the range: unpacked per robot, numba counts a reference
     to each of the ~40 arrays at every robot-step, which cost more than the robot's physics.
@@ -133,59 +196,19 @@ def _run_range(lo, hi, args):
      PP, PR, PM, MAXERR, LIMIT, KR, SR, SM, ROT, ANCHOR, block, has_d, REF, N, h, S, scale, NOISE, has_noise,
      w0, w1, lam, min_abs_sin, LOW, HIGH, DIST, DLAST, OBS, REW, TERM, TRUNC) = args
     for b in range(lo, hi):
+        bn = b if has_noise else 0
         if RESET[b]:
-            k = POOL_IDX[b]
-            for j in range(5):
-                X[b, j] = POOL_X0[k, j]
-            for j in range(PP.shape[1]):
-                PP[b, j] = POOL_PP[k, j]
-            _copy_rows(POOL_PR, k, PR, b)
-            _copy_rows(POOL_PM, k, PM, b)
-            MAXERR[b, 0], MAXERR[b, 1] = POOL_MAXERR[k, 0], POOL_MAXERR[k, 1]
-            LIMIT[b] = POOL_LIMIT[k]
-            STEP[b] = 0
-            RESET[b] = False
-            if has_d:
-                _anchor(0.0, b, SM, ANCHOR)
-                _tau_d(0.0, 0, b, KR, PR, SR, PM, ROT, ANCHOR, DLAST[b])
-            REW[b], TERM[b], TRUNC[b] = 0.0, False, False
+            _restart(b, POOL_IDX, POOL_X0, POOL_PP, POOL_PR, POOL_PM, POOL_MAXERR, POOL_LIMIT, X, PP, PR, PM, MAXERR,
+                     LIMIT, STEP, RESET, has_d, KR, SR, SM, ROT, ANCHOR, DLAST, REW, TERM, TRUNC)
             x = (X[b, 0], X[b, 1], X[b, 2], X[b, 3], X[b, 4])
-            bn = b if has_noise else 0
             chi0, chi1, rate0, rate1 = _kp.measure(x, math.sin(x[2]), NOISE[bn, 0], NOISE[bn, 1], NOISE[bn, 2],
                                                    NOISE[bn, 3])
             _observe(OBS, b, 0, N, chi0, chi1, rate0, rate1, REF, LOW, HIGH)
             continue
         n = STEP[b]
-        limit = LIMIT[b]
-        a0 = min(max(np.float64(ACTION[b, 0]), -1.0), 1.0)
-        a1 = min(max(np.float64(ACTION[b, 1]), -1.0), 1.0)
-        tau0 = min(max(scale * a0, -limit), limit)
-        tau1 = min(max(scale * a1, -limit), limit)
+        tau0, tau1 = _torques(ACTION, b, scale, LIMIT[b])
         x = (X[b, 0], X[b, 1], X[b, 2], X[b, 3], X[b, 4])
-        if has_d:
-            # τ_d at the stage times t_n + q δ, δ = h / (2S), q = 0 … 2S, of the robot's own episode time
-            # (the times simulate tabulates): q = 0 is the last period's end, kept; q = 2S is t_{n+1} = (n + 1) h.
-            # The multisine's anchor moves every `block` periods, as simulate's tables do.
-            offset = 2 * S * (n % block)
-            delta = 0.5 * (h / S)
-            t_n = n * h
-            for i in range(S):
-                for j in range(3):
-                    q = 2 * i + j
-                    if q == 0:
-                        for c in range(3):
-                            DIST[b, 0, c] = DLAST[b, c]
-                    elif j == 0:  # the previous substep's end: the same time
-                        for c in range(3):
-                            DIST[b, 3 * i, c] = DIST[b, 3 * i - 1, c]
-                    else:
-                        _tau_d((n + 1) * h if q == 2 * S else t_n + q * delta, offset + q, b, KR, PR, SR, PM, ROT, ANCHOR,
-                               DIST[b, 3 * i + j])
-            for c in range(3):
-                DLAST[b, c] = DIST[b, 3 * S - 1, c]
-            if (n + 1) % block == 0:
-                _anchor((n + 1) * h, b, SM, ANCHOR)
-        x = _kp.rk4_period(x, math.sin(x[2]), math.cos(x[2]), tau0, tau1, PP[b], DIST, b, has_d, h, S)
+        x = _period(b, n, x, tau0, tau1, PP, PR, PM, KR, SR, SM, ROT, ANCHOR, block, has_d, h, S, DIST, DLAST)
         n += 1
         STEP[b] = n
         for j in range(5):
@@ -203,15 +226,73 @@ def _run_range(lo, hi, args):
         TERM[b] = code != Stop.RUNNING
         TRUNC[b] = code == Stop.RUNNING and n == N
         RESET[b] = TERM[b] or TRUNC[b]  # next-step autoreset
-        bn = b if has_noise else 0
         chi0, chi1, rate0, rate1 = _kp.measure(x, sin_theta, NOISE[bn, 0], NOISE[bn, 1], NOISE[bn, 2], NOISE[bn, 3])
         _observe(OBS, b, n, N, chi0, chi1, rate0, rate1, REF, LOW, HIGH)
 
 
+@njit(inline="always")
+def _observe_pose(OBS, b, n, N, x, sin_theta, NOISE, bn, REF, LOW, HIGH):
+    """The observation of :meth:`fosmc.interop.gym.TrackingTask.pose_observation` into OBS[b] (10,) float32:
+    the measured pose (the state plus the noise row, :func:`fosmc.kernels.pose.measure`) against row n."""
+    theta = x[2] + NOISE[bn, 2]
+    sin_m = sin_theta if theta == x[2] else math.sin(theta)
+    meas = (x[0] + NOISE[bn, 0], x[1] + NOISE[bn, 1], theta, x[3] + NOISE[bn, 3], x[4] + NOISE[bn, 4], sin_m,
+            math.cos(theta))
+    e_x, e_y, _, _, e_t = _kin.pose_error(meas, REF, n)
+    v = (e_x, e_y, e_t, meas[3], meas[4], REF[n, 3], REF[n, 4], REF[n, 5], REF[n, 6], n / N)
+    for j in range(10):
+        value = np.float32(v[j]) if math.isfinite(v[j]) else np.float32(0.0)
+        OBS[b, j] = min(max(value, LOW[j]), HIGH[j])
+
+
+@njit
+def _run_range_pose(lo, hi, args):
+    """``_run_range`` on a plane path: the pose task's stop test (:func:`fosmc.kernels.pose.check`),
+    measurement, observation and cost."""
+    (ACTION, X, STEP, RESET, POOL_IDX, POOL_X0, POOL_PP, POOL_PR, POOL_PM, POOL_MAXERR, POOL_LIMIT,
+     PP, PR, PM, MAXERR, LIMIT, KR, SR, SM, ROT, ANCHOR, block, has_d, REF, N, h, S, scale, NOISE, has_noise,
+     w0, w1, lam, min_abs_sin, LOW, HIGH, DIST, DLAST, OBS, REW, TERM, TRUNC) = args
+    for b in range(lo, hi):
+        bn = b if has_noise else 0
+        if RESET[b]:
+            _restart(b, POOL_IDX, POOL_X0, POOL_PP, POOL_PR, POOL_PM, POOL_MAXERR, POOL_LIMIT, X, PP, PR, PM, MAXERR,
+                     LIMIT, STEP, RESET, has_d, KR, SR, SM, ROT, ANCHOR, DLAST, REW, TERM, TRUNC)
+            x = (X[b, 0], X[b, 1], X[b, 2], X[b, 3], X[b, 4])
+            _observe_pose(OBS, b, 0, N, x, math.sin(x[2]), NOISE, bn, REF, LOW, HIGH)
+            continue
+        n = STEP[b]
+        tau0, tau1 = _torques(ACTION, b, scale, LIMIT[b])
+        x = (X[b, 0], X[b, 1], X[b, 2], X[b, 3], X[b, 4])
+        x = _period(b, n, x, tau0, tau1, PP, PR, PM, KR, SR, SM, ROT, ANCHOR, block, has_d, h, S, DIST, DLAST)
+        n += 1
+        STEP[b] = n
+        for j in range(5):
+            X[b, j] = x[j]
+        sin_theta, cos_theta = math.sin(x[2]), math.cos(x[2])
+        code = _pose.check(x, sin_theta, cos_theta, (REF, REF, MAXERR[b, 0], MAXERR[b, 1], 0.0, 0.0), n)
+        effort = lam * (tau0 * tau0 + tau1 * tau1)
+        if code != Stop.RUNNING:
+            bound = w0 * MAXERR[b, 0] * MAXERR[b, 0] + w1 * MAXERR[b, 1] * MAXERR[b, 1]
+            REW[b] = -h * (effort + (N - n + 1) * bound)
+        else:
+            e_x, e_y, _, _, e_t = _kin.pose_error((x[0], x[1], x[2], x[3], x[4], sin_theta, cos_theta), REF, n)
+            REW[b] = -h * ((w0 * (e_x * e_x + e_y * e_y) + w1 * e_t * e_t) + effort)
+        TERM[b] = code != Stop.RUNNING
+        TRUNC[b] = code == Stop.RUNNING and n == N
+        RESET[b] = TERM[b] or TRUNC[b]  # next-step autoreset
+        _observe_pose(OBS, b, n, N, x, sin_theta, NOISE, bn, REF, LOW, HIGH)
+
+
 @njit
 def step_all(args):
-    """Every sub-environment, one after another (args[1] is X (B, 5))."""
+    """Every sub-environment, one after another (args[1] is X (B, 5)), on the chart."""
     _run_range(0, args[1].shape[0], args)
+
+
+@njit
+def step_all_pose(args):
+    """``step_all`` on a plane path."""
+    _run_range_pose(0, args[1].shape[0], args)
 
 
 @njit(parallel=True)
@@ -222,6 +303,16 @@ def step_all_parallel(args, chunks):
     for c in numba.prange(chunks):
         lo = np.int64(c) * size
         _run_range(lo, min(lo + size, B), args)
+
+
+@njit(parallel=True)
+def step_all_pose_parallel(args, chunks):
+    """``step_all_parallel`` on a plane path."""
+    B = args[1].shape[0]
+    size = (B + chunks - 1) // chunks
+    for c in numba.prange(chunks):
+        lo = np.int64(c) * size
+        _run_range_pose(lo, min(lo + size, B), args)
 
 
 #: numba's thread pool is process-wide: one parallel step at a time, whatever the Python threads.
@@ -289,6 +380,7 @@ class TrackingVectorEnv(gymnasium.vector.VectorEnv):
         self.task = task = TrackingTask.from_scenario(scn, action_scale=action_scale, error_weights=error_weights,
                                                       torque_weight=torque_weight, velocity_bound=velocity_bound)
         self.scenario, self.randomize, self.threads = scn, bool(randomize), int(threads)
+        self._pose = task.task == "pose"
         self.num_envs = B
         self.render_mode = None
         self.single_action_space = spaces.Box(-1.0, 1.0, shape=(2,), dtype=np.float32)
@@ -321,8 +413,9 @@ class TrackingVectorEnv(gymnasium.vector.VectorEnv):
         self._limit = np.zeros(B)
         self._dist = np.zeros((B, 3 * scn.time.substeps, 3))
         self._dlast = np.zeros((B, 3))  # τ_d at each robot's current sample time
-        self._noise_zero = np.zeros((1, 4))
-        self._std = np.zeros((B, 4))  # each robot's sensor-noise standard deviations [y, Θ, ẏ, Θ̇]
+        width = 5 if self._pose else 4
+        self._noise_zero = np.zeros((1, width))
+        self._std = np.zeros((B, width))  # each robot's sensor-noise standard deviations [y, Θ, ẏ, Θ̇] ([x, y, Θ, v, ω])
         self._noisy = False
         self._pool = None
         self._pool_next = 0
@@ -346,7 +439,8 @@ class TrackingVectorEnv(gymnasium.vector.VectorEnv):
         # from [uncertainty] changes amplitudes, phases and the sinusoids' own frequencies only).
         _, par, _ = _kd.pack(problem.disturbance, P)
         limit = np.full(P, np.inf) if problem.torque_limit is None else problem.torque_limit[:, 0].copy()
-        std = np.concatenate([per_run(runs, "sensor.noise_chi"), per_run(runs, "sensor.noise_chi_dot")], axis=1)
+        fields = ("sensor.noise_pose", "sensor.noise_nu") if self._pose else ("sensor.noise_chi", "sensor.noise_chi_dot")
+        std = np.concatenate([per_run(runs, f) for f in fields], axis=1)
         rest = par[~self._ms] if not self._ms.all() else np.zeros((1,) + par.shape[1:])
         self._pool = dict(x0=np.ascontiguousarray(problem.x0), pp=np.ascontiguousarray(problem.plant.kernel_constants(P)),
                           par_rest=np.ascontiguousarray(rest), par_ms=np.ascontiguousarray(par[self._ms]),
@@ -374,7 +468,7 @@ class TrackingVectorEnv(gymnasium.vector.VectorEnv):
         if not self._noisy:
             return self._noise_zero, False
         std = self._std
-        return np.ascontiguousarray(self.np_random.standard_normal((self.num_envs, 4)) * std), True
+        return np.ascontiguousarray(self.np_random.standard_normal(std.shape) * std), True
 
     def _call(self, actions: np.ndarray):
         task = self.task
@@ -390,11 +484,12 @@ class TrackingVectorEnv(gymnasium.vector.VectorEnv):
                 task.action_scale, noise, has_noise, float(task.error_weights[0]), float(task.error_weights[1]),
                 task.torque_weight, self._min_abs_sin, task.low, task.high, self._dist, self._dlast, obs, rew, term, trunc)
         if self.threads == 1:
-            step_all(args)
+            (step_all_pose if self._pose else step_all)(args)
         else:
             with _PARALLEL:
                 numba.set_num_threads(self.threads)
-                step_all_parallel(args, 8 * self.threads)  # a few ranges per thread: a late thread takes fewer
+                # a few ranges per thread: a late thread takes fewer
+                (step_all_pose_parallel if self._pose else step_all_parallel)(args, 8 * self.threads)
         return obs, rew, term, trunc
 
     # ------------------------------------------------------------------ the API
