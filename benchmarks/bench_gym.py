@@ -1,6 +1,7 @@
 """Environment steps per second of the gymnasium environments (fosmc.interop.gym, gym_vector),
 with a random policy: the batched VectorEnv at two B and both thread counts, and the single
-environment on the model plant, with a residual controller and on MuJoCo.
+environment on the model plant, with a residual controller and on MuJoCo; the batched and the
+single environment on the full-pose ``circle`` scenario too.
 
 ``python benchmarks/bench_gym.py`` prints the section; ``python benchmarks/run.py gym --write``
 records it in BENCHMARKS.md. The target of issue 20: ≥ 10⁶ env-steps/s on 2 cores.
@@ -28,7 +29,7 @@ from fosmc.config import load_scenario
 from fosmc.interop.gym_vector import TrackingVectorEnv
 
 B, threads, steps, repeats, calm = int(sys.argv[1]), int(sys.argv[2]), int(sys.argv[3]), int(sys.argv[4]), sys.argv[5] == "1"
-scn = load_scenario("paper")
+scn = load_scenario(sys.argv[6])
 if calm:
     scn = scn.replace({"disturbance.terms": []})
 envs = TrackingVectorEnv(B, scn, threads=threads)
@@ -48,12 +49,12 @@ print(json.dumps(out))
 """
 
 
-def _vector(B: int, threads: int, calm: bool = False) -> tuple[float, float, float]:
+def _vector(B: int, threads: int, calm: bool = False, scenario: str = "paper") -> tuple[float, float, float]:
     """(wall env-steps/s, env-steps per CPU-second, episodes ended per 1000 env-steps), medians."""
     # Idle OpenMP threads sleep instead of spinning, which on a shared machine takes the other core.
     env = {**os.environ, "OMP_WAIT_POLICY": "PASSIVE"}
     proc = subprocess.run([sys.executable, "-c", _CHILD, str(B), str(threads), str(STEPS), str(REPEATS),
-                           "1" if calm else "0"], capture_output=True, text=True, check=True, env=env)
+                           "1" if calm else "0", scenario], capture_output=True, text=True, check=True, env=env)
     runs = json.loads(proc.stdout)
     n = B * STEPS
     return (statistics.median(n / wall for wall, _, _ in runs), statistics.median(n / cpu for _, cpu, _ in runs),
@@ -87,10 +88,14 @@ def run() -> str:
             rows.append(f"| paper | {B} | {threads} | {wall / 1e6:.2f} M | {cpu / 1e6:.2f} M | {ends:.2f} |")
     wall, cpu, ends = _vector(4096, 1, calm=True)
     rows.append(f"| paper without τ_d | 4096 | 1 | {wall / 1e6:.2f} M | {cpu / 1e6:.2f} M | {ends:.2f} |")
+    for threads in (1, 2):  # the full-pose task (a plane path: the pose stop test, Kanayama's error)
+        wall, cpu, ends = _vector(4096, threads, scenario="circle")
+        rows.append(f"| circle (full pose) | 4096 | {threads} | {wall / 1e6:.2f} M | {cpu / 1e6:.2f} M | {ends:.2f} |")
     scn = load_scenario("paper")
     single = _single(scn, 3000)
     residual = _single(scn, 3000, controller="proposed")
     mujoco = _single(scn, 300, controller="proposed", plant="mujoco")
+    pose = _single(load_scenario("circle"), 3000, controller="pose_fosmc")
     verdict = "met" if best[0] >= 1e6 else "not met"
     return "\n".join([
         "## gym — `fosmc.interop.gym` and `fosmc.interop.gym_vector`",
@@ -117,6 +122,7 @@ def run() -> str:
         f"| model plant, torques | {single:,.0f} |",
         f"| model plant, residual on `proposed` | {residual:,.0f} |",
         f"| MuJoCo, residual on `proposed` | {mujoco:,.0f} |",
+        f"| circle (full pose), model plant, residual on `pose_fosmc` | {pose:,.0f} |",
     ])
 
 
