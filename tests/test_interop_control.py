@@ -144,3 +144,40 @@ def test_bad_arguments_name_themselves():
         fc.plant(short(**{"time.integrator": "rk45"}), dt=1e-3)
     with pytest.raises(ValueError, match="`controller`"):
         fc.controller(short(), "nonsense")
+
+
+# ---------------------------------------------------------------------------- the full-pose task (plane paths)
+def short_pose(name: str = "circle", final: float = 0.5):
+    return fosmc.load_scenario(name).replace({"time.final": final})
+
+
+def test_pose_plant_and_controller_have_the_pose_signals():
+    for sys in (fc.plant("circle"), fc.plant("circle", dt=1e-3)):
+        assert sys.state_labels == list(fc.PLANT_STATES) and sys.input_labels == ["tau_R", "tau_L"]
+        assert sys.output_labels == ["x", "y", "theta", "v", "omega"] == list(fc.POSE_OUTPUTS)
+    ctrl = fc.controller("circle", "pose_fosmc")
+    assert ctrl.input_labels == list(fc.POSE_OUTPUTS) and ctrl.output_labels == ["tau_R", "tau_L"]
+    assert ctrl.dt == 1e-3 and fc.outputs_of("lemniscate") == fc.POSE_OUTPUTS
+
+
+@pytest.mark.parametrize("scenario, name", [("circle", "pose_fosmc"), ("circle", "kanayama_pd"),
+                                            ("lemniscate", "backstepping")])
+def test_pose_interconnect_round_trip_reproduces_simulate(scenario, name):
+    scn = short_pose(scenario)
+    res = fosmc.simulate(scn, name)
+    T = np.arange(scn.time.n_steps + 1) * scn.time.step
+    resp = ct.input_output_response(fc.closed_loop(scn, name), T, 0, fc.initial_state(scn))
+    assert resp.output_labels == ["x", "y", "theta", "v", "omega", "tau_R", "tau_L"]
+    y = resp.outputs
+    np.testing.assert_allclose(y[0:5].T, res.x[:, 0], rtol=0, atol=1e-12)
+    np.testing.assert_allclose(y[5:7].T, res.tau[:, 0], rtol=0, atol=1e-12)
+    assert np.max(np.abs(y[5:7])) > 0.01  # the controller acted
+
+
+def test_a_controller_of_the_other_task_is_refused_naming_the_argument():
+    with pytest.raises(ValueError, match="`controller` .proposed. solves the chart task.*pose_fosmc"):
+        fc.controller("circle", "proposed")
+    with pytest.raises(ValueError, match="`controller` .kanayama_pd. solves the pose task.*ntsmc"):
+        fc.closed_loop(short(), "kanayama_pd")
+    with pytest.raises(ValueError, match="`scenario` 'circle' is a plane path"):
+        fc.error_dynamics("circle", 1.0)

@@ -35,6 +35,7 @@ __all__ = [
     "ControllerSpec",
     "ENTRY_POINT_GROUP",
     "GAIN_SECTIONS",
+    "for_task",
     "load",
     "load_plugins",
     "register",
@@ -137,6 +138,27 @@ def load() -> None:
     if not _loaded:  # import_module costs ~60 µs even when done, and every validation asks
         importlib.import_module(_SHIPPED)  # its first import registers the shipped controllers, then the plug-ins
         _loaded = True
+
+
+def for_task(name: str, task: str, scenario: str = "", argument: str = "controller") -> ControllerSpec:
+    """The registered controller ``name``, checked to solve ``task`` ("chart" or "pose").
+
+    An unknown name or one of the other task is refused with a ValueError naming ``argument``
+    (the parameter or option the caller took it from) and the controllers that fit.
+    """
+    load()
+    if name not in CONTROLLERS:
+        load_plugins()
+    if name not in CONTROLLERS:
+        raise ValueError(f"`{argument}` must be one of {', '.join(CONTROLLERS)}, got {name!r}")
+    spec = CONTROLLERS[name]
+    if spec.task != task:
+        fits = [n for n, s in CONTROLLERS.items() if s.task == task]
+        what = "a plane path in full pose (reference.kind = 'path')" if task == "pose" else "the paper's chart χ = [y, Θ]"
+        where = f"scenario {scenario!r}" if scenario else "the scenario"
+        raise ValueError(f"`{argument}` {name!r} solves the {spec.task} task, but {where} tracks {what}: give one of "
+                         f"{', '.join(fits)}")
+    return spec
 
 
 #: Whether :func:`load` has imported the shipped controllers.

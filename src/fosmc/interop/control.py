@@ -5,20 +5,26 @@ dynamics about a reference.
 ``plant(scenario)``         the true robot (2.1) as a continuous ``control.NonlinearIOSystem``:
                             states x, y, Θ, v, ω (m, m, rad, m/s, rad/s), inputs τ_R, τ_L (N·m),
                             outputs x, y, Θ, ẏ, Θ̇ (the chart measurement χ, χ̇ and x), with the
-                            scenario's disturbance τ_d(t)
+                            scenario's disturbance τ_d(t); on a plane path (the full-pose task,
+                            ``reference.kind = "path"``) outputs x, y, Θ, v, ω, the pose
+                            controllers' measurement
 ``plant(scenario, dt=h)``   the same robot sampled with a zero-order hold: one step is RK4 over
                             [t_n, t_n + h) with τ held, exactly the plant step of ``simulate``
-``controller(scenario, n)``  any registered controller as a discrete-time system (dt = h):
-                            inputs y, Θ, ẏ, Θ̇, outputs τ_R, τ_L (after the torque limit)
+``controller(scenario, n)``  any registered controller of the scenario's task as a discrete-time
+                            system (dt = h): inputs y, Θ, ẏ, Θ̇ (a plane path: x, y, Θ, v, ω),
+                            outputs τ_R, τ_L (after the torque limit)
 ``closed_loop(scenario, n)``  the two joined by ``control.interconnect``
 ``error_dynamics(s, t)``    (A, B) of the error χ̄ = χ_d − χ linearised about the reference at t
 ``error_system(scenario)``  those error dynamics as a nonlinear system, for ``control.linearize``
+                            (the chart only)
 =========================  ====================================================================
 
 Round trip. ``control.input_output_response(closed_loop(s, name), T)`` on T = n h reproduces
 ``fosmc.simulate(s, name)`` to rounding (``tests/test_interop_control.py``): the same
-controller arithmetic, the same torque map and limit, the same RK4 and τ_d. python-control
-joins systems of one time base only, so the loop uses the sampled plant; the continuous one
+controller arithmetic, the same torque map and limit (the chart's (TᵀB)⁻¹ at the measured
+heading, or the pose task's τ = (r_w/2)[F + M/R, F − M/R]), the same RK4 and τ_d. A controller
+of the other task (``controller("circle", "proposed")``) is refused with a message naming
+``controller``. python-control joins systems of one time base only, so the loop uses the sampled plant; the continuous one
 serves analysis (``control.linearize``, ``control.find_eqpt``, open-loop responses). Not
 modelled here: sensor noise (the systems see the true state) and the stop rules.
 
@@ -50,6 +56,8 @@ References
 .. [1] Kumar & Chaudhary 2025, eq. (2.1)–(2.6).
 .. [2] python-control documentation, "Nonlinear system models" and "Interconnected I/O systems"
    (``NonlinearIOSystem``, ``interconnect``, ``input_output_response``, ``linearize``).
+.. [3] Y. Kanayama, Y. Kimura, F. Miyazaki, T. Noguchi, Proc. IEEE ICRA 1990, 384–389 (the pose
+   controllers' measurement and torque map, :mod:`fosmc.kernels.pose`).
 """
 
 from __future__ import annotations
@@ -63,11 +71,13 @@ from fosmc.config import Scenario, load_scenario
 from fosmc.controllers import Controller, Measurement, build_controller
 from fosmc.kernels import chart as _chart
 from fosmc.kernels import plant as _kp
+from fosmc.kernels import pose as _pose
+from fosmc.pose import PathTable, PoseMeasurement
 from fosmc.problem import Problem
 from fosmc.trajectories import ReferenceTable
 
 __all__ = [
-    "PLANT_STATES", "PLANT_INPUTS", "PLANT_OUTPUTS", "ERROR_STATES",
+    "PLANT_STATES", "PLANT_INPUTS", "PLANT_OUTPUTS", "POSE_OUTPUTS", "ERROR_STATES", "outputs_of",
     "plant", "controller", "closed_loop", "initial_state", "error_dynamics", "error_system", "feedforward",
 ]
 
@@ -75,6 +85,8 @@ __all__ = [
 PLANT_STATES = ("x", "y", "theta", "v", "omega")
 PLANT_INPUTS = ("tau_R", "tau_L")
 PLANT_OUTPUTS = ("x", "y", "theta", "y_dot", "theta_dot")
+#: The plant's outputs on a plane path (the pose controllers' measurement: the pose and ν = [v, ω]).
+POSE_OUTPUTS = ("x", "y", "theta", "v", "omega")
 #: The error state e = [χ̄, χ̄̇] (m, rad, m/s, rad/s).
 ERROR_STATES = ("error_y", "error_theta", "error_rate_y", "error_rate_theta")
 _MEASUREMENT = PLANT_OUTPUTS[1:]
@@ -89,6 +101,17 @@ def _problem(scenario: str | Scenario) -> Problem:
 def _outputs(x: np.ndarray) -> np.ndarray:
     """[x, y, Θ, ẏ, Θ̇] of a state (5,): ẏ = v sin Θ (2.4)."""
     return np.array([x[0], x[1], x[2], x[3] * math.sin(x[2]), x[4]])
+
+
+def _pose_outputs(x: np.ndarray) -> np.ndarray:
+    """[x, y, Θ, v, ω] of a state (5,): the state itself."""
+    return np.array(x, dtype=float).reshape(5)
+
+
+def outputs_of(scenario: str | Scenario) -> tuple[str, ...]:
+    """The plant's output names for a scenario: :data:`PLANT_OUTPUTS` on the chart, :data:`POSE_OUTPUTS` on a plane path."""
+    scn = scenario if isinstance(scenario, Scenario) else load_scenario(scenario)
+    return POSE_OUTPUTS if scn.reference.task == "pose" else PLANT_OUTPUTS
 
 
 def plant(scenario: str | Scenario, *, dt: float | None = None, disturbance: bool = True,
@@ -111,12 +134,16 @@ def plant(scenario: str | Scenario, *, dt: float | None = None, disturbance: boo
     Returns
     -------
     control.NonlinearIOSystem
-        States :data:`PLANT_STATES`, inputs :data:`PLANT_INPUTS`, outputs :data:`PLANT_OUTPUTS`.
+        States :data:`PLANT_STATES`, inputs :data:`PLANT_INPUTS`, outputs :data:`PLANT_OUTPUTS`
+        (a plane path: :data:`POSE_OUTPUTS`).
     """
     problem = _problem(scenario)
     d = problem.disturbance if disturbance else None
-    common = dict(states=list(PLANT_STATES), inputs=list(PLANT_INPUTS), outputs=list(PLANT_OUTPUTS), name=name)
-    out = lambda t, x, u, params=None: _outputs(x)  # noqa: E731
+    pose = problem.task == "pose"
+    outputs = POSE_OUTPUTS if pose else PLANT_OUTPUTS
+    common = dict(states=list(PLANT_STATES), inputs=list(PLANT_INPUTS), outputs=list(outputs), name=name)
+    measure = _pose_outputs if pose else _outputs
+    out = lambda t, x, u, params=None: measure(x)  # noqa: E731
     if dt is None:
         rhs = problem.plant.rhs
 
@@ -158,11 +185,14 @@ def plant(scenario: str | Scenario, *, dt: float | None = None, disturbance: boo
 # ---------------------------------------------------------------------------- the controller
 class _SampledController:
     """A fosmc controller behind python-control's (t, x, u) calls; its state object is kept here
-    and advanced once per sample (see the module docstring)."""
+    and advanced once per sample (see the module docstring). The chart's measurement and torque
+    map; :class:`_SampledPoseController` the pose task's."""
+
+    inputs = _MEASUREMENT
 
     def __init__(self, ctrl: Controller, problem: Problem) -> None:
         self.ctrl, self.problem, self.h = ctrl, problem, problem.h
-        self.table = ReferenceTable(problem.reference, problem.h)
+        self.table = self._table(problem)
         half_rw, inv_R = problem.chart.torque_constants(1)
         self.half_rw, self.inv_R = half_rw, inv_R
         self.limit = np.full(1, np.inf) if problem.torque_limit is None else problem.torque_limit[:, 0].copy()
@@ -170,6 +200,32 @@ class _SampledController:
         self.state, self.n = None, -1  # the state after sample n (n = −1: nothing yet)
         self._trial: dict = {}
 
+    # ---- the task's part
+    @staticmethod
+    def _table(problem: Problem):
+        return ReferenceTable(problem.reference, problem.h)
+
+    def _reference(self, n: int):
+        return self.table.sample(n).batched(1)
+
+    def _measurement(self, y: np.ndarray):
+        """The controller's measurement of the inputs y, or None where it cannot act (non-finite, or
+        python-control's first all-zero guess while it settles an interconnection: a heading in the
+        chart's singular band)."""
+        if not (np.all(np.isfinite(y)) and abs(math.sin(y[1])) >= self.problem.min_abs_sin):
+            return None
+        return Measurement(np.array([[y[0], y[1]]]), np.array([[y[2], y[3]]]))
+
+    def _first(self, measurement):
+        return Measurement(measurement.chi.copy(), measurement.chi_dot.copy())
+
+    def _torques(self, measurement, u: np.ndarray) -> np.ndarray:
+        tau_cmd, tau = np.empty((1, 2)), np.empty((1, 2))
+        _chart.actuate_rows(np.ascontiguousarray(measurement.chi[:, 1]), u, self.half_rw, self.inv_R, self.limit,
+                            self.has_limit, tau_cmd, tau)
+        return tau
+
+    # ---- the sample bookkeeping
     def _sample(self, t, x) -> int:
         n = int(round(float(np.asarray(x).reshape(-1)[0])))
         if abs(t - n * self.h) > 0.25 * self.h:
@@ -185,23 +241,17 @@ class _SampledController:
         hit = self._trial.get(key)
         if hit is not None:
             return hit
-        y = np.asarray(u, dtype=float).reshape(4)
-        chi, chi_dot = np.array([[y[0], y[1]]]), np.array([[y[2], y[3]]])
-        if not (np.all(np.isfinite(y)) and abs(math.sin(y[1])) >= self.problem.min_abs_sin):
-            # not a measurement the controller can act on (python-control's first guess while it
-            # settles an interconnection is all zeros): no controller step, and a finite placeholder
-            # (a NaN would never compare equal, and python-control would report an algebraic loop)
+        measurement = self._measurement(np.asarray(u, dtype=float).reshape(len(self.inputs)))
+        if measurement is None:
+            # no controller step, and a finite placeholder (a NaN would never compare equal, and
+            # python-control would report an algebraic loop)
             hit = (np.zeros(2), None)
         else:
-            ref = self.table.sample(n).batched(1)
-            measurement = Measurement(chi, chi_dot)
+            ref = self._reference(n)
             with np.errstate(all="ignore"):
-                state = self.ctrl.init(1, Measurement(chi.copy(), chi_dot.copy()), ref) if n == 0 else self.state.copy()
-                u_chi, state = self.ctrl.step(n * self.h, measurement, ref, state)
-            tau_cmd, tau = np.empty((1, 2)), np.empty((1, 2))
-            _chart.actuate_rows(np.ascontiguousarray(chi[:, 1]), np.ascontiguousarray(u_chi, dtype=np.float64),
-                             self.half_rw, self.inv_R, self.limit, self.has_limit, tau_cmd, tau)
-            hit = (tau[0].copy(), state)
+                state = self.ctrl.init(1, self._first(measurement), ref) if n == 0 else self.state.copy()
+                u_task, state = self.ctrl.step(n * self.h, measurement, ref, state)
+            hit = (self._torques(measurement, np.ascontiguousarray(u_task, dtype=np.float64))[0].copy(), state)
         if len(self._trial) > 8:
             self._trial.clear()
         self._trial[key] = hit
@@ -221,6 +271,33 @@ class _SampledController:
         return np.array([n + 1.0])
 
 
+class _SampledPoseController(_SampledController):
+    """The same for a pose controller on a plane path: inputs x, y, Θ, v, ω; u = [F, M] and
+    τ = sat((r_w/2)[F + M/R, F − M/R]) (:func:`fosmc.kernels.pose.torque_batch`)."""
+
+    inputs = POSE_OUTPUTS
+
+    @staticmethod
+    def _table(problem: Problem):
+        return PathTable(problem.reference, problem.h)
+
+    def _reference(self, n: int):
+        return self.table.sample(n)
+
+    def _measurement(self, y: np.ndarray):
+        if not np.all(np.isfinite(y)):
+            return None
+        return PoseMeasurement(np.array([y[:3]]), np.array([y[3:]]))
+
+    def _first(self, measurement):
+        return PoseMeasurement(measurement.pose.copy(), measurement.nu.copy())
+
+    def _torques(self, measurement, u: np.ndarray) -> np.ndarray:
+        tau_cmd, tau = np.empty((1, 2)), np.empty((1, 2))
+        _pose.torque_batch(u, self.half_rw, self.inv_R, self.limit, self.has_limit, tau_cmd, tau)
+        return tau
+
+
 def controller(scenario: str | Scenario, name: str | None = None, *, sysname: str = "controller") -> ct.NonlinearIOSystem:
     """A registered controller as a discrete-time python-control system (dt = h).
 
@@ -238,26 +315,37 @@ def controller(scenario: str | Scenario, name: str | None = None, *, sysname: st
     control.NonlinearIOSystem
         State ``sample`` (the index n; the controller's own state is kept outside, see the
         module docstring; start it at 0), inputs ``y, theta, y_dot, theta_dot`` (m, rad, m/s,
-        rad/s), outputs ``tau_R, tau_L`` (N·m, after the torque limit).
+        rad/s; a plane path: ``x, y, theta, v, omega`` in m, m, rad, m/s, rad/s), outputs
+        ``tau_R, tau_L`` (N·m, after the torque limit).
+
+    Raises
+    ------
+    ValueError
+        ``name`` is not registered, or solves the other task than the scenario's (a chart
+        controller on a plane path, or the reverse).
     """
+    from fosmc.registry import for_task
+
     problem = _problem(scenario)
-    ctrl = build_controller(name or problem.scenarios[0].controllers[0], problem)
-    sampled = _SampledController(ctrl, problem)
+    name = name or problem.scenarios[0].controllers[0]
+    for_task(name, problem.task, problem.scenarios[0].name)
+    ctrl = build_controller(name, problem)
+    sampled = (_SampledPoseController if problem.task == "pose" else _SampledController)(ctrl, problem)
     return ct.NonlinearIOSystem(sampled.update, sampled.output, dt=problem.h, states=["sample"],
-                                inputs=list(_MEASUREMENT), outputs=list(PLANT_INPUTS), name=sysname)
+                                inputs=list(sampled.inputs), outputs=list(PLANT_INPUTS), name=sysname)
 
 
 def closed_loop(scenario: str | Scenario, name: str | None = None) -> ct.InterconnectedSystem:
     """The sampled plant and the controller joined by signal name (``control.interconnect``).
 
-    No inputs; outputs the plant's :data:`PLANT_OUTPUTS` and the torques ``tau_R, tau_L``;
-    states the plant's five and the controller's sample index. The initial state is
-    ``np.append(problem.x0[0], 0.0)`` (see :func:`initial_state`).
+    No inputs; outputs the plant's :data:`PLANT_OUTPUTS` (a plane path: :data:`POSE_OUTPUTS`)
+    and the torques ``tau_R, tau_L``; states the plant's five and the controller's sample
+    index. The initial state is ``np.append(problem.x0[0], 0.0)`` (see :func:`initial_state`).
     """
     scn = scenario if isinstance(scenario, Scenario) else load_scenario(scenario)
-    robot = plant(scn, dt=scn.time.step)
     ctrl = controller(scn, name)
-    signals = list(PLANT_OUTPUTS) + list(PLANT_INPUTS)
+    robot = plant(scn, dt=scn.time.step)
+    signals = list(outputs_of(scn)) + list(PLANT_INPUTS)
     return ct.interconnect([robot, ctrl], inplist=[], outlist=signals, outputs=signals, name=f"{scn.name} closed loop")
 
 
@@ -268,6 +356,15 @@ def initial_state(scenario: str | Scenario) -> np.ndarray:
 
 
 # ---------------------------------------------------------------------------- error dynamics
+def _chart_problem(scenario: str | Scenario) -> Problem:
+    problem = _problem(scenario)
+    if problem.task == "pose":
+        raise ValueError(f"`scenario` {problem.scenarios[0].name!r} is a plane path (the full-pose task): the "
+                         "linearised error dynamics here are the chart's χ̄ = χ_d − χ; linearise the pose plant "
+                         "(plant(scenario)) with control.linearize instead")
+    return problem
+
+
 def _nominal(problem: Problem) -> tuple[float, float, float, float, float]:
     p = problem.nominal
     val = lambda v: float(np.asarray(v, dtype=float).reshape(-1)[0])  # noqa: E731
@@ -298,7 +395,7 @@ def feedforward(scenario: str | Scenario, t: float, *, input: str = "u") -> np.n
     u_ff = M̄(χ_d) χ̈_d + V̄(χ_d, χ̇_d) χ̇_d with the nominal robot (2.6) (no friction, no τ_d).
     """
     _check_input(input)
-    problem = _problem(scenario)
+    problem = _chart_problem(scenario)
     return _feedforward(problem, float(t), input)
 
 
@@ -339,7 +436,7 @@ def error_dynamics(scenario: str | Scenario, t: float, *, input: str = "u") -> t
     .. [1] Kumar & Chaudhary 2025, eq. (2.6) (M̄, V̄, Tᵀ B).
     """
     _check_input(input)
-    problem = _problem(scenario)
+    problem = _chart_problem(scenario)
     m, inertia, rw, R, d = _nominal(problem)
     ref = problem.reference.sample(float(t))
     th = ref.chi[0, 1]
@@ -375,7 +472,7 @@ def error_system(scenario: str | Scenario, *, input: str = "u", name: str = "err
     ``tau_R, tau_L``, outputs the states): ``control.linearize(sys, 0, feedforward(s, t), t=t)``
     gives :func:`error_dynamics` (to the finite differences' accuracy)."""
     _check_input(input)
-    problem = _problem(scenario)
+    problem = _chart_problem(scenario)
     m, inertia, rw, R, d = _nominal(problem)
     reference = problem.reference
 

@@ -115,8 +115,7 @@ from fosmc.loop.stops import REASONS
 from fosmc.problem import Problem, build_reference
 from fosmc.trajectories import ReferenceTable
 
-__all__ = ["ENV_ID", "OBSERVATION", "POSE_OBSERVATION", "STOP_REASONS", "TrackingEnv", "TrackingTask",
-           "scenario_for", "check_controller"]
+__all__ = ["ENV_ID", "OBSERVATION", "POSE_OBSERVATION", "STOP_REASONS", "TrackingEnv", "TrackingTask", "scenario_for"]
 
 #: The registered id.
 ENV_ID = "fosmc/Tracking-v0"
@@ -153,25 +152,6 @@ def scenario_for(scenario: str | Scenario, plant: str | None = None) -> Scenario
             raise ValueError(f"`plant` must be 'model' or 'mujoco', got {plant!r}")
         scn = scn.replace({"plant.kind": plant})
     return scn
-
-
-def check_controller(controller: str | None, scenario: Scenario, argument: str = "controller") -> None:
-    """Refuse a controller that is not registered or solves another task than the scenario's,
-    with a message naming ``argument``."""
-    if controller is None:
-        return
-    from fosmc.controllers import CONTROLLERS, load_plugins
-
-    if controller not in CONTROLLERS:
-        load_plugins()
-    if controller not in CONTROLLERS:
-        raise ValueError(f"`{argument}` must be None or one of {', '.join(CONTROLLERS)}, got {controller!r}")
-    task = scenario.reference.task
-    if CONTROLLERS[controller].task != task:
-        fits = [name for name, spec in CONTROLLERS.items() if spec.task == task]
-        what = "a plane path in full pose" if task == "pose" else "the paper's chart χ = [y, Θ]"
-        raise ValueError(f"`{argument}` {controller!r} solves the {CONTROLLERS[controller].task} task, but scenario "
-                         f"{scenario.name!r} tracks {what}: give one of {', '.join(fits)}")
 
 
 @dataclass(frozen=True)
@@ -380,7 +360,10 @@ class TrackingEnv(gymnasium.Env):
         if render_mode is not None:
             raise ValueError(f"`render_mode` must be None (this environment does not render), got {render_mode!r}")
         scn = scenario_for(scenario, plant)
-        check_controller(controller, scn)
+        if controller is not None:
+            from fosmc.registry import for_task
+
+            for_task(controller, scn.reference.task, scn.name)
         if randomize and scn.uncertainty is None:
             raise ValueError(f"`randomize` needs an [uncertainty] table, and scenario {scn.name!r} has none")
         self.task = TrackingTask.from_scenario(scn, action_scale=action_scale, error_weights=error_weights,
