@@ -24,9 +24,9 @@ Round trip. ``control.input_output_response(closed_loop(s, name), T)`` on T = n 
 controller arithmetic, the same torque map and limit (the chart's (TᵀB)⁻¹ at the measured
 heading, or the pose task's τ = (r_w/2)[F + M/R, F − M/R]), the same RK4 and τ_d. A controller
 of the other task (``controller("circle", "proposed")``) is refused with a message naming
-``controller``. python-control joins systems of one time base only, so the loop uses the sampled plant; the continuous one
-serves analysis (``control.linearize``, ``control.find_eqpt``, open-loop responses). Not
-modelled here: sensor noise (the systems see the true state) and the stop rules.
+``controller``. python-control joins systems of one time base only, so the loop uses the
+sampled plant; the continuous one serves analysis (``control.linearize``,
+``control.find_eqpt``, open-loop responses). Not modelled here: sensor noise (the systems see the true state) and the stop rules.
 
 The controller's state. A fosmc controller's state (the fractional derivative's memory, the
 network weights, …) is an object, not a vector of floats, so it lives *outside*
