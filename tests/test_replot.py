@@ -134,3 +134,36 @@ def test_an_existing_file_is_never_overwritten(outputs, tmp_path):
     res = run("plot", outputs / "sim", "-o", target)
     assert res.exit_code == 2 and "never overwrites" in res.output
     assert target.read_bytes() == b"precious"
+
+
+def test_a_pose_result_draws_the_pose_errors_and_the_path_with_the_reference_path(tmp_path):
+    """On the outputs of ``fosmc simulate circle``: the default series are the pose task's."""
+    folder = tmp_path / "circle"
+    res = run("simulate", "circle", *SHORT, "-o", folder, "--no-plot")
+    assert res.exit_code == 0, res.output
+    traces = load_traces([folder])
+    assert sorted(t.controller for t in traces) == ["backstepping", "kanayama_pd", "pose_fosmc"]
+    fig = figure(traces)  # the default series
+    labels = [ax.get_ylabel() for ax in fig.axes]
+    assert labels[:3] == ["pose_error[x] (m)", "pose_error[y] (m)", "pose_error[theta] (rad)"]
+    assert "error" not in " ".join(labels).replace("pose_error", "")
+    for k in range(3):
+        for line, tr in zip(fig.axes[k].get_lines(), traces):
+            np.testing.assert_array_equal(line.get_ydata(), tr.series["pose_error"][:, k])
+            assert to_rgba(line.get_color()) == to_rgba(STYLES[tr.controller]["color"])
+    path = fig.axes[-1]
+    assert path.get_xlabel() == "x (m)" and path.get_ylabel() == "y (m)"
+    lines = path.get_lines()
+    np.testing.assert_array_equal(lines[0].get_xdata(), traces[0].series["x"][:, 0])
+    np.testing.assert_array_equal(lines[0].get_ydata(), traces[0].series["x"][:, 1])
+    reference = [line for line in lines if line.get_label() == "reference"]
+    assert len(reference) == 1  # drawn once, from the plane path's pose_d
+    np.testing.assert_array_equal(reference[0].get_xdata(), traces[0].series["pose_d"][:, 0])
+    np.testing.assert_array_equal(reference[0].get_ydata(), traces[0].series["pose_d"][:, 1])
+    out = run("plot", folder, "-o", tmp_path / "circle.png")
+    assert out.exit_code == 0, out.output
+    assert (tmp_path / "circle.png").stat().st_size > 10_000
+    out = run("plot", folder / "pose_fosmc", "--series", "position_error", "--series", "path", "-o", tmp_path / "p.pdf")
+    assert out.exit_code == 0, out.output
+    out = run("plot", folder, "--series", "error", "-o", tmp_path / "bad.png")  # the chart's series: not in a pose run
+    assert out.exit_code == 2 and "`--series` 'error'" in out.output

@@ -17,10 +17,12 @@ one ``series/<chunk>.npz`` of a study  its runs
 A folder of another kind, a file that is not one of these or a study saved without its
 series is refused with a :class:`ReplotError` naming the path and the reason.
 
-The figure has one row per chosen series (``error``, ``tau`` and ``path`` by default; any
-recorded series by name, e.g. ``r``, ``u``, ``x``, ``chi``), one panel per component, and
-``path`` the x–y path with the reference's (it needs the ``x`` series, which a study does not
-keep). Each controller has one colour and line style, the ones of every fosmc figure
+The figure has one row per chosen series (by default ``error``, ``tau`` and ``path``; for a
+run on a plane path, the full-pose task, ``pose_error`` — Kanayama's e_x, e_y, e_θ in the robot
+frame — instead of ``error``; any recorded series by name, e.g. ``r``, ``u``, ``x``, ``chi``,
+``position_error``), one panel per component, and ``path`` the x–y path with the reference's
+(the chart's x_d and y_d, or the plane path's ``pose_d``; it needs the ``x`` series, which a
+study does not keep). Each controller has one colour and line style, the ones of every fosmc figure
 (:data:`fosmc.plots.STYLES`); a controller fosmc does not ship gets a colour of its own from
 :data:`EXTRA_COLOURS`, chosen by its name, so it too keeps it from figure to figure. With many
 runs (a Monte Carlo) each is a thin line and the legend names the controllers.
@@ -38,13 +40,21 @@ import numpy as np
 
 from fosmc.palette import SPARE, line_style
 
-__all__ = ["EXTRA_COLOURS", "ReplotError", "Trace", "controller_style", "figure", "load_traces", "replot"]
+__all__ = ["EXTRA_COLOURS", "ReplotError", "Trace", "controller_style", "default_series", "figure", "load_traces",
+           "replot"]
 
 #: Colours of controllers without a style in :data:`fosmc.plots.STYLES`: the palette's spare
 #: ones (:data:`fosmc.palette.SPARE`, picked by a hash of the name). None of the shipped colours.
 EXTRA_COLOURS = SPARE
-#: Series drawn when none are asked for.
+#: Series drawn when none are asked for (chart runs; :func:`default_series` adds the pose task's).
 DEFAULT_SERIES = ("error", "tau", "path")
+
+
+def default_series(traces) -> tuple[str, ...]:
+    """The series drawn when none are asked for: :data:`DEFAULT_SERIES`, with ``pose_error`` for the
+    runs on a plane path (the full-pose task records it instead of the chart's ``error``)."""
+    errors = [name for name in ("error", "pose_error") if any(name in tr.series for tr in traces)]
+    return tuple(errors or ["error"]) + DEFAULT_SERIES[1:]
 
 
 class ReplotError(ValueError):
@@ -231,8 +241,9 @@ def _check_series(traces: Sequence[Trace], series: Sequence[str]) -> None:
             raise ReplotError(f"`--series` {name!r} is in none of the runs (they hold: {', '.join(have)}; and 'path')")
 
 
-def figure(traces: Sequence[Trace], series: Sequence[str] = DEFAULT_SERIES, title: str | None = None):
-    """The figure of ``traces``: one row per series, one panel per component (``path``: the x–y path).
+def figure(traces: Sequence[Trace], series: Sequence[str] | None = None, title: str | None = None):
+    """The figure of ``traces``: one row per series (default :func:`default_series`), one panel per
+    component (``path``: the x–y path).
 
     Returns
     -------
@@ -245,7 +256,7 @@ def figure(traces: Sequence[Trace], series: Sequence[str] = DEFAULT_SERIES, titl
 
     if not traces:
         raise ReplotError("no runs to plot")
-    series = list(dict.fromkeys(series))
+    series = list(dict.fromkeys(default_series(traces) if series is None else series))
     _check_series(traces, series)
     notes = []
     if "path" in series and not any("x" in tr.series and tr.series["x"].shape[1] >= 2 for tr in traces):
@@ -309,9 +320,14 @@ def _path(ax, traces: Sequence[Trace], width, alpha) -> None:
             continue
         ax.plot(x[:, 0], x[:, 1], linewidth=width(tr.controller), alpha=alpha(tr.controller),
                 **controller_style(tr.controller))
-        if not reference_done and "x_d" in tr.series and "chi_d" in tr.series:
-            ax.plot(tr.series["x_d"][:, 0], tr.series["chi_d"][:, 0], color="black", linewidth=2.6, alpha=0.3,
-                    label="reference")
+        if not reference_done:
+            if "pose_d" in tr.series:  # a plane path: its x_d, y_d
+                ref_x, ref_y = tr.series["pose_d"][:, 0], tr.series["pose_d"][:, 1]
+            elif "x_d" in tr.series and "chi_d" in tr.series:  # the chart: x_d beside χ_d = [y_d, Θ_d]
+                ref_x, ref_y = tr.series["x_d"][:, 0], tr.series["chi_d"][:, 0]
+            else:
+                continue
+            ax.plot(ref_x, ref_y, color="black", linewidth=2.6, alpha=0.3, label="reference")
             ax.legend(loc="best", fontsize=8, frameon=False)
             reference_done = True
     ax.set_xlabel("x (m)")
@@ -338,11 +354,11 @@ def replot(paths: Sequence[str | Path], out: str | Path | None = None, *, series
             raise ReplotError(f"`--run` {run} is in none of the results")
         traces = kept
     if out is None:
-        return _show(traces, series or DEFAULT_SERIES, title)
+        return _show(traces, series or None, title)
     from fosmc.plots import save_figure
 
     target = Path(out)
-    fig = figure(traces, series or DEFAULT_SERIES, title)
+    fig = figure(traces, series or None, title)
     return save_figure(fig, target.with_suffix(""), formats=(target.suffix.lower().lstrip("."),))[0]
 
 
