@@ -12,9 +12,11 @@ The sequence every driver runs, on the control grid t_n = n h, n = 0 … N (docs
     advance   the plant over [t_n, t_n + h) with τ held
 
 Here it is written once for the plants of :mod:`fosmc.loop.protocol` (MuJoCo; the model plant
-with a controller written in plain Python or an integrator that is not compiled), with
-:func:`fosmc.loop.control.control_step` as the control and actuation the
-:class:`~fosmc.tracker.Tracker` also runs. :mod:`fosmc.loop.compiled` is the model plant's
+with a controller written in plain Python or an integrator that is not compiled), over a
+:class:`fosmc.loop.stepper.Stepper` — the sequence's stop tests, measurement, control
+(:func:`fosmc.loop.control.control_step`, which the :class:`~fosmc.tracker.Tracker` also runs)
+and advance, which the gymnasium environment drives too — with the recording and the stop log
+added here. :mod:`fosmc.loop.compiled` is the model plant's
 fast path of the same sequence, the whole loop compiled. A stopped run keeps its state at the
 previous sample (the plant holds it) and its series become NaN from the stop on; the other
 runs go on.
@@ -26,10 +28,9 @@ import numpy as np
 
 from fosmc.controllers.base import CompiledState
 from fosmc.kernels.stops import Stop
-from fosmc.loop.control import TorqueMap
 from fosmc.loop.recording import LOOP_SERIES, LoopOutput, loop_buffers, split
+from fosmc.loop.stepper import Stepper
 from fosmc.loop.stops import SimulationError, StopLog
-from fosmc.loop.tables import BLOCK, BlockTables
 
 __all__ = ["run"]
 
@@ -71,10 +72,8 @@ def run(problem, ctrl, plant, names, inside, every: int, throw: bool = False, pr
     """
     B, N, h = problem.batch_size, problem.n_steps, problem.h
     n_rec = N // every + 1
-    tables = BlockTables(problem, plant.tau_d_substeps)
-    task = tables.task
-    torque = TorqueMap.of(problem.chart, B, problem.torque_limit)
-    max_error = np.array(np.broadcast_to(problem.max_error, (B, 2)), dtype=float)
+    loop = Stepper(problem, plant)  # the tables, the stop tests, the measurement, the control and the advance
+    task = loop.task
     rec, _ = loop_buffers([n for n in inside if n in LOOP_SERIES], n_rec, B, {})
     diagnostics = tuple(getattr(ctrl, "diagnostics", ()))
     kept_diag = [n for n in inside if n in diagnostics]
@@ -83,68 +82,53 @@ def run(problem, ctrl, plant, names, inside, every: int, throw: bool = False, pr
     diag: dict[str, np.ndarray] = {}
     stops = StopLog(B, task.ref_width)
     running = np.ones(B, dtype=bool)
-    codes = np.zeros(B, dtype=np.int64)
-    pending: dict[int, tuple] = {}
-    plant.reset()
+    loop.reset()
     state = None
     report_every = max(1, N // 100)
 
-    def stop(runs, n, x, ref_chi, details=None):
+    def stop(runs, n, codes, x, ref_chi, details=None):
         stops.stop(runs, n, codes, x, ref_chi, details)
         running[runs] = False
         if throw:
             raise SimulationError(f"run {int(runs[0])} {stops.message(int(runs[0]), problem)}")
 
-    for n0 in range(0, N + 1, BLOCK):
-        nb = min(BLOCK, N + 1 - n0)
-        ref, dist, noise = tables.block(n0, nb)
-        for i in range(nb):
-            n = n0 + i
-            t = n * h
-            # stop? the plant's own reasons (and what it could not advance last period), then the task's
-            codes[:] = _RUNNING
-            details = {}
-            for b, (code, detail) in pending.items():
-                codes[b], details[b] = code, detail
-            pending = {}
-            plant.check(codes, details)
-            x = plant.state()
-            task.check(x, ref, i, max_error, codes)
-            if codes.any():
-                new = np.flatnonzero(running & (codes != _RUNNING))
-                if new.size:
-                    stop(new, n, x, task.stop_reference(ref, i), details)
-                    plant.hold(new)  # the last valid state; its series become NaN
-            # measure, control, actuate
-            measurement = task.measure(plant, noise[:, i])
-            sample = task.sample(ref, i)
-            if state is None:
-                state = ctrl.init(B, type(measurement)(*(m.copy() for m in measurement)), sample)
-            u, tau_command, tau, state = task.control(ctrl, state, t, measurement, sample, torque)
-            nonfinite = _nonfinite(u, state, diagnostics)
-            if nonfinite is not None:
-                bad = np.flatnonzero(running & nonfinite)
-                if bad.size:
-                    codes[bad] = _NONFINITE_CONTROL
-                    stop(bad, n, plant.state(), task.stop_reference(ref, i))
-            # record
-            if n % every == 0:
-                k = n // every
-                for name, value in (("x", plant.state()), ("u", u), ("tau", tau), ("tau_command", tau_command)):
-                    if rec[name].shape[1]:
-                        rec[name][:, k] = value
-                for name in kept_diag:
-                    value = np.asarray(getattr(state, name))
-                    if name not in diag:
-                        diag[name] = np.full((n_rec,) + value.shape, np.nan)
-                    diag[name][k] = value
-                if own:
-                    plant.record(k, own)
-            if n == N:
-                break
-            # advance
-            pending = plant.advance(n, i, tau, None if dist is None else dist[:, i], running)
-            if progress is not None and n % report_every == 0:
-                progress(n, N)
+    for n in range(N + 1):
+        # stop? the plant's own reasons (and what it could not advance last period), then the task's
+        codes, details = loop.check()
+        if codes.any():
+            new = np.flatnonzero(running & (codes != _RUNNING))
+            if new.size:
+                stop(new, n, codes, plant.state(), loop.stop_reference(), details)
+                plant.hold(new)  # the last valid state; its series become NaN
+        # measure, control, actuate
+        measurement = loop.measure()
+        if state is None:
+            state = ctrl.init(B, type(measurement)(*(m.copy() for m in measurement)), loop.reference())
+        u, tau_command, tau, state = loop.control(ctrl, state, measurement)
+        nonfinite = _nonfinite(u, state, diagnostics)
+        if nonfinite is not None:
+            bad = np.flatnonzero(running & nonfinite)
+            if bad.size:
+                codes[bad] = _NONFINITE_CONTROL
+                stop(bad, n, codes, plant.state(), loop.stop_reference())
+        # record
+        if n % every == 0:
+            k = n // every
+            for name, value in (("x", plant.state()), ("u", u), ("tau", tau), ("tau_command", tau_command)):
+                if rec[name].shape[1]:
+                    rec[name][:, k] = value
+            for name in kept_diag:
+                value = np.asarray(getattr(state, name))
+                if name not in diag:
+                    diag[name] = np.full((n_rec,) + value.shape, np.nan)
+                diag[name][k] = value
+            if own:
+                plant.record(k, own)
+        if n == N:
+            break
+        # advance
+        loop.advance(tau, running)
+        if progress is not None and n % report_every == 0:
+            progress(n, N)
     buffers = {**split(rec, None, [n for n in inside if n in LOOP_SERIES], {}), **diag, **own}
-    return LoopOutput(buffers, stops, tables.reference.grid if every == 1 else None)
+    return LoopOutput(buffers, stops, loop.tables.reference.grid if every == 1 else None)

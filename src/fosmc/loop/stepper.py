@@ -21,7 +21,6 @@ from __future__ import annotations
 
 import numpy as np
 
-from fosmc.kernels.stops import Stop
 from fosmc.loop.control import TorqueMap
 from fosmc.loop.tables import BLOCK, BlockTables
 
@@ -98,6 +97,10 @@ class Stepper:
         """Row n of the task's reference table: (3, 2) χ_d, χ̇_d, χ̈_d (chart), (9,) the path's row (pose)."""
         return self._block[0][self._i]
 
+    def stop_reference(self) -> np.ndarray:
+        """What a stop at sample n keeps of the reference (χ_d, or [x_d, y_d, Θ_d] on a path)."""
+        return self.task.stop_reference(self._block[0], self._i)
+
     def control(self, ctrl, state, measurement):
         """u, τ_cmd, τ and the state after ``ctrl``'s step at sample n: the driver's control and actuation."""
         return self.task.control(ctrl, state, self.n * self.problem.h, measurement, self.reference(), self.torque)
@@ -117,7 +120,3 @@ class Stepper:
         self.n += 1
         if self._i >= self._block[0].shape[0]:
             self._load(self.n)
-
-    def stopped(self, code: int) -> bool:
-        """Whether ``code`` stops a run."""
-        return int(code) != Stop.RUNNING
