@@ -20,11 +20,11 @@ from pathlib import Path
 import numpy as np
 
 from fosmc.config import apply_overrides, load_scenario
-from fosmc.experiments.executors import LocalExecutor
-from fosmc.experiments.montecarlo import run_scenario
+from fosmc.experiments.engine.executors import LocalExecutor
+from fosmc.experiments.engine.montecarlo import run_scenario
 from fosmc.experiments.tournament import (DEFAULT, ENTRANTS, FAMILIES, QUICK, REPORT, Chunk, Tournament, overrides_of,
                                           run_chunk)
-from fosmc.experiments.tournament_report import run as run_tournament
+from fosmc.experiments.tournament.report import run as run_tournament
 
 
 def _load() -> str:
@@ -107,7 +107,7 @@ def _nmpc_rates() -> list[str]:
 
 def _section() -> list[str]:
     """The reproduction's section at the REPORT budget on 2 local workers (warm caches)."""
-    from fosmc.experiments.tournament_report import section
+    from fosmc.experiments.tournament.report import section
 
     with tempfile.TemporaryDirectory(prefix="fosmc-bench-section-") as folder:
         executor = LocalExecutor(2)

@@ -12,9 +12,9 @@ import fosmc
 from fosmc.cli import app
 from fosmc.config import load_scenario, parse_scenario
 from fosmc.experiments import tournament as T
-from fosmc.experiments import tournament_report as R
-from fosmc.experiments.executors import SerialExecutor, ThreadExecutor
-from fosmc.experiments.store import read_table
+from fosmc.experiments.tournament import report as R
+from fosmc.experiments.engine.executors import SerialExecutor, ThreadExecutor
+from fosmc.experiments.engine.store import read_table
 
 #: A tiny tournament: 0.5 s runs, two entrants beside the proposed controller, one structural choice.
 TINY = T.Budget(trials=4, per_round=2, draws=2, holdout=3, mujoco_draws=0, startup=2, final=0.5)
@@ -98,7 +98,7 @@ def test_threads_give_the_serial_tournament(tmp_path, finished):
 
 
 def test_local_processes_and_dask_give_the_serial_tournament(tmp_path, finished):
-    from fosmc.experiments.executors import DaskExecutor, LocalExecutor
+    from fosmc.experiments.engine.executors import DaskExecutor, LocalExecutor
 
     cols = [c for c in finished[0].heldout.columns if c != "chunk" and c not in T.TIMING_COLUMNS]
     for i, executor in enumerate((LocalExecutor(2), DaskExecutor(workers=1))):

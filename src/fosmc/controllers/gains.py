@@ -19,7 +19,7 @@ from typing import Annotated, Literal
 from pydantic import Field, model_validator
 
 from fosmc.config import (STRUCTURAL, Fraction, Integer, NonNegative, NonNegativePair, Number, Positive, PositivePair,
-                          _rule, _Settings, physical)
+                          rule, Settings, physical)
 
 #: Why a gain is bounded at all: the loop runs at 1 kHz with |τ| of a few N·m; far outside, a gain is a typo.
 _GAIN_WHY = "a gain that far from the tuned ones (fosmc.experiments.tuning) is a typo more often than a choice"
@@ -29,19 +29,19 @@ __all__ = ["AdaptiveNNSMCSettings", "CTCPDSettings", "CTCPIDSettings", "Derivati
            "SuperTwistingSettings", "SwitchingSettings"]
 
 
-class DerivativeSettings(_Settings):
+class DerivativeSettings(Settings):
     """How D^{α+1} χ̄ is computed (Grünwald–Letnikov on the control grid)."""
 
     method: Literal["full", "short", "fast"] = "fast"
     initial: Literal["none", "caputo"] = Field(
         "none", description="'none' = raw GL as the paper states; 'caputo' = initial-condition corrected"
     )
-    tol: Annotated[Number, _rule(lambda v: 1e-12 <= v < 1, "must lie in [1e-12, 1)")] | None = Field(
+    tol: Annotated[Number, rule(lambda v: 1e-12 <= v < 1, "must lie in [1e-12, 1)")] | None = Field(
         None, description="error bound for 'short'/'fast' (units of h^-γ max|f|)"
     )
 
 
-class NetworkSettings(_Settings):
+class NetworkSettings(Settings):
     """The RBF network (3.6)–(3.7) and its update law (4.1)."""
 
     nodes: Annotated[Integer, Field(ge=1, le=4096)] = Field(9, json_schema_extra=STRUCTURAL)
@@ -60,7 +60,7 @@ class NetworkSettings(_Settings):
                                               json_schema_extra=STRUCTURAL)
 
 
-class SwitchingSettings(_Settings):
+class SwitchingSettings(Settings):
     """The switching function of the sliding-mode term."""
 
     kind: Literal["sign", "sat", "tanh"] = Field("sign", json_schema_extra=STRUCTURAL)
@@ -68,7 +68,7 @@ class SwitchingSettings(_Settings):
                                   why=_GAIN_WHY)
 
 
-class ProposedSettings(_Settings):
+class ProposedSettings(Settings):
     """Gains of the proposed H∞-based adaptive FOSMC (3.1), (3.10), (4.1) and its ablations.
 
     The defaults are the gains tuned for the ``paper`` scenario (see fosmc.experiments.tuning).
@@ -88,7 +88,7 @@ class ProposedSettings(_Settings):
     switching: SwitchingSettings = Field(default_factory=SwitchingSettings)
 
 
-class NTSMCSettings(_Settings):
+class NTSMCSettings(Settings):
     """Gains of the nonsingular terminal sliding mode baseline (Feng, Yu, Man 2002).
 
     The defaults are the gains tuned for the ``paper`` scenario (see fosmc.experiments.tuning).
@@ -117,7 +117,7 @@ _ACCEL_WHY = "an acceleration from 1e-5 to 1e4 m/s² (or rad/s²): far outside, 
 _WEIGHT_WHY = "a quadratic weight far outside its decades is a typo more often than a choice (only ratios matter)"
 
 
-class SMCSettings(_Settings):
+class SMCSettings(Settings):
     """Gains of the boundary-layer sliding mode controller ``smc`` (Slotine & Li 1991, §7.2)."""
 
     lam: PositivePair = physical((5.0, 5.0), "λ of s = χ̄̇ + λχ̄, 1/s", plausible=(1e-3, 1e4), why=_BANDWIDTH_WHY)
@@ -127,7 +127,7 @@ class SMCSettings(_Settings):
                                       "most φ/λ", plausible=(1e-6, 100.0), why=_GAIN_WHY)
 
 
-class SuperTwistingSettings(_Settings):
+class SuperTwistingSettings(Settings):
     """Gains of the super-twisting controller ``super_twisting`` (Levant 1993; Moreno & Osorio 2012)."""
 
     lam: PositivePair = physical((5.0, 5.0), "λ of s = χ̄̇ + λχ̄, 1/s", plausible=(1e-3, 1e4), why=_BANDWIDTH_WHY)
@@ -136,7 +136,7 @@ class SuperTwistingSettings(_Settings):
                                 why=_GAIN_WHY)
 
 
-class CTCPDSettings(_Settings):
+class CTCPDSettings(Settings):
     """Gains of computed torque with PD feedback ``ctc_pd``: χ̄̈ + K_d χ̄̇ + K_p χ̄ = 0 on the nominal plant."""
 
     kp: PositivePair = physical((25.0, 25.0), "K_p, 1/s²", plausible=(1e-4, 1e7), why="√K_p is the bandwidth: "
@@ -144,7 +144,7 @@ class CTCPDSettings(_Settings):
     kd: PositivePair = physical((10.0, 10.0), "K_d, 1/s", plausible=(1e-4, 1e4), why=_BANDWIDTH_WHY)
 
 
-class CTCPIDSettings(_Settings):
+class CTCPIDSettings(Settings):
     """Gains of computed torque with PID feedback ``ctc_pid`` (stable on the nominal plant if K_d K_p > K_i)."""
 
     kp: PositivePair = physical((25.0, 25.0), "K_p, 1/s²", plausible=(1e-4, 1e7), why="√K_p is the bandwidth: "
@@ -154,7 +154,7 @@ class CTCPIDSettings(_Settings):
                                    why="∛K_i is a bandwidth: up to 460 rad/s")
 
 
-class LQRSettings(_Settings):
+class LQRSettings(Settings):
     """Weights of ``lqr``: LQR on the error dynamics linearised about the reference (python-control's ``lqr``).
 
     The cost is ∫ x̃ᵀ Q x̃ + δuᵀ R δu dt with x̃ = [χ̄, χ̄̇], Q = diag(q_error, q_rate),
@@ -164,12 +164,12 @@ class LQRSettings(_Settings):
     q_error: PositivePair = physical((625.0, 625.0), "Q on χ̄ (1/m², 1/rad²)", plausible=(1e-6, 1e12), why=_WEIGHT_WHY)
     q_rate: PositivePair = physical((25.0, 25.0), "Q on χ̄̇ (s²/m², s²/rad²)", plausible=(1e-8, 1e10), why=_WEIGHT_WHY)
     r: PositivePair = physical((0.01, 0.01), "R on δu (1/N², 1/(N·m)²)", plausible=(1e-8, 1e8), why=_WEIGHT_WHY)
-    schedule_step: Annotated[Number, _rule(lambda v: 1e-3 <= v <= 10.0, "must lie in [0.001, 10] s")] = Field(
+    schedule_step: Annotated[Number, rule(lambda v: 1e-3 <= v <= 10.0, "must lie in [0.001, 10] s")] = Field(
         0.5, description="spacing of the gain schedule along the reference, s (gains interpolated between)",
         json_schema_extra=STRUCTURAL)
 
 
-class NMPCSettings(_Settings):
+class NMPCSettings(Settings):
     """Weights and options of ``nmpc``: nonlinear MPC on the nominal chart model (CasADi + IPOPT).
 
     Stage cost q_error χ̄² + q_rate χ̄̇² (per channel) + r_torque ‖τ‖², terminal cost
@@ -177,7 +177,7 @@ class NMPCSettings(_Settings):
     solve is held until the next one.
     """
 
-    rate: Annotated[Number, _rule(lambda v: 0.5 <= v <= 1000.0, "must lie in [0.5, 1000] Hz")] = Field(
+    rate: Annotated[Number, rule(lambda v: 0.5 <= v <= 1000.0, "must lie in [0.5, 1000] Hz")] = Field(
         20.0, description="solves per second; the torque is held between solves", json_schema_extra=STRUCTURAL)
     horizon: Annotated[Integer, Field(ge=1, le=200)] = Field(
         10, description="prediction steps of 1/rate s each", json_schema_extra=STRUCTURAL)
@@ -192,7 +192,7 @@ class NMPCSettings(_Settings):
         json_schema_extra=STRUCTURAL)
 
 
-class AdaptiveNNSMCSettings(_Settings):
+class AdaptiveNNSMCSettings(Settings):
     """Gains of ``adaptive_nn_smc``: integer-order adaptive RBF-network SMC (Lewis et al. 1995).
 
     u = Ĥᵀξ(z) + K_v r + K_s sat(r/φ), r = χ̄̇ + λχ̄, dĤ/dt = λ_H (ξ rᵀ − σ Ĥ); the network

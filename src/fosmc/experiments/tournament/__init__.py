@@ -45,12 +45,12 @@ on the model only: the physics engine tests the transfer). Two configurations pe
 training effort Ē does not exceed the proposed controller's tuned one: the ranking at matched
 effort; when it is the tuned trial, the tuned runs are copied). The entrants whose scenario
 gains were tuned on these very scenarios before (``fosmc tune``: the proposed controller and
-NTSMC) are also scored ``shipped``, with those gains, beside the ranking but not in it. Statistics and tables: :mod:`fosmc.experiments.leaderboard`; the report section and
-files: :mod:`fosmc.experiments.tournament_report`.
+NTSMC) are also scored ``shipped``, with those gains, beside the ranking but not in it. Statistics and tables: :mod:`fosmc.experiments.tournament.leaderboard`; the report section and
+files: :mod:`fosmc.experiments.tournament.report`.
 
 **Execution and storage.** Chunks run on the study executors
-(:mod:`fosmc.experiments.executors`: serial, local processes, threads, Dask) and are stored as
-they finish in a study folder (:class:`fosmc.experiments.store.StudyStore`: a manifest with
+(:mod:`fosmc.experiments.engine.executors`: serial, local processes, threads, Dask) and are stored as
+they finish in a study folder (:class:`fosmc.experiments.engine.store.StudyStore`: a manifest with
 the tournament's spec and hash, one checksummed CSV per chunk, a lock). Each (scenario,
 entrant) is a pipeline — its rounds one after the other, then its scoring chunks — and all
 pipelines run at once, so the workers stay busy while the slow entrant (``nmpc``) tunes.
@@ -82,8 +82,8 @@ import numpy as np
 
 from fosmc._version import __version__
 from fosmc.config import Scenario, ScenarioError, apply_overrides, load_scenario
-from fosmc.experiments.executors import Executor, SerialExecutor
-from fosmc.experiments.montecarlo import run_scenario
+from fosmc.experiments.engine.executors import Executor, SerialExecutor
+from fosmc.experiments.engine.montecarlo import run_scenario
 
 __all__ = [
     "Budget",
@@ -532,7 +532,7 @@ def run_chunk(chunk: Chunk) -> dict[str, Any]:
     Runs are grouped by :func:`fosmc.problem.batch_key` (a round may mix structural options)
     and each group is one simulation; a group that cannot be built or integrated because of
     one run is simulated run by run, each culprit recorded as failed with its reason, as a
-    Monte Carlo chunk does (:func:`fosmc.experiments.study.run_chunk`). The NMPC's solve
+    Monte Carlo chunk does (:func:`fosmc.experiments.engine.study.run_chunk`). The NMPC's solve
     cost (solves and their wall time) is in its rows (``solves``, ``solve_seconds``, … shared
     equally among the runs of a batch).
     """
@@ -891,7 +891,7 @@ def run_tournament(
     """
     import pandas as pd
 
-    from fosmc.experiments.store import StudyStore
+    from fosmc.experiments.engine.store import StudyStore
     from fosmc.outdir import claim
 
     start = time.perf_counter()
