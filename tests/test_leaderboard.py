@@ -6,7 +6,7 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from fosmc.experiments import leaderboard as lb
+from fosmc.experiments.tournament import leaderboard as lb
 
 
 def rows(controller, l2, effort=0.01, success=None, scenario="s", plant="model", config="tuned"):

@@ -12,7 +12,7 @@ into its files, next to the study's chunks::
     pareto_<scenario>.png        error against effort; tuning_<scenario>.png best-so-far curves
     tournament.md, tournament.json   the section and its numbers
 
-:func:`section` is the provider ``fosmc reproduce`` calls (:mod:`fosmc.experiments.sections`):
+:func:`section` is the provider ``fosmc reproduce`` calls (:mod:`fosmc.experiments.reproduction.sections`):
 the tournament at the small :data:`~fosmc.experiments.tournament.REPORT` budget on the
 reproduction's scenario and executor, model plant only, without the slow ``nmpc`` (the full
 budget, with NMPC and MuJoCo, is ``fosmc tournament``); :func:`run` is ``fosmc tournament``. Every number of the text comes from
@@ -33,7 +33,7 @@ import pandas as pd
 
 from fosmc import palette
 from fosmc.controllers import CONTROLLERS
-from fosmc.experiments import leaderboard as lb
+from fosmc.experiments.tournament import leaderboard as lb
 from fosmc.experiments.tournament import (ENTRANTS, FAMILIES, MUJOCO_GRIP, REPORT, W_GRID, Tournament,
                                           TournamentResult, entrant, error_of, family_of, overrides_of,
                                           run_tournament)
@@ -92,7 +92,7 @@ def _objective_text(channels, w: str = "w", name: str = "J_w") -> str:
 
 # ============================================================================ numbers
 def summary(result: TournamentResult) -> dict[str, Any]:
-    """Every table of the section, from the tournament's rows (see :mod:`fosmc.experiments.leaderboard`)."""
+    """Every table of the section, from the tournament's rows (see :mod:`fosmc.experiments.tournament.leaderboard`)."""
     tour = result.tournament
     w = tour.effort_weight
     reference_of = {b.name: tour.reference_of(b) for b in tour.scenarios}
@@ -592,7 +592,7 @@ def write_outputs(result: TournamentResult, folder: str | os.PathLike | None = N
     """Write every file of the module docstring into ``folder`` (default the tournament's); return
     (markdown, figure paths, summary). ``figures_in`` puts the figures elsewhere (a report's own
     folder), named ``prefix`` + their usual name; the markdown names them so."""
-    from fosmc.experiments.store import table_bytes
+    from fosmc.experiments.engine.store import table_bytes
     from fosmc.result import atomic_write_bytes, atomic_write_text
 
     folder = Path(result.folder if folder is None else folder)

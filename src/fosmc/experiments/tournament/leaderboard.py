@@ -10,7 +10,7 @@ draw, metrics). Conventions, the same everywhere:
   hard draws looks better on the rest: read both). In the objective J_w, the CVaR and the
   paired comparisons a failed run counts as the worst outcome: J = +∞, L² = +∞.
 * **Intervals.** Percentile bootstrap of the statistic over the draws, 95 %, 2000 resamples,
-  seeded by the row's names (:func:`fosmc.experiments.claims.bootstrap_median` for medians):
+  seeded by the row's names (:func:`fosmc.experiments.regimes.claims.bootstrap_median` for medians):
   the same tables every time.
 * **CVaR₉₅ of L²** (L²[χ̄₁] + L²[χ̄₂]): the mean of the worst ⌈5 % of n⌉ draws (Rockafellar &
   Uryasev 2000); with n = 32 held-out draws that is the worst two.
@@ -38,7 +38,7 @@ from typing import Sequence
 import numpy as np
 import pandas as pd
 
-from fosmc.experiments.claims import bootstrap_median
+from fosmc.experiments.regimes.claims import bootstrap_median
 from fosmc.experiments.tournament import CHANNEL_METRICS, CHATTERING_WEIGHT, FAIL_SCORE, W_GRID
 
 __all__ = ["LEVEL", "METRICS", "MetricInfo", "cvar", "family_info", "leaderboard", "matched_ranking", "metric_info",
