@@ -315,12 +315,17 @@ def test_one_declaration_says_what_a_batch_must_share():
         "controller.alpha", "controller.derivative", "controller.network.nodes", "controller.network.layout",
         "controller.network.width", "controller.network.error_range", "controller.network.error_rate_range",
         "controller.switching.kind", "ntsmc.p", "ntsmc.q", "ntsmc.switching.kind",
+        # the rivals of the tournament (issue 19)
+        "lqr.schedule_step", "nmpc.rate", "nmpc.horizon", "nmpc.max_iter", "adaptive_nn_smc.network.nodes",
+        "adaptive_nn_smc.network.layout", "adaptive_nn_smc.network.width", "adaptive_nn_smc.network.error_range",
+        "adaptive_nn_smc.network.error_rate_range",
+        # the full-pose controllers (issue 18)
         "pose_fosmc.alpha", "pose_fosmc.derivative", "pose_fosmc.network.nodes", "pose_fosmc.network.layout",
         "pose_fosmc.network.width", "pose_fosmc.network.zeta_range", "pose_fosmc.network.error_range",
         "pose_fosmc.switching.kind"}
     s = load_scenario("paper")
     for path in paths:  # each is a real path, and changing it changes the batch key
-        assert get_path(s, path) is not None or path in ("controller.network.width", "pose_fosmc.network.width")
+        assert get_path(s, path) is not None or path.endswith("network.width")  # width None: from the spacing
     assert batch_key(s) != batch_key(s.replace({"controller.alpha": 0.5}))
     assert batch_key(s) != batch_key(s.replace({"ntsmc.p": 5, "ntsmc.q": 3}))
     assert batch_key(s) == batch_key(s.replace({"controller.A.0": 1.0, "ntsmc.gain.1": 3.0, "robot.mass": 12.0}))
@@ -359,6 +364,8 @@ NO_PLAUSIBLE_RANGE = {
     "disturbance.terms.components": "bounded [1, 1024]",
     "controller.alpha": "bounded (0, 1)", "controller.derivative.tol": "bounded [1e-12, 1)",
     "controller.network.nodes": "bounded [1, 4096]", "ntsmc.p": "odd, 1 < p/q < 2", "ntsmc.q": "odd, 1 < p/q < 2",
+    "adaptive_nn_smc.network.nodes": "bounded [1, 4096]", "lqr.schedule_step": "bounded [0.001, 10] s",
+    "nmpc.rate": "bounded [0.5, 1000] Hz", "nmpc.horizon": "bounded [1, 200]", "nmpc.max_iter": "bounded [1, 3000]",
     **{f"plant.{k}": "bounded by its rule (MuJoCo's own limits)" for k in (
         "wheel_friction", "timestep", "iterations", "tolerance", "noslip_iterations", "contact_timeconst",
         "contact_dampratio", "caster_share")},

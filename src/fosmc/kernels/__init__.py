@@ -10,6 +10,7 @@ module                 holds
 ``disturbance``        τ_d(t) at any time (for the adaptive integrator)
 ``dp45``               Dormand–Prince RK45 with scipy's error control, one period
 ``controllers``        one control step of each shipped controller, per run (the loop contract)
+``chart_model``        the nominal chart model (2.6) inverted (computed torque) and applied
 ``chart``              the paper's task: measure, stop test, torque map on χ = [y, Θ]
 ``pose``               the full-pose task of a plane path: measure, stop test, τ = (r_w/2)[F ± M/R]
 ``kinematic``          the pose controllers' kinematic layer: Kanayama's pose error and velocity law
@@ -84,6 +85,7 @@ _numba.config.CACHE_DIR = CACHE_DIR
 try:
     from fosmc.kernels import (  # noqa: E402,F401
         chart,
+        chart_model,
         chassis,
         contract_loop,
         controllers,

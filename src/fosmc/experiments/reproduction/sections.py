@@ -57,6 +57,7 @@ SECTIONS: list[Union[str, Callable]] = [
     "fosmc.experiments.physics:section",  # [physics] issue 10: the controllers on MuJoCo
     "fosmc.experiments.regimes.report:section",  # [science] issue 11: where the paper's pieces matter
     "fosmc.experiments.pose:section",  # [pose] issue 18: full pose on paths the chart cannot follow
+    "fosmc.experiments.tournament.report:section",  # [rivals] issue 19: against the standard methods
 ]
 
 SectionProvider = Callable[["ReportContext"], tuple[str, Sequence[Union[str, Path]]]]
