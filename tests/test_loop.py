@@ -87,6 +87,31 @@ def test_a_stopped_run_stops_alike_in_both_drivers():
     assert all("exceeded the bound 0.05 m (stop.max_error)" in m for m in res.message)
 
 
+def test_a_stopped_run_never_reads_the_samples_the_loop_did_not_write(monkeypatch):
+    """The compiled loop leaves a stopped run's later samples unwritten (np.empty). Poison them
+    with inf: deriving the error from them would warn (inf − inf) and the series would keep inf."""
+    import fosmc.loop.compiled as compiled
+
+    def poisoned(*args, **kwargs):
+        rec, rec_diag = original(*args, **kwargs)
+        for buffer in (*rec.values(), rec_diag):
+            buffer.fill(np.inf)
+        return rec, rec_diag
+
+    original = compiled.loop_buffers
+    monkeypatch.setattr(compiled, "loop_buffers", poisoned)
+    # |χ̄_y| grows from 0.05 to 0.0523 (run 0) and 0.0528 (run 1, the heavier robot): run 1 stops mid-run
+    runs = _runs(**{"initial.error": [0.05, 0.05], "stop.max_error": [0.0525, 3.0]})
+    res = simulate(Problem.from_scenarios(runs), build_controller("ntsmc", runs),
+                   record=("chi", "error", "error_rate", "tau", "u"))  # -W error: a warning fails the test
+    assert res.metadata["driver"] == "compiled" and res.success.tolist() == [True, False]
+    first = int(np.argmax(np.isnan(res["error"][:, 1, 0])))
+    assert 0 < first < res.t.size - 1
+    for name in ("chi", "error", "error_rate", "tau", "u"):
+        assert np.isnan(res[name][first:, 1]).all() and np.isfinite(res[name][:first, 1]).all(), name
+        assert np.isfinite(res[name][:, 0]).all(), name
+
+
 def test_every_stop_reason_has_its_message():
     problem = Problem.from_scenarios(load_scenario("paper"))
     x, ref = np.array([0.0, 0.1, 1.2, 0.3, 0.0]), np.array([0.2, 1.2])

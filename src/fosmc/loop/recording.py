@@ -124,7 +124,7 @@ def derive(names, buffers, t_grid, problem: Problem, ref=None) -> dict[str, np.n
         wanted = set(names)
         xr = time_first(x)  # run-first, the compiled loop's memory order (x is a time-first view of it)
         if wanted & {"chi", "error"}:
-            chi = x[:, :, 1:3]  # a view of x: both hold NaN from a stopped run's stop on
+            chi = x[:, :, 1:3]  # a view of x: both hold NaN from a stopped run's stop on (finish)
         chi_dot = buffers.get("chi_dot")
         if chi_dot is None and wanted & {"chi_dot", "error_rate"}:
             chi_dot = time_first(np.stack([xr[:, :, 3] * np.sin(xr[:, :, 2]), xr[:, :, 4]], axis=-1))
@@ -214,12 +214,18 @@ def finish(problem: Problem, ctrl, names, out: LoopOutput, every: int, wall: flo
     B, h = problem.batch_size, problem.h
     n_rec = problem.n_steps // every + 1
     t_grid = np.arange(n_rec) * (h * every)
-    series = derive(names, out.buffers, t_grid, problem, out.ref_grid)
     alive = out.stops.running.copy()
+    stopped = [(int(b), -(-int(out.stops.STOP[b, 0]) // every)) for b in np.flatnonzero(~alive)]  # first sample at or after the stop
+    # The compiled loop leaves a stopped run's later samples unwritten (np.empty: whatever the
+    # memory held, an inf or a signalling NaN among it): NaN them before anything reads them.
+    for values in out.buffers.values():
+        if isinstance(values, np.ndarray) and values.ndim >= 2 and values.shape[:2] == (n_rec, B):
+            for b, first in stopped:
+                values[first:, b] = np.nan
+    series = derive(names, out.buffers, t_grid, problem, out.ref_grid)
     messages = [REACHED] * B
-    for b in np.flatnonzero(~alive):
-        messages[b] = out.stops.message(int(b), problem)
-        first = -(-int(out.stops.STOP[b, 0]) // every)  # first recorded sample at or after the stop
+    for b, first in stopped:
+        messages[b] = out.stops.message(b, problem)
         for values in series.values():
             values[first:, b] = np.nan
     metadata = {
