@@ -22,6 +22,7 @@ figures and ``animation.gif`` of the results folder (no PDFs, no runs).
 
 from __future__ import annotations
 
+import csv
 import json
 import math
 import re
@@ -103,7 +104,12 @@ class Data:
         self.claims = {c["id"]: c for c in self.report["claims"]}
         self.section = {short_name(s["provider"]): s["data"] for s in self.report["sections"]}
         self.physics = self.section["physics"]
+        self.pose = self.section["pose"]
         self.findings = self.regimes["findings"]
+        # the full tournament's snapshot (tools/snapshot_tournament.py), beside the reproduction's
+        self.tournament = json.loads((folder / "tournament" / "tournament.json").read_text(encoding="utf-8"))
+        with (folder / "tournament" / "matched.csv").open(encoding="utf-8") as f:
+            self.matched = list(csv.DictReader(f))
 
     def comparison(self, claim: str, label_start: str) -> dict:
         rows = self.claims[claim]["distribution"]["comparisons"]
@@ -387,10 +393,73 @@ def tuning_price(d: Data) -> str:
             "effort each controller may spend; the report's §1.1 shows both beside Table 1.")
 
 
+#: Short names of the controllers in README prose.
+NAMES = {"proposed": "the proposed controller", "ntsmc": "NTSMC", "smc": "SMC", "super_twisting": "super-twisting",
+         "ctc_pd": "computed torque + PD", "ctc_pid": "computed torque + PID", "lqr": "LQR", "nmpc": "NMPC",
+         "adaptive_nn_smc": "adaptive NN-SMC", "pose_fosmc": "`pose_fosmc`", "backstepping": "backstepping",
+         "kanayama_pd": "Kanayama + PD"}
+
+
+def pose(d: Data) -> str:
+    """README: the paragraph on full-pose tracking (report section "Beyond the chart")."""
+    parts = []
+    for name, sc in d.pose["scenarios"].items():
+        rows = sc["rows"]
+        each = "; ".join(f"{NAMES.get(k, k)} {g(1000 * r['rms_position'])} mm" for k, r in rows.items())
+        grip = max(max(r["peak_grip"], r["mujoco"]["peak_traction"]) for r in rows.values())
+        kept = all(r["mujoco"]["ok"] and not r["mujoco"]["lost_traction"] for r in rows.values())
+        parts.append(f"on `{name}` the RMS position error after the first {g(sc['settle_s'])} s is {each} "
+                     f"(peak torque {g(max(r['peak_torque'] for r in rows.values()))} N·m, the limit; "
+                     + ("no wheel loses traction on MuJoCo at" if kept else "a wheel loses traction on MuJoCo at")
+                     + f" μ = {g(sc['grip'])}, at most {pct(grip)} of the friction used)")
+    return ("**Beyond the chart** (report section \"Beyond the chart\", [`docs/pose.md`](docs/pose.md)). The paper's "
+            "chart cannot follow a path along x; fosmc's pose task tracks plane paths in full pose (x, y, Θ), with "
+            "the paper's FO-SMC moved to the velocity layer (`pose_fosmc`) beside backstepping (Fierro & Lewis) and "
+            "Kanayama + PD, each at the gains `fosmc tune` gives it, one run per scenario: " + "; ".join(parts)
+            + ". Tuned with one budget and scored on held-out draws, the ranking differs (below).")
+
+
+def _ranked(d: Data, scenario: str, plant: str) -> str:
+    s = d.tournament["standings"][scenario][plant]
+    ref = d.tournament["spec"]["entrants"][scenario][0]
+    if s["finite"] <= 1 and s["median"] == "inf":
+        ok = [NAMES.get(k, k) for k in s["beaten_by"]]
+        return (f"on MuJoCo {NAMES.get(ref, ref)} fails on every held-out draw (only {' and '.join(ok)} "
+                f"{'finishes' if len(ok) == 1 else 'finish'} all)")
+    return (f"{'on MuJoCo ' if plant == 'mujoco' else ''}{s['rank']} of {s['n']} (median J_w {g(s['median'])} "
+            f"[{g(s['lo'])}, {g(s['hi'])}])")
+
+
+def tournament(d: Data) -> str:
+    """README: the paragraph on the tournament (docs/report/tournament/)."""
+    t = d.tournament
+    b = t["spec"]["budget"]
+    out = []
+    for scenario, entrants in t["spec"]["entrants"].items():
+        ref = entrants[0]
+        matched = next(r for r in d.matched if r["scenario"] == scenario and r["controller"] == ref)
+        n_matched = sum(r["scenario"] == scenario for r in d.matched)
+        best = t["standings"][scenario]["model"]["beaten_by"][:2]
+        lead = f" (best: {' then '.join(NAMES.get(k, k) for k in best)})" if best else ""
+        out.append(f"`{scenario}`: {NAMES.get(ref, ref)} ranks {_ranked(d, scenario, 'model')}{lead}, "
+                   f"{int(matched['rank'])} of {n_matched} at matched effort, {_ranked(d, scenario, 'mujoco')}")
+    return ("**Against the standard methods** (`fosmc tournament`, [`docs/tournament.md`](docs/tournament.md); "
+            f"snapshot in `docs/report/tournament/`). Every entrant gets the same tuning budget ({b['trials']} "
+            f"trials × {b['draws']} training draws, Optuna TPE, seeded) on one objective J_w = L² + "
+            f"{g(t['spec']['chattering_weight'])}·C + {g(t['spec']['effort_weight'])}·Ē (error, torque swings, "
+            f"mean-square torque), and is scored on {b['holdout']} held-out draws ({b['mujoco_draws']} on MuJoCo at "
+            f"μ = {g(t['spec']['mujoco_grip'])}) with other seeds. At equal budget on the model plant "
+            + ("no family's reference (the paper's controller, and `pose_fosmc` on full pose) ranks first anywhere"
+               if all(t["standings"][sc]["model"]["rank"] > 1 for sc in t["spec"]["entrants"]) else
+               "the references rank as follows") + ": " + "; ".join(out) + ". The ranking at every effort price, the "
+            "paired comparisons and what each rival needed are in the tournament report.")
+
+
 #: Block name → function of the snapshot's data.
 BLOCKS: dict[str, Callable[[Data], str]] = {
     "table1": table1, "findings": findings, "regimes": regimes, "physics": physics,
     "regimes-findings": regimes_doc, "regimes-cost": regimes_cost, "tuning-price": tuning_price,
+    "pose": pose, "tournament": tournament,
 }
 
 
