@@ -291,33 +291,42 @@ class Tracker:
 
     @staticmethod
     def _arrays(values, expect: int | None):
-        names = ("y", "theta", "y_dot", "theta_dot")
-        arrays = []
-        for name, value in zip(names, values):
-            arr = _numbers(name, value)
-            if arr.ndim > 1:
-                raise ValueError(f"`{name}` must be a scalar or a (B,) array (one value per robot), got shape "
-                                 f"{arr.shape}; pass y, Θ, ẏ, Θ̇ as four separate arguments, not a [y, Θ] vector")
-            arrays.append(arr)
-        shapes = {a.shape for a in arrays}
-        if len(shapes) > 1:
-            raise ValueError("`y`, `theta`, `y_dot`, `theta_dot` must share one shape (scalars for one robot, (B,) "
-                             f"for B robots), got {', '.join(f'{n} {a.shape}' for n, a in zip(names, arrays))}")
-        shape = arrays[0].shape
-        B = 1 if shape == () else shape[0]
-        if B == 0:
-            raise ValueError("the measurements are empty arrays: give at least one robot")
-        if expect is not None and B != expect:
-            raise ValueError(f"the Tracker was started for {expect} robot(s) but the measurements describe {B} "
-                             f"(shape {shape}); a flat [y, Θ] is not two robots: pass y, Θ, ẏ, Θ̇ separately")
-        for name, a in zip(names, arrays):
-            if not np.all(np.isfinite(a)):
-                raise ValueError(f"`{name}` must be finite, got {a.tolist()!r}")
-        chi = np.empty((B, 2))
-        chi_dot = np.empty((B, 2))
-        chi[:, 0], chi[:, 1] = arrays[0], arrays[1]
-        chi_dot[:, 0], chi_dot[:, 1] = arrays[2], arrays[3]
-        return chi, chi_dot, shape == ()
+        columns, scalar = measurement_columns(
+            ("y", "theta", "y_dot", "theta_dot"), values, expect,
+            shape_hint="; pass y, Θ, ẏ, Θ̇ as four separate arguments, not a [y, Θ] vector",
+            count_hint="; a flat [y, Θ] is not two robots: pass y, Θ, ẏ, Θ̇ separately")
+        return np.stack(columns[:2], axis=1), np.stack(columns[2:], axis=1), scalar
+
+
+def measurement_columns(names, values, expect: int | None, *, shape_hint: str = "", count_hint: str = ""):
+    """One sample's measurements, one argument per quantity, as (B,) columns; ``(columns, scalar)``.
+
+    Each value is a scalar (one robot) or a (B,) array (B robots), all of one shape, finite, and
+    B is ``expect`` when the tracker already runs B robots. Every refusal names the argument.
+    """
+    arrays = []
+    for name, value in zip(names, values):
+        arr = _numbers(name, value)
+        if arr.ndim > 1:
+            raise ValueError(f"`{name}` must be a scalar or a (B,) array (one value per robot), got shape "
+                             f"{arr.shape}{shape_hint}")
+        arrays.append(arr)
+    shapes = {a.shape for a in arrays}
+    if len(shapes) > 1:
+        listed = ", ".join(f"`{n}`" for n in names)
+        raise ValueError(f"{listed} must share one shape (scalars for one robot, (B,) for B robots), got "
+                         f"{', '.join(f'{n} {a.shape}' for n, a in zip(names, arrays))}")
+    shape = arrays[0].shape
+    B = 1 if shape == () else shape[0]
+    if B == 0:
+        raise ValueError("the measurements are empty arrays: give at least one robot")
+    if expect is not None and B != expect:
+        raise ValueError(f"the tracker was started for {expect} robot(s) but the measurements describe {B} "
+                         f"(shape {shape}){count_hint}")
+    for name, a in zip(names, arrays):
+        if not np.all(np.isfinite(a)):
+            raise ValueError(f"`{name}` must be finite, got {a.tolist()!r}")
+    return [np.broadcast_to(a, (B,)) for a in arrays], shape == ()
 
 
 def _due(t, t0: float, n: int, h: float, jitter: float) -> float:
@@ -566,23 +575,5 @@ class PoseTracker:
         return tau
 
     def _arrays(self, values, expect: int | None):
-        arrays = []
-        for name, value in zip(self._NAMES, values):
-            arr = _numbers(name, value)
-            if arr.ndim > 1:
-                raise ValueError(f"`{name}` must be a scalar or a (B,) array (one value per robot), got shape {arr.shape}")
-            if not np.all(np.isfinite(arr)):
-                raise ValueError(f"`{name}` must be finite, got {arr.tolist()!r}")
-            arrays.append(arr)
-        shapes = {a.shape for a in arrays}
-        if len(shapes) > 1:
-            raise ValueError("`x`, `y`, `theta`, `v`, `omega` must share one shape (scalars for one robot, (B,) for B "
-                             f"robots), got {', '.join(f'{n} {a.shape}' for n, a in zip(self._NAMES, arrays))}")
-        shape = arrays[0].shape
-        B = 1 if shape == () else shape[0]
-        if B == 0:
-            raise ValueError("the measurements are empty arrays: give at least one robot")
-        if expect is not None and B != expect:
-            raise ValueError(f"the tracker was started for {expect} robot(s) but the measurements describe {B}")
-        columns = [np.broadcast_to(a, (B,)) for a in arrays]
-        return np.stack(columns[:3], axis=1), np.stack(columns[3:], axis=1), shape == ()
+        columns, scalar = measurement_columns(self._NAMES, values, expect)
+        return np.stack(columns[:3], axis=1), np.stack(columns[3:], axis=1), scalar
