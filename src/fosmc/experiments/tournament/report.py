@@ -170,17 +170,6 @@ def _section_text(text: str, section: str) -> list[str]:
 
 
 # ============================================================================ figures
-def _save(fig, path: Path) -> Path:
-    import io
-
-    from fosmc.result import atomic_write_bytes
-
-    buf = io.BytesIO()
-    fig.savefig(buf, format="png", dpi=110)
-    atomic_write_bytes(path, buf.getvalue())
-    return path
-
-
 def _front(effort: np.ndarray, error: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """The lower-left Pareto front of points (effort, error): sorted by effort, error strictly falling."""
     order = np.argsort(effort, kind="stable")
@@ -199,6 +188,8 @@ def pareto_figure(data: dict, result: TournamentResult, scenario: str, path: Pat
 
     matplotlib.use("Agg", force=False)
     import matplotlib.pyplot as plt
+
+    from fosmc.plots import save_figure
 
     board, trials = data["leaderboard"], data["trials"]
     fig, ax = plt.subplots(figsize=(9.0, 6.2))
@@ -261,8 +252,7 @@ def pareto_figure(data: dict, result: TournamentResult, scenario: str, path: Pat
              "decade either side of their efforts)",
              fontsize=7.5, color="0.3")
     ax.legend(fontsize=8, loc="upper left", bbox_to_anchor=(1.01, 1.0))
-    _save(fig, path)
-    plt.close(fig)
+    save_figure(fig, path, formats=("png",), dpi=110)  # closes fig
     return path
 
 
@@ -272,6 +262,8 @@ def tuning_figure(data: dict, result: TournamentResult, scenario: str, path: Pat
 
     matplotlib.use("Agg", force=False)
     import matplotlib.pyplot as plt
+
+    from fosmc.plots import save_figure
 
     fig, ax = plt.subplots(figsize=(9.0, 5.0))
     fig.subplots_adjust(left=0.1, right=0.73, bottom=0.12, top=0.88)
@@ -291,8 +283,7 @@ def tuning_figure(data: dict, result: TournamentResult, scenario: str, path: Pat
     ax.set_ylabel("best J so far (training draws)")
     ax.set_title(f"{scenario}: tuning curves, {budget.trials} trials × {budget.draws} training draws each", fontsize=9)
     ax.legend(fontsize=8, loc="upper left", bbox_to_anchor=(1.01, 1.0))
-    _save(fig, path)
-    plt.close(fig)
+    save_figure(fig, path, formats=("png",), dpi=110)  # closes fig
     return path
 
 
