@@ -38,7 +38,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from fosmc.controllers import Controller, Measurement, build_controller
-from fosmc.loop.control import TorqueMap, control_step
+from fosmc.loop.control import TorqueMap, control_step, pose_control_step
 from fosmc.robot import SINGULAR_SIN_THRESHOLD, ChartY, RobotParams, SingularChartError
 from fosmc.trajectories import ReferenceTable
 
@@ -560,15 +560,11 @@ class PoseTracker:
         return self._control(t, pose, nu)
 
     def _control(self, t, pose: np.ndarray, nu: np.ndarray) -> np.ndarray:
-        from fosmc.kernels.pose import torque_batch
         from fosmc.pose import PoseMeasurement
 
         t_n = _due(t, self._t0, self._n, self.h, self.jitter)
-        u, self.state = self.controller.step(t_n, PoseMeasurement(pose, nu), self._table.sample(self._n), self.state)
-        u = np.ascontiguousarray(u, dtype=np.float64)
-        tau_command, tau = np.empty((self.batch, 2)), np.empty((self.batch, 2))
-        q = self._torque
-        torque_batch(u, q.half_rw, q.inv_R, q.limit, q.has_limit, tau_command, tau)
+        u, tau_command, tau, self.state = pose_control_step(self.controller, self.state, t_n, PoseMeasurement(pose, nu),
+                                                            self._table.sample(self._n), self._torque)
         self.u, self.tau_command, self.tau = u, tau_command, tau
         self.nu_c = np.array(self.state.nu_c, copy=True)
         self._n += 1

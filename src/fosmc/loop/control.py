@@ -3,7 +3,8 @@
 Written once for every Python-level caller: the Python-level driver (any plant) and the
 :class:`~fosmc.tracker.Tracker` (a plant fosmc does not run). The arithmetic is the compiled
 loop's: the controller's own step, then :func:`fosmc.kernels.chart.actuate_rows` (the
-chart's torque map and the limit), so every driver gives the same torques for the same u.
+chart's torque map and the limit) or, on a plane path, :func:`fosmc.kernels.pose.torque_batch`
+(u = [F, M] in the body frame), so every driver gives the same torques for the same u.
 
 References
 ----------
@@ -18,8 +19,9 @@ import numpy as np
 
 from fosmc.controllers.base import Measurement
 from fosmc.kernels.chart import actuate_rows
+from fosmc.kernels.pose import torque_batch
 
-__all__ = ["TorqueMap", "control_step"]
+__all__ = ["TorqueMap", "control_step", "pose_control_step"]
 
 
 class TorqueMap(NamedTuple):
@@ -62,4 +64,18 @@ def control_step(ctrl, state, t: float, chi: np.ndarray, chi_dot: np.ndarray, re
     tau_command, tau = np.empty((B, 2)), np.empty((B, 2))
     actuate_rows(np.ascontiguousarray(chi[:, 1]), u, torque.half_rw, torque.inv_R, torque.limit, torque.has_limit,
                  tau_command, tau)
+    return u, tau_command, tau, state
+
+
+def pose_control_step(ctrl, state, t: float, measurement, reference, torque: TorqueMap):
+    """:func:`control_step` on a plane path: u = [F, M] from the controller, τ = sat((TᵀB)⁻¹ u).
+
+    ``measurement`` is a :class:`fosmc.pose.PoseMeasurement` (pose (B, 3), ν (B, 2)) and
+    ``reference`` the path's sample at t_n; the torque map needs no heading (u is in the body frame).
+    """
+    u, state = ctrl.step(t, measurement, reference, state)
+    u = np.ascontiguousarray(u, dtype=np.float64)
+    B = u.shape[0]
+    tau_command, tau = np.empty((B, 2)), np.empty((B, 2))
+    torque_batch(u, torque.half_rw, torque.inv_R, torque.limit, torque.has_limit, tau_command, tau)
     return u, tau_command, tau, state

@@ -24,7 +24,7 @@ from __future__ import annotations
 import numpy as np
 
 from fosmc.controllers.base import Measurement
-from fosmc.loop.control import control_step
+from fosmc.loop.control import control_step, pose_control_step
 from fosmc.pose import PathTable, PoseMeasurement
 from fosmc.trajectories import ReferenceSample, ReferenceTable
 
@@ -140,14 +140,8 @@ class PoseSide(TaskSide):
         return PoseMeasurement(pose, nu)
 
     def control(self, ctrl, state, t, measurement, sample, torque):
-        from fosmc.kernels.pose import torque_batch
-
-        u, state = ctrl.step(t, measurement, sample, state)
-        u = np.ascontiguousarray(u, dtype=np.float64)
-        B = u.shape[0]
-        tau_command, tau = np.empty((B, 2)), np.empty((B, 2))
-        torque_batch(u, torque.half_rw, torque.inv_R, torque.limit, torque.has_limit, tau_command, tau)
-        return u, tau_command, tau, state
+        """u, τ_cmd, τ and the state after the controller's step (:func:`fosmc.loop.control.pose_control_step`)."""
+        return pose_control_step(ctrl, state, t, measurement, sample, torque)
 
 
 def task_of(problem) -> TaskSide:
