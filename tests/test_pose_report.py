@@ -28,6 +28,12 @@ def test_the_markdown_is_made_from_the_numbers_it_returns(quick):
         for c, row in s["rows"].items():
             assert f"| {row['rms_position']:.3g} | {row['max_position']:.3g} |" in text, (name, c)
             assert np.isfinite(row["rms_position"]) and row["ok"]
+            # the effort beside the error, in the row and in the sentence that names the smallest error
+            assert f"| {row['peak_torque']:.3g} | {row['control_energy']:.3g} | {row['tv']:.3g} |" in text, (name, c)
+            assert row["control_energy"] > 0 and row["tv"] > 0
+        best = s["rows"][s["best_rms_position"]]
+        assert (f"({best['rms_position']:.3g} m), at ∫‖τ‖² dt {best['control_energy']:.3g} N²·m²·s and TV "
+                f"{best['tv']:.3g} N·m") in text
 
 
 def test_every_controller_keeps_its_grip_on_mujoco_and_mujoco_follows_the_model(quick):

@@ -51,8 +51,9 @@ def _row(result) -> dict:
     m = pose_summary(result)
     return {key: float(m[key][0]) for key in ("rms_position", "max_position", "rms_heading", "rms_cross_track",
                                               "max_cross_track", "peak_torque", "peak_grip", "l2_x", "l2_y",
-                                              "l2_theta")} | {"ok": bool(result.success[0]),
-                                                             "message": result.message[0]}
+                                              "l2_theta", "control_energy")} | {
+        "tv": float(m["chattering_right"][0] + m["chattering_left"][0]),  # TV[τ_R] + TV[τ_L], as the report's (f)
+        "ok": bool(result.success[0]), "message": result.message[0]}
 
 
 def compute(context: Any = None) -> dict:
@@ -136,24 +137,35 @@ def markdown(data: dict) -> str:
                   f"Errors after the first {s['settle_s']:g} s (the transient) of {s['final_s']:g} s on fosmc's "
                   f"model; MuJoCo over the first {s['mujoco_final_s']:g} s, where the torque and grip peak.", "",
                   "| controller | RMS ‖p_d − p‖ (m) | max ‖p_d − p‖ (m) | RMS e_θ (rad) | RMS cross-track (m) | "
-                  "peak \\|τ\\| (N·m) | peak grip used (model) | MuJoCo: outcome | peak grip used (MuJoCo) | "
-                  "max \\|MuJoCo − model\\| position error (m) |",
-                  "|---|---|---|---|---|---|---|---|---|---|"]
+                  "peak \\|τ\\| (N·m) | ∫‖τ‖² dt (N²·m²·s) | TV[τ_R] + TV[τ_L] (N·m) | peak grip used (model) | "
+                  "MuJoCo: outcome | peak grip used (MuJoCo) | max \\|MuJoCo − model\\| position error (m) |",
+                  "|---|---|---|---|---|---|---|---|---|---|---|---|"]
         for c, r in s["rows"].items():
             mj = r["mujoco"]
             outcome = "kept its grip" if mj["ok"] else mj["message"]
             status = "" if r["ok"] else f" ({r['message']})"
             lines.append(f"| {lab[c]}{status} | {r['rms_position']:.3g} | {r['max_position']:.3g} | "
                          f"{r['rms_heading']:.3g} | {r['rms_cross_track']:.3g} | {r['peak_torque']:.3g} | "
+                         f"{r['control_energy']:.3g} | {r['tv']:.3g} | "
                          f"{r['peak_grip']:.2f} | {outcome} | {mj['peak_traction']:.2f} | {mj['position_gap']:.2g} |")
         best = s["best_rms_position"]
         held = all(r["mujoco"]["ok"] for r in s["rows"].values())
-        lines += ["", f"Smallest RMS position error after the transient: {lab[best]} "
-                      f"({s['rows'][best]['rms_position']:.3g} m). "
+        rows = s["rows"]
+        others = [c for c in rows if c != best]
+        energy = ", ".join(f"{rows[c]['control_energy']:.3g}" for c in others)
+        tv = ", ".join(f"{rows[c]['tv']:.3g}" for c in others)
+        effort = (f"at ∫‖τ‖² dt {rows[best]['control_energy']:.3g} N²·m²·s and TV {rows[best]['tv']:.3g} N·m "
+                  f"(against {energy} and {tv} for {' and '.join(lab[c] for c in others)})")
+        lines += ["", f"Smallest RMS position error after the transient, at the shipped gains on this one run: "
+                      f"{lab[best]} ({rows[best]['rms_position']:.3g} m), {effort}. "
                   + ("On MuJoCo no wheel loses traction: the largest share of friction used is "
                      f"{max(r['mujoco']['peak_traction'] for r in s['rows'].values()):.2f}."
                      if held else "On MuJoCo a wheel loses traction (see the outcome column)."), ""]
-    lines += ["![The paths in the plane](pose_paths.png)", "",
+    lines += ["These are single runs at the shipped gains, each tuned by `fosmc tune` on its own: they show "
+              "that every controller follows the paths, not which is best. `fosmc tournament` answers that, "
+              "tuning the three with one budget and scoring them on held-out draws at their effort "
+              "(docs/tournament.md).", "",
+              "![The paths in the plane](pose_paths.png)", "",
               "*The reference path (wide, faint) and each controller's path in the plane, from the start off the "
               "path; the square marks the robot at t = 0.*", "",
               "![Position and heading errors](pose_errors.png)", "",
