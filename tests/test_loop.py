@@ -146,6 +146,8 @@ def test_the_plants_follow_the_protocol():
 
 # ---------------------------------------------------------------------------- the pose task (fosmc.loop.tasks)
 POSE = ("kanayama_pd", "backstepping", "pose_fosmc")
+#: pose_fosmc's ablations: settings of the same compiled step (gain row, kernel state), as the chart's.
+POSE_ABLATIONS = ("pose_fosmc_delta0", "pose_fosmc_delta0_matched", "pose_fosmc_integer", "pose_fosmc_no_nn")
 #: A plane path with everything at once: mismatch, friction, a binding limit, pose sensor noise, τ_d.
 POSE_BASE = {
     "time": {"final": 0.6}, "controllers": list(POSE),
@@ -164,7 +166,7 @@ def _pose_runs(**changes):
     return [base, base.replace({"mismatch.mass": 0.4, "seed": 3, "initial.offset": [-0.1, 0.1, -0.2]})]
 
 
-@pytest.mark.parametrize("name", POSE)
+@pytest.mark.parametrize("name", POSE + POSE_ABLATIONS)
 def test_the_drivers_give_the_same_bits_on_a_plane_path(name):
     res = _same_bits(_pose_runs(), name)
     assert res.all_success

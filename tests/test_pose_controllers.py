@@ -222,3 +222,49 @@ def test_each_controller_tracks_on_the_mismatched_disturbed_robot(name, path):
     assert position[0] == pytest.approx(math.hypot(0.2, 0.2))
     assert np.max(position[10_000:]) < 0.05
     assert np.max(heading[10_000:]) < 0.1
+
+
+# ---------------------------------------------------------------------------- pose_fosmc's ablations
+def _circle_run(final=1.0):
+    from fosmc.config import load_scenario
+
+    return load_scenario("circle").replace({"time.final": final})
+
+
+def test_delta0_is_pose_fosmc_with_q_zero_and_pi_infinite():
+    """Δ = Qζ + r/(2π²) → 0 as Q → 0 and π → ∞: pose_fosmc so set (on the built controller; the schema
+    wants Q > 0, π finite) is pose_fosmc_delta0, bit for bit; with Q = 0 alone it is the gain-matched Δ = 0."""
+    from fosmc.controllers import build_controller
+
+    scn = _circle_run()
+    record = ("u", "r", "pose_error")
+    limit = build_controller("pose_fosmc", scn)
+    limit.Q = np.zeros_like(limit.Q)
+    limit.attenuation = np.array([np.inf])  # 1/(2π²) = 0 exactly
+    a, b = simulate(scn, limit, record=record), simulate(scn, "pose_fosmc_delta0", record=record)
+    for key in record:
+        np.testing.assert_array_equal(a[key], b[key], err_msg=key)
+    q_zero = build_controller("pose_fosmc", scn)
+    q_zero.Q = np.zeros_like(q_zero.Q)
+    c, d = simulate(scn, q_zero, record=record), simulate(scn, "pose_fosmc_delta0_matched", record=record)
+    for key in record:
+        np.testing.assert_array_equal(c[key], d[key], err_msg=key)
+    shipped = simulate(scn, "pose_fosmc", record=("u",))
+    assert np.max(np.abs(shipped["u"] - b["u"])) > 1e-3 and np.max(np.abs(d["u"] - b["u"])) > 1e-3  # neither is trivial
+
+
+def test_ablations_remove_their_piece_and_keep_the_rest():
+    """no_nn: Ĥᵀξ ≡ 0; integer: D^{α+1}ζ ≡ 0 with r = e_ν + Aζ; each reads [pose_fosmc] and names itself."""
+    from fosmc.controllers import CONTROLLERS, build_controller
+
+    scn = _circle_run(0.5)
+    no_nn = simulate(scn, "pose_fosmc_no_nn", record=("h_hat", "weight_norm"))
+    assert np.all(no_nn["h_hat"] == 0.0) and np.all(no_nn["weight_norm"] == 0.0)
+    integer = simulate(scn, "pose_fosmc_integer", record=("frac", "r", "e_nu", "zeta"))
+    A = np.array(scn.pose_fosmc.A)
+    assert np.all(integer["frac"] == 0.0)
+    np.testing.assert_allclose(integer["r"], integer["e_nu"] + A * integer["zeta"], rtol=1e-13, atol=1e-15)
+    for name in ("pose_fosmc_delta0", "pose_fosmc_delta0_matched", "pose_fosmc_integer", "pose_fosmc_no_nn"):
+        spec = CONTROLLERS[name]
+        assert (spec.section, spec.task, spec.gains) == ("pose_fosmc", "pose", CONTROLLERS["pose_fosmc"].gains)
+        assert build_controller(name, scn).describe()["name"] == name

@@ -205,10 +205,16 @@ class OraclePoseFOSMC:
     e_ν = ν_c − ν,  ζ_n = ζ_{n−1} + h e_n,  r = D^α e_ν + e_ν + A ζ  (= D^{α+1}ζ + ζ̇ + Aζ),
     u = Ĥᵀξ + P₁ r + P₂ sign(r) + Q ζ + r/(2π²),  Ĥ ← (1 − hλσ) Ĥ + hλ ξ rᵀ.
 
-    D^α by the full Grünwald–Letnikov sum of order α of e_ν (Caputo: of e_ν − e_ν(0))."""
+    D^α by the full Grünwald–Letnikov sum of order α of e_ν (Caputo: of e_ν − e_ν(0)).
 
-    def __init__(self, h, settings_per_run, network: OraclePoseNetwork | None) -> None:
+    The ablations, each with its piece written out of the law above: ``fractional=False`` drops
+    D^α e_ν (r = e_ν + Aζ); ``delta=False`` drops Δ; ``delta="matched"`` keeps only r/(2π²) of Δ;
+    ``network=None`` is Ĥ ≡ 0."""
+
+    def __init__(self, h, settings_per_run, network: OraclePoseNetwork | None, *, fractional=True,
+                 delta=True) -> None:
         self.h, self.settings = h, list(settings_per_run)
+        self.fractional, self.delta = fractional, delta
         first = self.settings[0]
         self.alpha = first.alpha
         self.initial = first.derivative.initial
@@ -248,12 +254,14 @@ class OraclePoseFOSMC:
                 run["zeta"][j] = run["zeta"][j] + self.h * e[j]
                 run["zeta_max"][j] = max(run["zeta_max"][j], abs(run["zeta"][j]))
                 run["e"][j].append(e[j])
-                frac[j], gl_size = self._gl(run, j, n)
-                r[j] = frac[j] + e[j] + s.A[j] * run["zeta"][j]  # (3.1) on ζ
-                # the shipped ζ-route's GL sum of order γ = α + 1 rounds at the size of its terms:
-                # Σ_k |w_k| = 2γ < 4 for 1 < γ < 2, so at most 4 h^{−γ} max|ζ|
-                size_r[j] = gl_size + 4.0 * self.h ** (-self.alpha - 1.0) * run["zeta_max"][j] + size_c[j] \
-                    + abs(nu[j]) + abs(s.A[j] * run["zeta"][j])
+                gl_size = 0.0
+                if self.fractional:
+                    frac[j], gl_size = self._gl(run, j, n)
+                    # the shipped ζ-route's GL sum of order γ = α + 1 rounds at the size of its terms:
+                    # Σ_k |w_k| = 2γ < 4 for 1 < γ < 2, so at most 4 h^{−γ} max|ζ|
+                    gl_size += 4.0 * self.h ** (-self.alpha - 1.0) * run["zeta_max"][j]
+                r[j] = frac[j] + e[j] + s.A[j] * run["zeta"][j]  # (3.1) on ζ (integer order: frac = 0)
+                size_r[j] = gl_size + size_c[j] + abs(nu[j]) + abs(s.A[j] * run["zeta"][j])
             h_hat, xi = [0.0, 0.0], None
             if self.network is not None:
                 xi = self.network.features([run["zeta"][0], run["zeta"][1], e[0], e[1], ref[3], ref[4], ref[5], ref[6]])
@@ -262,11 +270,13 @@ class OraclePoseFOSMC:
                         h_hat[j] += run["H"][i][j] * xi[i]
             u, size_u = [0.0, 0.0], [0.0, 0.0]
             for j in range(2):
-                delta = s.Q[j] * run["zeta"][j] + r[j] / (2.0 * s.attenuation**2)  # Δ = Qζ + r/(2π²)
+                q_zeta = s.Q[j] * run["zeta"][j] if self.delta is True else 0.0
+                gain = 1.0 / (2.0 * s.attenuation**2) if self.delta in (True, "matched") else 0.0
+                delta = q_zeta + r[j] * gain  # Δ = Qζ + r/(2π²), or its part the ablation keeps
                 sw = s.P2[j] * switch(self.switching, r[j], s.switching.boundary)
                 u[j] = h_hat[j] + s.P1[j] * r[j] + sw + delta  # (3.10)
                 size_u[j] = (sum(abs(run["H"][i][j] * xi[i]) for i in range(len(xi))) if xi else 0.0) \
-                    + (s.P1[j] + 1.0 / (2.0 * s.attenuation**2)) * size_r[j] + abs(sw) + abs(s.Q[j] * run["zeta"][j])
+                    + (s.P1[j] + gain) * size_r[j] + abs(sw) + abs(q_zeta)
             if self.network is not None:  # (4.1), forward Euler after u
                 step = self.h * s.network.learning_rate
                 for i in range(len(xi)):

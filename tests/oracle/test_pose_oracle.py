@@ -58,8 +58,14 @@ def merge(base: dict, extra: dict) -> dict:
     return out
 
 
+#: pose_fosmc's ablations and the oracle's switches that remove the same piece.
+ABLATIONS = {"pose_fosmc_delta0": {"delta": False}, "pose_fosmc_delta0_matched": {"delta": "matched"},
+             "pose_fosmc_integer": {"fractional": False}, "pose_fosmc_no_nn": {"network": None}}
+
+
 def scenarios(name, path="lemniscate", final=2.0, **changes):
-    """Two runs of a pose scenario on ``path`` with the paper's friction, mismatch and a disturbance."""
+    """Two runs of a pose scenario on ``path`` with the paper's friction, mismatch and a disturbance
+    (``name`` a pose_fosmc ablation: its gains are pose_fosmc's, in the [pose_fosmc] table)."""
     base = {
         "time": {"final": final}, "controllers": [name],
         "reference": {"kind": "path", "path": PATHS[path]},
@@ -69,18 +75,22 @@ def scenarios(name, path="lemniscate", final=2.0, **changes):
                                    "phase": [0.0, 1.5707963267948966, 0.0]}]},
         "actuator": {"torque_limit": 5.0},
     }
-    return [parse_scenario(merge(merge(base, RUNS[b]), {name: merge(GAINS[name][b], changes)})) for b in range(2)]
+    section = "pose_fosmc" if name in ABLATIONS else name
+    return [parse_scenario(merge(merge(base, RUNS[b]), {section: merge(GAINS[section][b], changes)}))
+            for b in range(2)]
 
 
 def oracle_for(name, runs):
     h = runs[0].time.step
-    sections = [r.gains(name) for r in runs]
+    sections = [r.gains("pose_fosmc" if name in ABLATIONS else name) for r in runs]
     if name == "kanayama_pd":
         return OracleKanayamaPD(h, sections)
     if name == "backstepping":
         nominal = [{"mass": r.robot.mass, "inertia": r.robot.inertia, "com_offset": r.robot.com_offset} for r in runs]
         return OracleBackstepping(h, sections, nominal)
-    return OraclePoseFOSMC(h, sections, OraclePoseNetwork.for_scenario(runs[0]))
+    switches = dict(ABLATIONS.get(name, {}))
+    network = switches.pop("network", OraclePoseNetwork.for_scenario(runs[0]))
+    return OraclePoseFOSMC(h, sections, network, **switches)
 
 
 def lockstep(name, runs, keys=("nu_c",)):
@@ -163,6 +173,18 @@ def test_pose_fosmc_equals_oracle(changes):
     assert_agree(shipped["r"], oracle["r"], oracle["size_r"], "r")
     # the network must matter here: Ĥᵀξ reaches a tenth of u after the first 0.5 s
     assert np.max(np.abs(oracle["h_hat"])) > 0.1 * np.max(np.abs(oracle["u"][500:]))
+
+
+@pytest.mark.parametrize("name", list(ABLATIONS))
+def test_pose_fosmc_ablation_equals_oracle_without_its_piece(name):
+    """Each ablation against the oracle's pose_fosmc with that piece written out; the raw and Caputo
+    forms (the integer surface has no memory to correct)."""
+    changes = {} if name == "pose_fosmc_integer" else {"derivative": {"initial": "caputo"}}
+    shipped, oracle = lockstep(name, scenarios(name, final=1.0, **changes), keys=("nu_c", "r", "h_hat"))
+    assert_agree(shipped["u"], oracle["u"], oracle["size_u"], "u")
+    assert_agree(shipped["r"], oracle["r"], oracle["size_r"], "r")
+    if name == "pose_fosmc_no_nn":
+        assert np.all(shipped["h_hat"] == 0.0)
 
 
 @pytest.mark.parametrize("method", ["short", "fast"])

@@ -20,14 +20,22 @@ name                   what it is
 ``kanayama_pd``        full pose: Kanayama's velocity law with a PD velocity loop (the baseline)
 ``backstepping``       full pose: Fierro & Lewis (1997) backstepping with computed torque
 ``pose_fosmc``         full pose: the paper's FO-SMC on the velocity layer (fosmc's extension)
+``pose_fosmc_delta0``  full pose: pose_fosmc with Δ = 0 (no Qζ + r/(2π²))
+``pose_fosmc_integer`` full pose: pose_fosmc with an integer-order surface r = e_ν + Aζ
+``pose_fosmc_no_nn``   full pose: pose_fosmc with Ĥ ≡ 0 (no neural network)
+``pose_fosmc_delta0_matched``  full pose: pose_fosmc without Qζ, (P₁ + 1/(2π²)) r kept
 =====================  =============================================================
 
 The rivals (``smc`` … ``adaptive_nn_smc``) are one file each in this package, compiled through
 the loop contract (``nmpc``, an optimiser, is a plain-Python controller); ``fosmc tournament``
 tunes them against the proposed controller with equal budgets (:mod:`fosmc.experiments.tournament`).
 
-The last three track a plane path (task ``"pose"``, docs/pose.md); a scenario names only
-controllers of its reference's task (``ControllerSpec.task``).
+The last seven track a plane path (task ``"pose"``, docs/pose.md); a scenario names only
+controllers of its reference's task (``ControllerSpec.task``). The ``pose_fosmc_*`` ablations
+remove one piece of ``pose_fosmc`` each, exactly as the ``proposed_*`` ones do on the chart, and
+read its gain table ``[pose_fosmc]``; the regime maps of a plane path compare them with it
+(:mod:`fosmc.experiments.regimes.maps`). There is no pose counterpart of
+``proposed_no_nn_matched``.
 
 Gain-matched ablations. The paper's "Δ = 0" removes Δ = Qχ̄ + r/(2π²), and r/(2π²) is just
 more proportional gain on r; ``proposed_delta0_matched`` keeps it and drops only the Qχ̄
@@ -342,28 +350,39 @@ def _build_backstepping(problem: Problem):
     return Backstepping(problem.h, problem.nominal, **_kinematic(runs, "backstepping"), K4=per_run(runs, "backstepping.K4"))
 
 
-def _build_pose_fosmc(problem: Problem):
+def _build_pose_fosmc(problem: Problem, *, name="pose_fosmc", fractional=True, delta=True, network=True):
     from fosmc.controllers.pose_fosmc import PoseFOSMC
 
-    _pose_problem(problem, "pose_fosmc")
+    _pose_problem(problem, name)
     runs = problem.scenarios
     c = runs[0].pose_fosmc
     return PoseFOSMC(
         problem.h, **_kinematic(runs, "pose_fosmc"), alpha=c.alpha, A=per_run(runs, "pose_fosmc.A"),
         P1=per_run(runs, "pose_fosmc.P1"), P2=per_run(runs, "pose_fosmc.P2"), Q=per_run(runs, "pose_fosmc.Q"),
-        attenuation=per_run(runs, "pose_fosmc.attenuation"), network=pose_network_for(problem),
+        attenuation=per_run(runs, "pose_fosmc.attenuation"), network=pose_network_for(problem) if network else None,
         learning_rate=per_run(runs, "pose_fosmc.network.learning_rate"),
         leakage=per_run(runs, "pose_fosmc.network.leakage"), derivative_method=c.derivative.method,
         derivative_initial=c.derivative.initial, derivative_tol=c.derivative.tol, switching=c.switching.kind,
-        boundary=per_run(runs, "pose_fosmc.switching.boundary"),
+        boundary=per_run(runs, "pose_fosmc.switching.boundary"), fractional=fractional, delta=delta, name=name,
     )
+
+
+def _pose_fosmc(name: str, summary: str, **ablation) -> ControllerSpec:
+    """A registry entry of the pose_fosmc family: all read the `[pose_fosmc]` section."""
+    return ControllerSpec(name, summary, lambda problem: _build_pose_fosmc(problem, name=name, **ablation),
+                          section="pose_fosmc", gains=PoseFOSMCSettings, task="pose")
 
 
 register(ControllerSpec("kanayama_pd", "Kanayama's kinematic law with a PD velocity loop: the simple full-pose baseline",
                         _build_kanayama_pd, section="kanayama_pd", gains=KanayamaPDSettings, task="pose"))
 register(ControllerSpec("backstepping", "backstepping kinematics into dynamics with computed torque, Fierro & Lewis 1997",
                         _build_backstepping, section="backstepping", gains=BacksteppingSettings, task="pose"))
-register(ControllerSpec("pose_fosmc", "the paper's FO-SMC on the velocity layer of Kanayama's law: fosmc's extension",
-                        _build_pose_fosmc, section="pose_fosmc", gains=PoseFOSMCSettings, task="pose"))
+register(_pose_fosmc("pose_fosmc", "the paper's FO-SMC on the velocity layer of Kanayama's law: fosmc's extension"))
+register(_pose_fosmc("pose_fosmc_delta0", "pose_fosmc with Δ = 0 (no H∞ term Qζ + r/(2π²)): the paper's ablation "
+                     "in full pose", delta=False))
+register(_pose_fosmc("pose_fosmc_integer", "pose_fosmc with an integer-order surface r = e_ν + Aζ", fractional=False))
+register(_pose_fosmc("pose_fosmc_no_nn", "pose_fosmc without the RBF network (Ĥ ≡ 0)", network=False))
+register(_pose_fosmc("pose_fosmc_delta0_matched",
+                     "pose_fosmc without Δ's Qζ but with its r/(2π²): Δ = 0 at equal gain on r", delta="matched"))
 
 load_plugins()

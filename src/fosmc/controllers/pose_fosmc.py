@@ -22,6 +22,13 @@ GL sum of order α + 1 of these ζ_n equals the GL sum of order α of e_n exactl
 of order α + 1 are those of order α convolved with [1, −1]), the discrete form of
 D^{α+1}∫e = D^α e. The Caputo form subtracts ζ₀ + t e_ν(0).
 
+Ablations (same gains and gain table ``[pose_fosmc]``, one piece removed), as the chart's:
+``delta=False`` is Δ = 0 (``pose_fosmc_delta0``); ``delta="matched"`` drops only Qζ and keeps
+(P₁ + 1/(2π²)) r (``pose_fosmc_delta0_matched``); ``fractional=False`` drops D^{α+1}ζ, the
+integer-order surface r = e_ν + Aζ (``pose_fosmc_integer``); ``network=None`` fixes Ĥ ≡ 0
+(``pose_fosmc_no_nn``). Each is a setting of the same compiled step: Δ's parts are columns of
+the gain row (zeroed), the fractional term's memory method FRAC_NONE in the kernel state.
+
 References
 ----------
 .. [1] Kumar & Chaudhary 2025, eq. (3.1), (3.6)–(3.7), (3.10), (4.1).
@@ -41,7 +48,7 @@ from fosmc.controllers.base import stack_pairs, switching_function
 from fosmc.controllers.pose import PoseController, per_run_column
 from fosmc.fractional import StreamingDerivative, grow_history
 from fosmc.kernels._jit import njit
-from fosmc.kernels.controllers import FRAC_FAST, FRAC_FULL, FRAC_SHORT, SWITCH, switch
+from fosmc.kernels.controllers import FRAC_FAST, FRAC_FULL, FRAC_NONE, FRAC_SHORT, SWITCH, switch
 from fosmc.kernels.fractional import fast_push, full_push, short_push
 from fosmc.kernels.kinematic import kanayama, pose_error
 from fosmc.kernels.pose import R_V, R_VDOT, R_W, R_WDOT
@@ -123,7 +130,7 @@ def pose_fosmc_step(run, b, n, meas, ref, row, diag):
         short_push(buf, n, z, f0, hr, mode, w, frac)
     elif method == FRAC_FAST:
         fast_push(buf, n, n % K, p, L, T, E, muK, z, f0, hr, mode, frac)
-    else:
+    else:  # FRAC_NONE: the integer-order surface r = e_ν + Aζ (pose_fosmc_integer)
         frac[0], frac[1] = 0.0, 0.0
     r0 = frac[0] + e0 + g[_A] * z0  # r = D^{α+1}ζ + ζ̇ + Aζ  (3.1)
     r1 = frac[1] + e1 + g[_A + 1] * z1
@@ -184,9 +191,15 @@ class PoseFOSMC(PoseController):
     switching : {"sign", "sat", "tanh"}
     boundary : float or (B,) array
         Boundary-layer width φ for "sat"/"tanh".
+    fractional : bool
+        Include D^{α+1}ζ in r (False: the integer-order surface r = e_ν + Aζ).
+    delta : {True, False, "matched"}
+        The H∞ term Δ = Qζ + r/(2π²): all of it, none (Δ = 0), or only its r/(2π²) ("matched":
+        Qζ dropped, (P₁ + 1/(2π²)) r kept).
+    name : str
+        Registry name reported in results.
     """
 
-    name = "pose_fosmc"
     diagnostics = ("nu_c", "e_nu", "r", "frac", "h_hat", "weight_norm", "zeta")
     diagnostic_columns = {"nu_c": (0, 2), "e_nu": (2, 4), "r": (4, 6), "frac": (6, 8), "h_hat": (8, 10),
                           "weight_norm": 10, "zeta": (11, 13)}
@@ -196,8 +209,12 @@ class PoseFOSMC(PoseController):
     def __init__(self, h: float, *, K_x=2.0, K_y=4.0, K_theta=4.0, alpha: float = 0.5, A=(2.0, 2.0),
                  P1=(50.0, 20.0), P2=(0.1, 0.1), Q=(5.0, 5.0), attenuation=1.0, network: RBFNetwork | None = None,
                  learning_rate=5.0, leakage=0.0, derivative_method: str = "fast", derivative_initial: str = "none",
-                 derivative_tol: float | None = None, switching: str = "sign", boundary=0.05) -> None:
+                 derivative_tol: float | None = None, switching: str = "sign", boundary=0.05, fractional: bool = True,
+                 delta=True, name: str = "pose_fosmc") -> None:
         super().__init__(h, K_x=K_x, K_y=K_y, K_theta=K_theta)
+        if delta not in (True, False, "matched"):
+            raise ValueError(f"`delta` must be True, False or 'matched', got {delta!r}")
+        self.name, self.fractional, self.delta = name, bool(fractional), delta
         if not 0.0 < alpha < 1.0:
             raise ValueError(f"`alpha` must lie in (0, 1), got {alpha!r}")
         self.alpha = float(alpha)
@@ -229,15 +246,21 @@ class PoseFOSMC(PoseController):
 
     # ------------------------------------------------------------------ kernels
     def kernel_gains(self, batch: int) -> np.ndarray:
-        """The (B, 15) gain rows of :func:`pose_fosmc_step` (P₁ + 1/(2π²): the r/(2π²) of Δ joins P₁)."""
+        """The (B, 15) gain rows of :func:`pose_fosmc_step` (P₁ + 1/(2π²): the r/(2π²) of Δ joins P₁).
+
+        ``delta=False`` (Δ = 0) drops both parts of Δ; ``delta="matched"`` keeps (P₁ + 1/(2π²)) r
+        and drops only Qζ (Q = 0 in the row)."""
         full = lambda gain: np.broadcast_to(gain, (batch, 2))  # noqa: E731
         col = lambda value: np.broadcast_to(value, (batch,))  # noqa: E731
         g = np.empty((batch, _N_GAINS))
         g[:, :3] = self.kinematic_row(batch)
         g[:, _A:_A + 2] = full(self.A)
-        g[:, _P1:_P1 + 2] = full(self.P1) + (1.0 / (2.0 * col(self.attenuation) ** 2))[:, None]
+        if self.delta in (True, "matched"):
+            g[:, _P1:_P1 + 2] = full(self.P1) + (1.0 / (2.0 * col(self.attenuation) ** 2))[:, None]
+        else:
+            g[:, _P1:_P1 + 2] = full(self.P1)
         g[:, _P2:_P2 + 2] = full(self.P2)
-        g[:, _Q:_Q + 2] = full(self.Q)
+        g[:, _Q:_Q + 2] = full(self.Q) if self.delta is True else 0.0
         g[:, _PHI:_PHI + 2] = (1.0 / col(self.boundary))[:, None]
         g[:, _RATE], g[:, _LEAK] = col(self.learning_rate), col(self.leakage)
         return g
@@ -247,11 +270,19 @@ class PoseFOSMC(PoseController):
 
         ζ starts at 0 and its memory empty (the buffers and tables of the project's derivative,
         :meth:`fosmc.fractional.StreamingDerivative.kernel_state`); the Caputo form subtracts
-        ζ₀ + t e_ν(0), with e_ν(0) from the kinematic law at this first sample and ζ₀ = h e_ν(0)."""
-        e_nu = self.first_velocity_error(measurement, reference) if self.derivative_initial == "caputo" else None
-        d = StreamingDerivative(self.alpha + 1.0, self.h, (batch, 2), method=self.derivative_method,
-                                initial=self.derivative_initial, tol=self.derivative_tol,
-                                initial_value=None if e_nu is None else self.h * e_nu, initial_rate=e_nu).kernel_state()
+        ζ₀ + t e_ν(0), with e_ν(0) from the kinematic law at this first sample and ζ₀ = h e_ν(0).
+        Without the fractional term the memory is a placeholder of the same types (FRAC_NONE)."""
+        if self.fractional:
+            e_nu = self.first_velocity_error(measurement, reference) if self.derivative_initial == "caputo" else None
+            d = StreamingDerivative(self.alpha + 1.0, self.h, (batch, 2), method=self.derivative_method,
+                                    initial=self.derivative_initial, tol=self.derivative_tol,
+                                    initial_value=None if e_nu is None else self.h * e_nu,
+                                    initial_rate=e_nu).kernel_state()
+            memory = (_METHODS[self.derivative_method], d.buffer.reshape(batch, 2, -1), d.p, d.window, d.block,
+                      d.weights, d.T, d.E, d.muK, d.f0.reshape(batch, 2), d.h_rate.reshape(batch, 2), d.mode)
+        else:
+            memory = (FRAC_NONE, np.zeros((batch, 2, 1)), 0, 0, 1, np.zeros(1), np.zeros((1, 1)), np.zeros((1, 1)),
+                      np.zeros(1), np.zeros((batch, 2)), np.zeros((batch, 2)), 0)
         net = self.network
         if net is None:
             network = (False, np.zeros(N_INPUTS), np.zeros(N_INPUTS), np.zeros((1, N_INPUTS)), np.zeros(1),
@@ -259,9 +290,7 @@ class PoseFOSMC(PoseController):
         else:  # copies: the compiled loop takes writable arrays (one signature for every controller)
             network = (True, np.array(net.mid), np.array(net.scale), np.array(net.centers), np.array(net.inv_sigma2),
                        net.init_weights(batch, 2))
-        return PoseFOSMCState(self.kernel_gains(batch), np.zeros((batch, 2)), _METHODS[self.derivative_method],
-                              d.buffer.reshape(batch, 2, -1), d.p, d.window, d.block, d.weights, d.T, d.E, d.muK,
-                              d.f0.reshape(batch, 2), d.h_rate.reshape(batch, 2), d.mode, SWITCH[self.switching],
+        return PoseFOSMCState(self.kernel_gains(batch), np.zeros((batch, 2)), *memory, SWITCH[self.switching],
                               *network, self.h)
 
     def first_velocity_error(self, measurement, reference) -> np.ndarray:
@@ -287,7 +316,7 @@ class PoseFOSMC(PoseController):
 
     def state_bytes(self, samples: int, batch: int) -> int:
         """The full memory keeps every sample of ζ: samples × B × 2 floats (the other methods a fixed window)."""
-        return samples * batch * 2 * 8 if self.derivative_method == "full" else 0
+        return samples * batch * 2 * 8 if self.fractional and self.derivative_method == "full" else 0
 
     def describe(self) -> dict[str, Any]:
         return {
@@ -296,6 +325,7 @@ class PoseFOSMC(PoseController):
             "attenuation": self.attenuation.tolist(), "learning_rate": self.learning_rate.tolist(),
             "leakage": self.leakage.tolist(), "network": None if self.network is None else self.network.to_dict(),
             "derivative": {"method": self.derivative_method, "initial": self.derivative_initial,
-                           "tol": self.derivative_tol},
+                           "tol": self.derivative_tol} if self.fractional else None,
             "switching": {"kind": self.switching, "boundary": self.boundary.tolist()},
+            "fractional": self.fractional, "delta": self.delta,
         }
