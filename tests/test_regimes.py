@@ -291,9 +291,83 @@ def test_figure_labels_use_mathtext():
     assert "$D^{\\alpha+1}\\bar\\chi$" in tex("fractional term D^(α+1)χ̄ of (3.1)")
 
 
-def test_regime_maps_refuse_a_plane_path():
-    from fosmc.config import load_scenario
-    from fosmc.experiments.regimes.maps import regime_maps
+def test_the_claims_refuse_a_plane_path_the_maps_do_not():
+    """The claims (a)–(g) are the paper's chart claims; a plane path gets the maps of pose_fosmc's pieces."""
+    from fosmc.experiments.regimes.claims import claims_over_draws
+    from fosmc.experiments.regimes.maps import POSE_MAPS, maps_for, n_runs
 
-    with pytest.raises(ValueError, match="tracks a plane path.*use `fosmc sweep`"):
-        regime_maps(load_scenario("circle"))
+    circle = load_scenario("circle")
+    with pytest.raises(ValueError, match="tracks a plane path.*checked on the chart scenarios only"):
+        claims_over_draws(circle, draws=2)
+    assert maps_for(circle) is POSE_MAPS and all(s.proposed == "pose_fosmc" for s in POSE_MAPS.values())
+    assert n_runs(circle, n=2) > 0
+
+
+# ------------------------------------------------------------------ issue 18 §5: maps on a plane path
+@pytest.fixture(scope="module")
+def circle_short():
+    return apply_overrides(load_scenario("circle"), {"time.final": 0.4})
+
+
+def test_pose_map_axes_are_pose_fosmc_gains(circle_short):
+    from fosmc.experiments.regimes.maps import AXES, point_overrides
+
+    g = circle_short.pose_fosmc
+    assert [AXES[k].shipped(circle_short) for k in ("attenuation", "learning_rate", "alpha", "payload")] == [
+        g.attenuation, g.network.learning_rate, g.alpha, circle_short.mismatch.mass]
+    ov = point_overrides(circle_short, {"p1_scale": 0.5, "attenuation": 2.0, "learning_rate": 3.0, "alpha": 0.6})
+    assert ov == {"pose_fosmc.P1": [0.5 * p for p in g.P1], "pose_fosmc.attenuation": 2.0,
+                  "pose_fosmc.network.learning_rate": 3.0, "pose_fosmc.alpha": 0.6}
+    assert not any(k.startswith("controller.") for k in ov)
+
+
+def test_pose_regime_map_cell_equals_the_point_simulated_alone(circle_short):
+    """A cell of a plane path's map (batched, per-run gains) is that point run alone, bit for bit; ρ is on
+    L²[‖p_d − p‖] and L²[e_θ]."""
+    from fosmc.experiments.regimes.maps import AXES, axis_values, channel_l2, point_overrides, regime_maps
+
+    maps = regime_maps(circle_short, ("delta", "fractional"), n=2)
+    m = maps["delta"]
+    assert m.spec.proposed == "pose_fosmc" and set(m.l2) == {"pose_fosmc", "pose_fosmc_delta0",
+                                                             "pose_fosmc_delta0_matched"}
+    assert m.x.tolist() == axis_values(AXES["attenuation"], circle_short, 2).tolist()
+    assert float(circle_short.pose_fosmc.attenuation) in m.x and 1.0 in m.y  # the shipped gains are a cell
+    i, j = 0, 1  # P₁ × 0.01, π = 5: not the shipped point
+    point = apply_overrides(circle_short, point_overrides(circle_short, {"attenuation": m.x[j], "p1_scale": m.y[i]}))
+    assert point.pose_fosmc.P1[0] == pytest.approx(0.01 * circle_short.pose_fosmc.P1[0])
+    for name in m.l2:
+        alone = simulate(point, name, record=("pose_error", "position_error"))
+        want = [l2_norm(alone, "position_error")[0, 0], l2_norm(alone, "pose_error")[0, 2]]
+        np.testing.assert_array_equal(m.l2[name][i, j], want, err_msg=name)
+        np.testing.assert_array_equal(channel_l2(alone, "pose")[0], want)
+    np.testing.assert_array_equal(m.ratio("pose_fosmc_delta0")[i, j],
+                                  m.l2["pose_fosmc_delta0"][i, j] / m.l2["pose_fosmc"][i, j])
+    f = maps["fractional"]
+    assert np.all(f.l2["pose_fosmc_integer"] == f.l2["pose_fosmc_integer"][:, :1])  # α does not change it: shared
+    assert np.any(f.l2["pose_fosmc"][:, 0] != f.l2["pose_fosmc"][:, 1])
+
+
+def test_regimes_command_on_a_plane_path_from_a_fresh_folder(tmp_path, monkeypatch):
+    """`fosmc regimes -s circle --grid 2` with a relative --out: the four maps of pose_fosmc's pieces, labelled
+    with its channels and symbols, and the claims said to be the chart's."""
+    from typer.testing import CliRunner
+
+    from fosmc.cli import app
+
+    monkeypatch.chdir(tmp_path)
+    args = ["regimes", "-s", "circle", "--grid", "2", "--final", "0.2", "-j", "1", "--out", "out/reg"]
+    result = CliRunner().invoke(app, args)
+    assert result.exit_code == 0, result.output
+    assert "checked on the chart scenarios only" in result.output
+    out = tmp_path / "out" / "reg"
+    assert {f"regimes_circle_{k}.png" for k in ("delta", "network_rate", "network_model", "fractional")} <= {
+        p.name for p in out.iterdir()}
+    md = (out / "regimes.md").read_text(encoding="utf-8")
+    assert "On plane paths" in md and "ρ_p" in md and "ρ_θ" in md and "Qζ" in md and "claims (a)–(g)" in md
+    assert "## The claims over" not in md and "ρ_y" not in md  # no chart claims, no chart channels
+    import json
+
+    data = json.loads((out / "regimes.json").read_text(encoding="utf-8"))
+    assert data["maps"]["circle"]["delta"]["proposed"] == "pose_fosmc"
+    assert data["maps"]["circle"]["delta"]["channels"] == ["‖p_d − p‖", "e_θ"]
+    assert CliRunner().invoke(app, args).exit_code == 0  # its own folder is replaced

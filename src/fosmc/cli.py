@@ -1026,6 +1026,7 @@ def regimes_command(
 ) -> None:
     """Where the paper's pieces matter: regime maps, the claims over Monte Carlo draws, sensitivity.
 
+    On a plane path (e.g. -s circle) the maps are pose_fosmc's pieces; the claims run on chart scenarios only.
     Writes regimes.md (the report section of `fosmc reproduce`), regimes.json and the figures into OUT.
     """
     from fosmc import outdir
@@ -1047,6 +1048,12 @@ def regimes_command(
     except ValueError as exc:
         fail(str(exc))
     console.print(f"wrote {folder}/ (regimes.md, regimes.json, figures)", highlight=False)
+    from fosmc.config import load_scenario
+    from fosmc.experiments.regimes.report import claims_note
+
+    note = claims_note([s.name for s in map(load_scenario, scenario or ()) if s.reference.task == "pose"])
+    if note:
+        console.print(note.replace("`", ""), highlight=False)
 # ============================================================================ end of regimes
 
 

@@ -52,6 +52,7 @@ __all__ = [
     "ClaimsResult",
     "bootstrap_median",
     "claims_over_draws",
+    "refuse_plane_path",
     "sensitivity",
     "sensitivity_table",
     "simulate_claims",
@@ -402,6 +403,15 @@ def _ratio_row(num: np.ndarray, den: np.ndarray, *, level: float, seed: int, n_r
     return {"median": med, "lo": lo, "hi": hi, "n": int(finite.sum()), "ratios": ratio}
 
 
+def refuse_plane_path(scenario: Scenario) -> None:
+    """The claims (a)–(g) are the paper's, about its chart controllers (Table 1, (3.9)): not a plane path's."""
+    if scenario.reference.task == "pose":
+        raise ValueError(f"the Monte Carlo claims (a)–(g) are the paper's claims about its chart controllers "
+                         f"(proposed, proposed_delta0, ntsmc); the scenario {scenario.name!r} tracks a plane path: "
+                         "its regime maps are made (pose_fosmc's pieces), the claims are checked on the chart "
+                         "scenarios only")
+
+
 def claims_over_draws(
     scenario: str | Scenario = "paper",
     *,
@@ -442,6 +452,7 @@ def claims_over_draws(
     from fosmc.experiments.reproduction.runplan import form_name, other_initial
 
     base = load_scenario(scenario) if not isinstance(scenario, Scenario) else scenario
+    refuse_plane_path(base)
     if base.uncertainty is None:
         raise ValueError(f"scenario {base.name!r} has no [uncertainty] table to draw from")
     if draws < 2:

@@ -51,6 +51,22 @@ its learning rate scaled by k = median ‖ξ‖² along the run / mean along the
 (:func:`simulate_l2`, a paired job; :attr:`RegimeMap.matched_gain`), so its integral gain is
 λ × the median ‖ξ‖² the run saw. Both runs are one job, so the maps wait for no other.
 
+**Plane paths.** On a scenario that tracks a plane path (task ``"pose"``, docs/pose.md) the
+maps ask the same question of ``pose_fosmc``, the paper's controller on the velocity layer
+(e_ν = ν_c − ν, ζ = ∫e_ν, r = D^{α+1}ζ + e_ν + Aζ): the same four maps and axes
+(:data:`POSE_MAPS`), every axis a field of ``[pose_fosmc]`` (π, P₁, λ, α; the payload is
+``[mismatch]`` as on the chart), the ablations ``pose_fosmc_delta0``,
+``pose_fosmc_delta0_matched``, ``pose_fosmc_no_nn`` and ``pose_fosmc_integer``. The chart's
+two channels (y, Θ) become the position and the heading:
+
+    ρ_c = L²[c](ablation) / L²[c](pose_fosmc),     c ∈ {‖p_d − p‖, e_θ}
+
+with L²[‖p_d − p‖] the RMS of the distance to the path's point (series ``position_error``)
+and L²[e_θ] that of the heading error (``pose_error``'s third column), the two terms of the
+score the pose gains were tuned on (:mod:`fosmc.experiments.tuning`). Not on plane paths: the
+Δ map's comparison with NTSMC (Table 1's ordering is the paper's chart result) and the
+network matched on the run (``proposed_no_nn_matched`` has no pose counterpart).
+
 **Table 1's ordering** on the Δ map: the proposed controller below the existing controller
 (NTSMC) below Δ = 0, in both channels, each comparison by more than the report's tie
 tolerance (1 %). On the other maps the paper's implied claim is that the piece helps:
@@ -73,14 +89,19 @@ import numpy as np
 from fosmc.config import Scenario, apply_overrides, load_scenario
 
 __all__ = [
-    "refuse_plane_path",
     "AXES",
+    "FAMILIES",
     "MAPS",
+    "POSE_MAPS",
     "TIE_RTOL",
     "Axis",
+    "Family",
     "MapSpec",
     "RegimeMap",
     "axis_values",
+    "channel_l2",
+    "family",
+    "maps_for",
     "n_runs",
     "point_overrides",
     "regime_maps",
@@ -92,12 +113,43 @@ __all__ = [
 ]
 
 
-def refuse_plane_path(scenario: Scenario) -> None:
-    """The maps ablate the proposed family's pieces on the chart; a plane path has no such ablations."""
-    if scenario.reference.task == "pose":
-        raise ValueError(f"regime maps ablate the chart controllers' pieces (proposed_delta0, proposed_no_nn, "
-                         f"proposed_integer); the scenario {scenario.name!r} tracks a plane path, whose controllers "
-                         "(kanayama_pd, backstepping, pose_fosmc) have no ablations to map: use `fosmc sweep` on it")
+@dataclass(frozen=True)
+class Family:
+    """What the maps of one task compare: the controller, its gain table, the two channels of ρ.
+
+    ``channels`` name the two L² channels in text, ``rho`` the symbols of their ratios,
+    ``error`` the symbol of the surface's variable (χ̄ on the chart, ζ on the velocity layer).
+    """
+
+    task: str
+    proposed: str
+    section: str
+    channels: tuple[str, str]
+    rho: tuple[str, str]
+    error: str
+    record: tuple[str, ...]
+
+
+#: The chart's proposed family and pose_fosmc's (see the module docstring).
+FAMILIES: dict[str, Family] = {
+    "chart": Family("chart", "proposed", "controller", ("y", "Θ"), ("ρ_y", "ρ_Θ"), "χ̄", ("error",)),
+    "pose": Family("pose", "pose_fosmc", "pose_fosmc", ("‖p_d − p‖", "e_θ"), ("ρ_p", "ρ_θ"), "ζ",
+                   ("pose_error", "position_error")),
+}
+
+
+def family(scenario: Scenario) -> Family:
+    """The :class:`Family` of ``scenario``'s task (its reference: a chart signal or a plane path)."""
+    return FAMILIES[scenario.reference.task]
+
+
+def channel_l2(result, task: str) -> np.ndarray:
+    """(B, 2) the two L² channels of ρ: (5.1) of χ̄ = [y, Θ] on the chart; of ‖p_d − p‖ and e_θ on a plane path."""
+    from fosmc.metrics import l2_norm
+
+    if task == "chart":
+        return l2_norm(result, "error")
+    return np.stack([l2_norm(result, "position_error")[:, 0], l2_norm(result, "pose_error")[:, 2]], axis=1)
 
 
 #: Two L² values closer than this (relative) are indistinguishable, as in the report.
@@ -119,8 +171,8 @@ class Axis:
     log: bool
 
     def shipped(self, base: Scenario) -> float:
-        """The base scenario's own value on this axis."""
-        c = base.controller
+        """The base scenario's own value on this axis (its family's gain table, :class:`Family`)."""
+        c = base.gains(family(base).section)
         return {"p1_scale": 1.0, "attenuation": float(c.attenuation), "learning_rate": float(c.network.learning_rate),
                 "payload": float(base.mismatch.mass), "alpha": float(c.alpha)}[self.kind]
 
@@ -156,30 +208,32 @@ def point_overrides(base: Scenario, values: dict[str, float]) -> dict[str, Any]:
     """Scenario overrides for one grid point ``{axis kind: value}`` (base values dropped).
 
     ``p1_scale`` s sets P₁ = s × base P₁; ``attenuation`` sets π; ``learning_rate`` sets λ;
-    ``payload`` δ sets ``mismatch.mass`` = ``mismatch.inertia`` = δ; ``alpha`` sets α.
-    An override equal to the base value is left out, so the same run reached from two maps
-    has the same key and is simulated once.
+    ``payload`` δ sets ``mismatch.mass`` = ``mismatch.inertia`` = δ; ``alpha`` sets α. The
+    gains are those of the scenario's family (``controller.*`` on the chart, ``pose_fosmc.*``
+    on a plane path). An override equal to the base value is left out, so the same run
+    reached from two maps has the same key and is simulated once.
     """
-    c = base.controller
+    section = family(base).section
+    c = base.gains(section)
     out: dict[str, Any] = {}
     for kind, v in values.items():
         v = float(v)
         if kind == "p1_scale":
             if v != 1.0:
-                out["controller.P1"] = [v * p for p in c.P1]
+                out[f"{section}.P1"] = [v * p for p in c.P1]
         elif kind == "attenuation":
             if v != float(c.attenuation):
-                out["controller.attenuation"] = v
+                out[f"{section}.attenuation"] = v
         elif kind == "learning_rate":
             if v != float(c.network.learning_rate):
-                out["controller.network.learning_rate"] = v
+                out[f"{section}.network.learning_rate"] = v
         elif kind == "payload":
             if v != float(base.mismatch.mass) or v != float(base.mismatch.inertia):
                 out["mismatch.mass"] = v
                 out["mismatch.inertia"] = v
         elif kind == "alpha":
             if v != float(c.alpha):
-                out["controller.alpha"] = v
+                out[f"{section}.alpha"] = v
         else:
             raise ValueError(f"unknown axis kind {kind!r}; known: {', '.join(AXES)}")
     return out
@@ -192,6 +246,7 @@ class MapSpec:
 
     ``ignores[controller]`` lists the axis kinds that do not change that controller's run
     (it is simulated at the base value of those axes and the run is shared along them).
+    ``task`` names the :class:`Family` (the controller the ablations are compared with).
     """
 
     key: str
@@ -202,6 +257,12 @@ class MapSpec:
     extra: tuple[str, ...] = ()
     ignores: dict = field(default_factory=dict)
     title: str = ""
+    task: str = "chart"
+
+    @property
+    def proposed(self) -> str:
+        """The controller every ρ divides by: ``proposed`` on the chart, ``pose_fosmc`` on a plane path."""
+        return FAMILIES[self.task].proposed
 
 
 _GAINS = ("p1_scale", "attenuation", "learning_rate", "alpha")
@@ -221,14 +282,32 @@ MAPS: dict[str, MapSpec] = {
                           ignores={"proposed_integer": ("alpha",)},
                           title="fractional term D^(α+1)χ̄ of (3.1)"),
 }
+#: The same maps of pose_fosmc on a plane path (no NTSMC, no network matched on the run).
+POSE_MAPS: dict[str, MapSpec] = {
+    "delta": MapSpec("delta", "Δ", "attenuation", "p1_scale", ("pose_fosmc_delta0", "pose_fosmc_delta0_matched"),
+                     title="H∞ term Δ = Qζ + r/(2π²)", task="pose"),
+    "network_rate": MapSpec("network_rate", "network", "learning_rate", "p1_scale", ("pose_fosmc_no_nn",),
+                            ignores={"pose_fosmc_no_nn": ("learning_rate",)},
+                            title="RBF network Ĥᵀξ, by learning rate", task="pose"),
+    "network_model": MapSpec("network_model", "network", "payload", "p1_scale", ("pose_fosmc_no_nn",),
+                             title="RBF network Ĥᵀξ, by model mismatch", task="pose"),
+    "fractional": MapSpec("fractional", "fractional order", "alpha", "p1_scale", ("pose_fosmc_integer",),
+                          ignores={"pose_fosmc_integer": ("alpha",)},
+                          title="fractional term D^(α+1)ζ of (3.1)", task="pose"),
+}
+
+
+def maps_for(scenario: Scenario) -> dict[str, MapSpec]:
+    """The maps of ``scenario``'s task: :data:`MAPS` on the chart, :data:`POSE_MAPS` on a plane path."""
+    return POSE_MAPS if scenario.reference.task == "pose" else MAPS
 
 
 @dataclass
 class RegimeMap:
     """One computed map: axis values, each controller's L² on the grid, ratios.
 
-    ``l2[name]`` is (n_y, n_x, 2) (channels y, Θ; NaN where the run stopped early);
-    ``ok[name]`` is (n_y, n_x) True where the run reached the final time.
+    ``l2[name]`` is (n_y, n_x, 2) (the family's channels, y, Θ or ‖p_d − p‖, e_θ; NaN where
+    the run stopped early); ``ok[name]`` is (n_y, n_x) True where the run reached the final time.
     """
 
     spec: MapSpec
@@ -245,10 +324,10 @@ class RegimeMap:
 
     def ratio(self, ablation: str) -> np.ndarray:
         """ρ = L²(ablation) / L²(proposed), (n_y, n_x, 2); inf where only the ablation failed."""
-        a, p = self.l2[ablation], self.l2["proposed"]
+        a, p = self.l2[ablation], self.l2[self.spec.proposed]
         with np.errstate(divide="ignore", invalid="ignore"):
             r = a / p
-        failed_a = ~self.ok[ablation] & self.ok["proposed"]
+        failed_a = ~self.ok[ablation] & self.ok[self.spec.proposed]
         r[failed_a] = np.inf
         return r
 
@@ -282,6 +361,7 @@ class RegimeMap:
         """JSON-compatible form (NaN and inf as None/strings are left to the writer)."""
         s = self.spec
         out = {"key": s.key, "piece": s.piece, "title": s.title, "scenario": self.scenario, "final_s": self.final_s,
+               "proposed": s.proposed, "channels": list(FAMILIES[s.task].channels),
                "x": {"kind": s.x, "label": AXES[s.x].label, "values": self.x.tolist()},
                "y": {"kind": s.y, "label": AXES[s.y].label, "values": self.y.tolist()},
                "shipped": list(self.shipped), "l2": {k: v.tolist() for k, v in self.l2.items()},
@@ -307,6 +387,8 @@ MATCHED_PAIR = ("proposed", "proposed_no_nn_matched")
 def simulate_l2(job: tuple) -> dict:
     """Worker: simulate one batch ``(controller, scenarios)``; L² per run and success.
 
+    ``l2`` is (B, 2), the two channels of the scenarios' family (:func:`channel_l2`).
+
     ``controller`` :data:`MATCHED_PAIR` is a paired job: the proposed controller (``l2``,
     ``ok``), the median ‖ξ‖² along each of its runs (``xi2``, :func:`xi_squared_median`), then
     ``proposed_no_nn_matched`` with each run's learning rate λ scaled by k = xi2 / (mean ‖ξ‖²
@@ -323,8 +405,9 @@ def simulate_l2(job: tuple) -> dict:
     paired = controller == MATCHED_PAIR
     try:
         if not paired:
-            res = simulate(scenarios, controller, record=("error",))
-            return {"l2": l2_norm(res, "error"), "ok": np.asarray(res.success, dtype=bool).copy()}
+            fam = family(scenarios[0])
+            res = simulate(scenarios, controller, record=fam.record)
+            return {"l2": channel_l2(res, fam.task), "ok": np.asarray(res.success, dtype=bool).copy()}
         res = simulate(scenarios, "proposed", record=("error", "error_rate"))
         xi2 = xi_squared_median(res, scenarios)
         reference = reference_xi_squared(scenarios[0])  # network and reference are shared by the batch
@@ -427,7 +510,7 @@ class _NoClose:
 
 def regime_maps(
     scenario: str | Scenario = "paper",
-    maps: Sequence[str] = tuple(MAPS),
+    maps: Sequence[str] | None = None,
     *,
     n: int = 7,
     final: float | None = None,
@@ -440,9 +523,11 @@ def regime_maps(
     Parameters
     ----------
     scenario : str or Scenario
-        A shipped scenario name, a TOML path, or a scenario.
-    maps : sequence of str
-        Keys of :data:`MAPS`.
+        A shipped scenario name, a TOML path, or a scenario: a chart scenario (maps of
+        ``proposed``) or a plane path (maps of ``pose_fosmc``).
+    maps : sequence of str, optional
+        Keys of the scenario's maps (:func:`maps_for`: :data:`MAPS` or :data:`POSE_MAPS`);
+        default all of them.
     n : int
         Grid points per axis (the cost is about n² × (1 + ablations) runs per map).
     final : float, optional
@@ -455,7 +540,8 @@ def regime_maps(
     dict of str to RegimeMap
     """
     base = load_scenario(scenario) if not isinstance(scenario, Scenario) else scenario
-    refuse_plane_path(base)
+    specs = maps_for(base)
+    maps = tuple(specs) if maps is None else maps
     if final is not None:
         base = apply_overrides(base, {"time.final": float(final)})
     from fosmc.controllers import CONTROLLERS
@@ -473,11 +559,11 @@ def regime_maps(
     matched = MATCHED_PAIR[1]
     paired: set[tuple] = set()  # proposed cells the matched ablation is matched on: paired jobs
     for key in maps:
-        if key not in MAPS:
-            raise ValueError(f"unknown regime map {key!r}; known: {', '.join(MAPS)}")
-        spec = MAPS[key]
+        if key not in specs:
+            raise ValueError(f"unknown regime map {key!r}; known: {', '.join(specs)}")
+        spec = specs[key]
         xs, ys = axis_values(AXES[spec.x], base, n), axis_values(AXES[spec.y], base, n)
-        names = ("proposed",) + tuple(a for a in spec.ablations if a in CONTROLLERS) + spec.extra
+        names = (spec.proposed,) + tuple(a for a in spec.ablations if a in CONTROLLERS) + spec.extra
         cells: dict[str, list] = {}
         for name in names:
             ignored = spec.ignores.get(name, ())
@@ -524,15 +610,16 @@ def reference_xi_squared(scenario: Scenario) -> float:
     return float(matched_integral_network(network_for(problem), problem)[1])
 
 
-def n_runs(scenario: Scenario, maps: Sequence[str] = tuple(MAPS), n: int = 7) -> int:
+def n_runs(scenario: Scenario, maps: Sequence[str] | None = None, n: int = 7) -> int:
     """How many distinct runs :func:`regime_maps` simulates (for sizing the grid to a budget)."""
     from fosmc.controllers import CONTROLLERS
 
+    specs = maps_for(scenario)
     keys = set()
-    for key in maps:
-        spec = MAPS[key]
+    for key in (tuple(specs) if maps is None else maps):
+        spec = specs[key]
         xs, ys = axis_values(AXES[spec.x], scenario, n), axis_values(AXES[spec.y], scenario, n)
-        for name in ("proposed",) + tuple(a for a in spec.ablations if a in CONTROLLERS) + spec.extra:
+        for name in (spec.proposed,) + tuple(a for a in spec.ablations if a in CONTROLLERS) + spec.extra:
             ignored = spec.ignores.get(name, ())
             for yv in ys:
                 for xv in xs:

@@ -16,6 +16,11 @@ What it computes (see :mod:`fosmc.experiments.regimes.maps` and :mod:`fosmc.expe
   the single-run verdicts;
 * the first-order sensitivity index of each controller's L² to each uncertain parameter.
 
+A scenario that tracks a plane path gets the maps of ``pose_fosmc``'s pieces (ρ on
+L²[‖p_d − p‖] and L²[e_θ], :data:`fosmc.experiments.regimes.maps.POSE_MAPS`); the claims and
+the sensitivity are the paper's chart claims and run on the chart scenarios only (the
+section says so).
+
 Cost: about ``grid² × 9`` runs per scenario for the maps plus ``6 × draws`` for the claims,
 each over the scenario's horizon (``final`` shortens it; the report then says so).
 """
@@ -118,18 +123,18 @@ def compute(ctx: RegimesContext) -> dict:
     from fosmc.config import Scenario, load_scenario
     from fosmc.experiments.regimes.claims import claims_over_draws, sensitivity_table
     from fosmc.experiments.engine.executors import LocalExecutor, SerialExecutor
-    from fosmc.experiments.regimes.maps import _NoClose, refuse_plane_path, regime_maps
+    from fosmc.experiments.regimes.maps import _NoClose, family, regime_maps
 
     t0 = time.perf_counter()
     bases = [s if isinstance(s, Scenario) else load_scenario(s) for s in ctx.scenarios]
-    for b in bases:
-        refuse_plane_path(b)
     if ctx.executor is not None:  # the caller's workers, already warm; the caller closes them
         executor, scope = ctx.executor, _NoClose(ctx.executor)
     else:
         executor = SerialExecutor() if ctx.workers <= 1 else LocalExecutor(workers=ctx.workers)
         scope = executor
-    mc_bases = [b for b in bases if b.uncertainty is not None][:None if ctx.claims_all else 1]
+    # The claims are the paper's, about its chart controllers: a plane path's [uncertainty] is not drawn here.
+    mc_bases = [b for b in bases if b.uncertainty is not None and b.reference.task == "chart"]
+    mc_bases = mc_bases[:None if ctx.claims_all else 1]
     mc_bases = mc_bases if ctx.draws >= 2 else []
     # The claims (the longest) first, then the maps: (name, function, scenario, options).
     jobs = [(f"claims:{b.name}", claims_over_draws, b, dict(draws=ctx.draws, n_resamples=ctx.n_resamples,
@@ -178,7 +183,7 @@ def compute(ctx: RegimesContext) -> dict:
     notes = {b.name: map_notes(b, maps[b.name], ctx.final) for b in bases}
     from fosmc.experiments.regimes.maps import n_runs as distinct_runs
 
-    cells = sum(int(np.prod(v.ok["proposed"].shape)) for m in maps.values() for v in m.values())
+    cells = sum(int(np.prod(v.ok[v.spec.proposed].shape)) for m in maps.values() for v in m.values())
     map_runs = sum(distinct_runs(b, n=ctx.grid) for b in bases)
     steps = {b.name: (int(round((ctx.final if ctx.final is not None else b.time.final) / b.time.step))) for b in bases}
     return {"maps": maps, "claims": claims, "sensitivity": {c.scenario: sensitivity_table(c) for c in claims},
@@ -188,17 +193,34 @@ def compute(ctx: RegimesContext) -> dict:
                       "steps": steps, "cells": cells, "map_runs": map_runs,
                       "mc_runs": sum(len(v["l2"]) for c in claims for v in c.runs.values())},
             "final": ctx.final, "scenarios": [b.name for b in bases], "notes": notes,
-            "network": {b.name: {"nodes": b.controller.network.nodes, "layout": b.controller.network.layout,
-                                 "width": b.controller.network.width} for b in bases}}
+            "plane_paths": [b.name for b in bases if b.reference.task == "pose"],
+            "network": {b.name: _network_of(b, family(b).section) for b in bases}}
 
 
-def network_share(scenario, overrides: dict, final: float | None = None) -> tuple[np.ndarray, np.ndarray]:
-    """RMS of the network's output Ĥᵀξ and of u per channel after the transient (t ≥ min(2 s, T/2)), one run."""
+def _network_of(base, section: str) -> dict:
+    net = base.gains(section).network
+    return {"nodes": net.nodes, "layout": net.layout, "width": net.width}
+
+
+def claims_note(plane_paths: Sequence[str]) -> str:
+    """What the section says of the claims when some scenarios track a plane path ("" when none does)."""
+    if not plane_paths:
+        return ""
+    names = ", ".join(f"`{n}`" for n in plane_paths)
+    return (f"{names} track{'s' if len(plane_paths) == 1 else ''} a plane path: the regime maps there are "
+            "pose_fosmc's pieces; the paper's claims (a)–(g) over Monte Carlo draws are claims about its chart "
+            "controllers and are checked on the chart scenarios only.")
+
+
+def network_share(scenario, overrides: dict, final: float | None = None,
+                  controller: str = "proposed") -> tuple[np.ndarray, np.ndarray]:
+    """RMS of the network's output Ĥᵀξ and of u per channel after the transient (t ≥ min(2 s, T/2)), one run
+    of ``controller`` (``proposed`` or ``pose_fosmc``: both record ``h_hat``)."""
     from fosmc.config import apply_overrides
     from fosmc.simulation import simulate
 
     s = apply_overrides(scenario, {**overrides, **({"time.final": float(final)} if final is not None else {})})
-    r = simulate(s, "proposed", record=("u", "h_hat"))
+    r = simulate(s, controller, record=("u", "h_hat"))
     k = r.t >= min(2.0, 0.5 * float(r.t[-1]))
     rms = lambda v: np.sqrt(np.mean(v[k, 0] ** 2, axis=0))  # noqa: E731
     return rms(r["h_hat"]), rms(r["u"])
@@ -214,13 +236,13 @@ def delta_attribution(m) -> list[dict]:
     Rows: every P₁ scale at the shipped attenuation level π, then the cell where Δ matters most
     (the largest min over channels of ρ(Δ = 0)), marked ``where = "most"``. Per channel ``c``:
     ``rho_delta0``, ``rho_matched`` (ρ of the paper's Δ = 0 and of the gain-matched Δ = 0, which
-    drops only Qχ̄) and, where Δ = 0 is worse by more than the tie tolerance,
+    drops only Qχ̄, or Qζ on a plane path) and, where Δ = 0 is worse by more than the tie tolerance,
     ``share_gain`` = 1 − (ρ_matched − 1)/(ρ_Δ=0 − 1): the part of Δ's effect that the extra gain
     r/(2π²) carries (the rest, 1 − share_gain, is Qχ̄'s); None elsewhere.
     """
     from fosmc.experiments.regimes.maps import TIE_RTOL
 
-    d, g = m.ratio("proposed_delta0"), m.ratio("proposed_delta0_matched")
+    d, g = (m.ratio(a) for a in m.spec.ablations[:2])  # Δ = 0, then the gain-matched Δ = 0
 
     def row(i: int, j: int, where: str) -> dict:
         out = {"p1_scale": float(m.y[i]), "attenuation": float(m.x[j]), "where": where,
@@ -256,21 +278,22 @@ def map_notes(base, maps: dict, final: float | None) -> dict[str, dict]:
 
     notes: dict[str, dict] = {}
     m = maps.get("delta")
-    if m is not None and "proposed_delta0_matched" in m.l2:
+    if m is not None and len(m.spec.ablations) > 1 and m.spec.ablations[1] in m.l2:
         notes["delta"] = {"attribution": delta_attribution(m)}
     m = maps.get("network_rate")
     if m is not None:
+        no_nn = m.spec.ablations[0]
         corner = point_overrides(base, {"p1_scale": float(m.y[0]), "learning_rate": float(m.x[-1])})
-        h0, u0 = network_share(base, {}, final)
-        h1, u1 = network_share(base, corner, final)
+        h0, u0 = network_share(base, {}, final, m.spec.proposed)
+        h1, u1 = network_share(base, corner, final, m.spec.proposed)
         si = m.shipped_index()
         notes["network_rate"] = {"share": {
             "window_s": min(2.0, 0.5 * (final if final is not None else base.time.final)),
             "shipped": [float(h0[c] / u0[c]) for c in (0, 1)],
             "corner": [float(h1[c] / u1[c]) for c in (0, 1)],
             "corner_at": {"p1_scale": float(m.y[0]), "learning_rate": float(m.x[-1])},
-            "rho_no_nn_shipped": [float(v) for v in m.ratio("proposed_no_nn")[si]],
-            "rho_no_nn_corner": [float(v) for v in m.ratio("proposed_no_nn")[0, -1]],
+            "rho_no_nn_shipped": [float(v) for v in m.ratio(no_nn)[si]],
+            "rho_no_nn_corner": [float(v) for v in m.ratio(no_nn)[0, -1]],
             "matched_gain_shipped": (float(m.matched_gain[si]) if m.matched_gain is not None else None)}}
     return notes
 
@@ -289,7 +312,9 @@ def _save(fig, path: Path) -> Path:
 
 _ABL_LABEL = {"proposed_delta0": "Δ = 0 (paper)", "proposed_delta0_matched": "Δ = 0, gain-matched",
               "proposed_no_nn": "no network", "proposed_integer": "integer-order surface",
-              "proposed_no_nn_matched": "integral action of equal gain"}
+              "proposed_no_nn_matched": "integral action of equal gain",
+              "pose_fosmc_delta0": "Δ = 0", "pose_fosmc_delta0_matched": "Δ = 0, gain-matched",
+              "pose_fosmc_no_nn": "no network", "pose_fosmc_integer": "integer-order surface"}
 
 
 def _outline(ax, mask: np.ndarray, **style) -> None:
@@ -317,6 +342,8 @@ def _outline(ax, mask: np.ndarray, **style) -> None:
 
 #: Plain-text symbols of the labels and their mathtext (figures only; the Markdown keeps Unicode).
 _MATHTEXT = (("Λ_H = λ", r"$\Lambda_H = \lambda$"), ("D^(α+1)χ̄", r"$D^{\alpha+1}\bar\chi$"),
+             ("D^(α+1)ζ", r"$D^{\alpha+1}\zeta$"), ("Qζ", r"$Q\zeta$"),
+             ("L²[‖p_d − p‖]", r"$L^2[\|p_d - p\|]$"), ("L²[e_θ]", r"$L^2[e_\theta]$"),
              ("D^(α+1)", r"$D^{\alpha+1}$"), ("Ĥᵀξ", r"$\hat H^{\top}\xi$"), ("Qχ̄", r"$Q\bar\chi$"),
              ("r/(2π²)", r"$r/(2\pi^2)$"), ("P₁", r"$P_1$"), ("level π", r"level $\pi$"), ("α", r"$\alpha$"),
              ("δ", r"$\delta$"), ("L²[χ̄ y]", r"$L^2[\bar\chi_1]$"), ("L²[χ̄ Θ]", r"$L^2[\bar\chi_2]$"),
@@ -348,8 +375,11 @@ def map_figure(m, path: Path) -> Path:
     import matplotlib.pyplot as plt
     from matplotlib.colors import TwoSlopeNorm
 
-    from fosmc.experiments.regimes.maps import AXES
+    from fosmc.experiments.regimes.maps import AXES, FAMILIES
 
+    fam = FAMILIES[m.spec.task]
+    # the channels' L² labels: χ̄'s components on the chart, the position and heading errors on a plane path
+    sym = ("χ̄ y", "χ̄ Θ") if fam.task == "chart" else fam.channels
     abls = [a for a in m.spec.ablations if a in m.l2]
     xa, ya = AXES[m.spec.x], AXES[m.spec.y]
     rows = len(abls)
@@ -364,7 +394,7 @@ def map_figure(m, path: Path) -> Path:
     si = m.shipped_index()
     for r, abl in enumerate(abls):
         ratio = m.ratio(abl)
-        for c, ch in enumerate(("y", "Θ")):
+        for c, ch in enumerate(sym):
             ax = axes[r, c]
             with np.errstate(divide="ignore", invalid="ignore"):
                 val = np.log2(np.clip(ratio[..., c], 2.0**-lim, 2.0**lim))
@@ -373,7 +403,7 @@ def map_figure(m, path: Path) -> Path:
             for i in range(len(m.y)):
                 for j in range(len(m.x)):
                     q = ratio[i, j, c]
-                    txt = "stop" if not m.ok["proposed"][i, j] else ("∞" if math.isinf(q) else f"{q:.2f}")
+                    txt = "stop" if not m.ok[m.spec.proposed][i, j] else ("∞" if math.isinf(q) else f"{q:.2f}")
                     dark = math.isinf(q) or (np.isfinite(q) and q > 0 and abs(math.log2(q)) > 1.2)
                     ax.text(j, i - (0.18 if (i, j) == si else 0.0), txt, ha="center", va="center", fontsize=7,
                             color="white" if dark else "black")
@@ -386,11 +416,12 @@ def map_figure(m, path: Path) -> Path:
             ax.set_yticks(range(len(m.y)), [_g(v) for v in m.y], fontsize=8)
             ax.set_xlabel(tex(xa.label) + (" (log grid)" if xa.log else ""), fontsize=9)
             ax.set_ylabel(tex(ya.label) + (" (log grid)" if ya.log else ""), fontsize=9)
-            ax.set_title(tex(f"{_ABL_LABEL.get(abl, abl)} / proposed, L²[χ̄ {ch}]"), fontsize=10)
+            ax.set_title(tex(f"{_ABL_LABEL.get(abl, abl)} / {m.spec.proposed}, L²[{ch}]"), fontsize=10)
         box = axes[r, 1].get_position()
         cax = fig.add_axes([0.9, box.y0, 0.015, box.height])
         cb = fig.colorbar(im, cax=cax)
-        cb.set_label(r"$\rho = L^2(\mathrm{ablation}) / L^2(\mathrm{proposed})$", fontsize=9)
+        cb.set_label(r"$\rho = L^2(\mathrm{ablation}) / L^2(\mathrm{" + m.spec.proposed.replace("_", r"\_")
+                     + "})$", fontsize=9)
         ticks = np.arange(-lim, lim + 1)
         cb.set_ticks(ticks, labels=[f"{2.0 ** t:g}" for t in ticks])
     what = "black outline: the piece helps by > 1 % in both channels"
@@ -568,8 +599,9 @@ def map_summary(m) -> list[dict]:
                          "min": float(fin[lo]), "min_at": [float(m.y[lo[0]]), float(m.x[lo[1]])]})
         rows.append({"ablation": abl, "helps": m.helps(abl), "hurts": m.hurts(abl), "best": best,
                      "shipped": [float(v) for v in r[si]], "x": AXES[m.spec.x].label, "y": AXES[m.spec.y].label,
-                     "failed_proposed": int((~m.ok["proposed"]).sum()), "failed_ablation": int((~m.ok[abl]).sum()),
-                     "only_ablation_failed": int((~m.ok[abl] & m.ok["proposed"]).sum())})
+                     "failed_proposed": int((~m.ok[m.spec.proposed]).sum()),
+                     "failed_ablation": int((~m.ok[abl]).sum()),
+                     "only_ablation_failed": int((~m.ok[abl] & m.ok[m.spec.proposed]).sum())})
     return rows
 
 
@@ -602,22 +634,27 @@ def _opening(data: dict) -> str:
     """The section's first sentence: what removing Δ and the network does at the shipped gains, per scenario."""
     effects = shipped_effects(data)
     parts = []
-    for piece, abl in (("Δ", "proposed_delta0"), ("the network", "proposed_no_nn")):
-        where = [f"{_signed(e[abl][0])} / {_signed(e[abl][1])} on `{scen}`" for scen, e in effects.items() if abl in e]
+    for piece, abls in (("Δ", ("proposed_delta0", "pose_fosmc_delta0")), ("the network", ("proposed_no_nn",
+                                                                                         "pose_fosmc_no_nn"))):
+        where = [f"{_signed(e[abl][0])} / {_signed(e[abl][1])} on `{scen}`" for scen, e in effects.items()
+                 for abl in abls if abl in e]
         if where:
             parts.append(f"removing {piece} changes L² by " + " and ".join(where))
     if not parts:
         return ""
-    return ("At the shipped gains " + "; ".join(parts) + " (y / Θ; ρ − 1, > 0: the piece helps; "
+    pairs = "y / Θ" + ("; on a plane path ‖p_d − p‖ / e_θ" if data.get("plane_paths") else "")
+    return ("At the shipped gains " + "; ".join(parts) + f" ({pairs}; ρ − 1, > 0: the piece helps; "
             "a change within ±1 % is a tie). ")
 
 
 def markdown(data: dict, figs: Sequence[Path], analysis: Mapping | None = None, heading: str = "##") -> str:
     """The section's Markdown (figures referenced by file name, relative to the section's folder)."""
     from fosmc.controllers import CONTROLLERS
-    from fosmc.experiments.regimes.maps import AXES, MAPS
+    from fosmc.experiments.regimes.maps import AXES, FAMILIES
 
     fig_by = {Path(p).name: Path(p).name for p in figs}
+    plane = list(data.get("plane_paths") or [])
+    chart = [scen for scen in data["maps"] if scen not in plane]
     final = data["final"]
     sz = data["sizes"]
     lines = [f"{heading} {TITLE}", ""]
@@ -632,10 +669,10 @@ def markdown(data: dict, figs: Sequence[Path], analysis: Mapping | None = None, 
         + (f"**Horizon shortened to {final:g} s** (not the scenario's)." if final is not None else
            "Every run covers the scenario's whole horizon."))
     lines.append("")
-    text = ("The gain-matched Δ = 0 (`proposed_delta0_matched`) keeps (P₁ + 1/(2π²)) r and drops only Qχ̄: "
+    text = "" if not chart else ("The gain-matched Δ = 0 (`proposed_delta0_matched`) keeps (P₁ + 1/(2π²)) r and drops only Qχ̄: "
             "comparing it with the paper's Δ = 0 separates \"more proportional gain\" from the H∞ term's "
             "structure. ")
-    if "proposed_no_nn_matched" in CONTROLLERS:
+    if chart and "proposed_no_nn_matched" in CONTROLLERS:
         ks = {scen: n.get("network_rate", {}).get("share", {}).get("matched_gain_shipped")
               for scen, n in data.get("notes", {}).items()}
         ks = {k: v for k, v in ks.items() if v is not None}
@@ -647,8 +684,20 @@ def markdown(data: dict, figs: Sequence[Path], analysis: Mapping | None = None, 
                                                                      for scen, k in ks.items())
                     if ks else "")
                  + ". A difference from `proposed` is what the state-dependent basis adds beyond integral action.")
-    lines.append(text)
-    lines.append("")
+    if text:
+        lines += [text, ""]
+    if plane:
+        lines += [
+            "**On plane paths** (" + ", ".join(f"`{n}`" for n in plane) + ") the maps ask the same of `pose_fosmc`, "
+            "the paper's controller on the velocity layer (docs/pose.md: e_ν = ν_c − ν, ζ = ∫e_ν, "
+            "r = D^{α+1}ζ + e_ν + Aζ, u = Ĥᵀξ + P₁ r + P₂ sign(r) + Δ, Δ = Qζ + r/(2π²)): the same axes on its "
+            "`[pose_fosmc]` gains, and its ablations `pose_fosmc_delta0` (Δ = 0), `pose_fosmc_delta0_matched` "
+            "(Qζ dropped, (P₁ + 1/(2π²)) r kept), `pose_fosmc_no_nn` (Ĥ ≡ 0) and `pose_fosmc_integer` "
+            "(r = e_ν + Aζ). The chart's channels y, Θ become the position and the heading: "
+            "ρ_p = L²[‖p_d − p‖](ablation) / L²[‖p_d − p‖](pose_fosmc) and ρ_θ the same of e_θ = Θ_d − Θ, the two "
+            "terms the pose gains were tuned on. Not mapped there: the comparison with the existing controller "
+            "(Table 1's ordering is the paper's chart result) and the network matched on the run (no pose "
+            "counterpart of `proposed_no_nn_matched`). " + claims_note(plane), ""]
     nets = data.get("network") or {}
     if nets:
         lines.append("The network maps vary the learning rate and the payload, not the network itself: what they "
@@ -663,7 +712,10 @@ def markdown(data: dict, figs: Sequence[Path], analysis: Mapping | None = None, 
         lines += [f"{heading}# Regime maps — `{scen}`", ""]
         notes = data.get("notes", {}).get(scen, {})
         for key, m in maps.items():
-            spec = MAPS[key]
+            spec = m.spec
+            fam = FAMILIES[spec.task]
+            pair = " / ".join(fam.channels)  # the ρ channels, "y / Θ" on the chart
+            u_pair = "y / Θ" if fam.task == "chart" else "F / M"  # u's channels: the chart's, or force and moment
             name = f"regimes_{scen}_{key}.png"
             lines.append(f"**{spec.title}** over ({AXES[spec.x].label}, {AXES[spec.y].label}).")
             lines.append("")
@@ -671,9 +723,9 @@ def markdown(data: dict, figs: Sequence[Path], analysis: Mapping | None = None, 
                 lab = _ABL_LABEL.get(row["ablation"], row["ablation"])
                 yl, xl = AXES[spec.y].label.split(" (")[0], AXES[spec.x].label.split(" (")[0]
                 parts = []
-                for ch, bc in zip(("y", "Θ"), row["best"]):
+                for rho, bc in zip(fam.rho, row["best"]):
                     if bc is not None:
-                        parts.append(f"ρ_{ch} from {_g(bc['min'], 3)} ({yl} {_g(bc['min_at'][0])}, {xl} "
+                        parts.append(f"{rho} from {_g(bc['min'], 3)} ({yl} {_g(bc['min_at'][0])}, {xl} "
                                      f"{_g(bc['min_at'][1])}) to {_g(bc['max'], 3)} ({yl} {_g(bc['max_at'][0])}, "
                                      f"{xl} {_g(bc['max_at'][1])})")
                 best = "; ".join(parts) or "n/a"
@@ -696,22 +748,24 @@ def markdown(data: dict, figs: Sequence[Path], analysis: Mapping | None = None, 
                 c = share["corner_at"]
                 lines.append(
                     f"- The network's output after the transient (t ≥ {share['window_s']:g} s), RMS of Ĥᵀξ / RMS of u: "
-                    f"{_pct0(share['shipped'][0])} / {_pct0(share['shipped'][1])} (y / Θ) at the shipped gains — "
+                    f"{_pct0(share['shipped'][0])} / {_pct0(share['shipped'][1])} ({u_pair}) at the shipped gains — "
                     f"{_share_word(share['shipped'])}, and removing the network changes L² there by "
-                    f"{_signed(share['rho_no_nn_shipped'][0])} / {_signed(share['rho_no_nn_shipped'][1])}; "
+                    f"{_signed(share['rho_no_nn_shipped'][0])} / {_signed(share['rho_no_nn_shipped'][1])}"
+                    + ("" if fam.task == "chart" else f" ({pair})") + "; "
                     f"{_pct0(share['corner'][0])} / {_pct0(share['corner'][1])} at P₁ × {_g(c['p1_scale'])}, "
                     f"λ = {_g(c['learning_rate'])}, where removing it changes L² by "
                     f"{_signed(share['rho_no_nn_corner'][0])} / {_signed(share['rho_no_nn_corner'][1])}.")
             lines.append("")
             att = notes.get(key, {}).get("attribution") if key == "delta" else None
             if att:
+                q_e = f"Q{fam.error}"
                 lines.append("How much of Δ's effect is its extra proportional gain r/(2π²): share = 1 − (ρ_matched "
-                             "− 1)/(ρ_Δ=0 − 1) per channel where Δ = 0 is worse by > 1 % (the rest is Qχ̄'s), at "
+                             f"− 1)/(ρ_Δ=0 − 1) per channel where Δ = 0 is worse by > 1 % (the rest is {q_e}'s), at "
                              "the shipped π for every P₁ scale and where Δ matters most (—: Δ = 0 is not worse by "
                              "> 1 %, or only its run stopped early, ∞):")
                 lines.append("")
-                lines += ["| P₁ scale | π | ρ, Δ = 0 (y / Θ) | ρ, gain-matched (y / Θ) | share of r/(2π²) (y / Θ) | "
-                          "share of Qχ̄ (y / Θ) |", "|---|---|---|---|---|---|"]
+                lines += [f"| P₁ scale | π | ρ, Δ = 0 ({pair}) | ρ, gain-matched ({pair}) | share of r/(2π²) "
+                          f"({pair}) | share of {q_e} ({pair}) |", "|---|---|---|---|---|---|"]
                 for r in att:
                     mark = " (Δ matters most)" if "most" in r["where"] else ""
                     sh = [("—" if v is None else _pct0(v)) for v in r["share_gain"]]
@@ -724,7 +778,8 @@ def markdown(data: dict, figs: Sequence[Path], analysis: Mapping | None = None, 
             if name in fig_by:
                 lines += [f"![{spec.title}, {scen}]({name})", "", f"*{spec.title} on `{scen}`: ρ per channel; "
                           "red: the piece helps; black outline: it helps by > 1 % in both channels"
-                          + ("; magenta dashes: Table 1's ordering holds in that channel" if key == "delta" else "")
+                          + ("; magenta dashes: Table 1's ordering holds in that channel"
+                             if m.table1_order() is not None else "")
                           + "; ∞: only the ablation's run stopped early; grey: the proposed run stopped; "
                           "★: the shipped gains.*", ""]
     for n_claims, claims in enumerate(data["claims"]):
