@@ -46,6 +46,11 @@ COLORS: dict[str, str] = {
     "kanayama_pd": "#6baed6",
     "backstepping": "#fdae6b",
     "pose_fosmc": "#00441b",
+    # pose_fosmc's ablations: a dark tone of the colour of the chart ablation of the same piece
+    "pose_fosmc_delta0": "#8c2d04",
+    "pose_fosmc_delta0_matched": "#c51b7d",
+    "pose_fosmc_integer": "#3f007d",
+    "pose_fosmc_no_nn": "#543005",
 }
 #: The line style of each shipped controller (a curve that lies under another stays visible).
 LINESTYLES: dict[str, str] = {
@@ -66,6 +71,10 @@ LINESTYLES: dict[str, str] = {
     "kanayama_pd": "--",
     "backstepping": "-.",
     "pose_fosmc": "-",
+    "pose_fosmc_delta0": "-.",
+    "pose_fosmc_delta0_matched": (0, (5, 1, 1, 1, 1, 1)),
+    "pose_fosmc_integer": ":",
+    "pose_fosmc_no_nn": ":",
 }
 #: The desired signals (references): black, drawn wide and faint under the controllers.
 REFERENCE = "black"
