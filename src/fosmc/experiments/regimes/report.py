@@ -37,8 +37,8 @@ from typing import Any, Mapping, Sequence
 
 import numpy as np
 
-__all__ = ["COMMAND_DEFAULTS", "DEFAULTS", "RegimesContext", "compute", "default_scenarios", "figures", "markdown",
-           "run", "section"]
+__all__ = ["COMMAND_DEFAULTS", "DEFAULTS", "RegimesContext", "claims_note", "compute", "default_scenarios", "figures",
+           "markdown", "run", "section"]
 
 def default_scenarios(first="paper") -> tuple:
     """``first`` and, for the ``paper`` scenario (by name or a Scenario so named), the shipped ``traction`` one.
@@ -238,7 +238,7 @@ def delta_attribution(m) -> list[dict]:
     ``rho_delta0``, ``rho_matched`` (ρ of the paper's Δ = 0 and of the gain-matched Δ = 0, which
     drops only Qχ̄, or Qζ on a plane path) and, where Δ = 0 is worse by more than the tie tolerance,
     ``share_gain`` = 1 − (ρ_matched − 1)/(ρ_Δ=0 − 1): the part of Δ's effect that the extra gain
-    r/(2π²) carries (the rest, 1 − share_gain, is Qχ̄'s); None elsewhere.
+    r/(2π²) carries (the rest, 1 − share_gain, is Qχ̄'s or Qζ's); None elsewhere.
     """
     from fosmc.experiments.regimes.maps import TIE_RTOL
 
