@@ -284,6 +284,23 @@ def test_delta_attribution_splits_the_effect_per_cell():
     assert most["share_gain"] == [pytest.approx(1.0), pytest.approx(1.0)]
 
 
+def test_no_cell_is_named_where_delta_matters_most_when_it_matters_in_none():
+    """Where Δ = 0 stops (ρ = ∞) or ties everywhere else, no row claims "Δ matters most" (circle's map)."""
+    from fosmc.experiments.regimes.maps import MAPS, RegimeMap
+    from fosmc.experiments.regimes.report import delta_attribution
+
+    l2p = np.ones((2, 2, 2))
+    d0 = np.array([[[np.inf, np.inf], [np.inf, np.inf]], [[1.001, 0.998], [0.9995, 1.002]]])
+    dm = np.ones((2, 2, 2))
+    ok = np.ones((2, 2), dtype=bool)
+    stopped = np.array([[False, False], [True, True]])
+    m = RegimeMap(MAPS["delta"], "s", np.array([0.05, 1.17]), np.array([0.01, 1.0]),
+                  {"proposed": l2p, "proposed_delta0": d0, "proposed_delta0_matched": dm},
+                  {"proposed": ok, "proposed_delta0": stopped, "proposed_delta0_matched": ok}, (1.17, 1.0), 1.0)
+    rows = delta_attribution(m)
+    assert [r["where"] for r in rows] == ["shipped π", "shipped π"]
+
+
 def test_figure_labels_use_mathtext():
     from fosmc.experiments.regimes.report import tex
 

@@ -234,7 +234,9 @@ def delta_attribution(m) -> list[dict]:
     """How much of Δ's effect is its extra proportional gain r/(2π²), per cell of the Δ map.
 
     Rows: every P₁ scale at the shipped attenuation level π, then the cell where Δ matters most
-    (the largest min over channels of ρ(Δ = 0)), marked ``where = "most"``. Per channel ``c``:
+    (the largest min over channels of ρ(Δ = 0) among cells where both runs finish), marked
+    ``where = "most"`` only if Δ = 0 is worse there by more than the tie tolerance in both
+    channels (otherwise Δ matters in no such cell, and no row claims it does). Per channel ``c``:
     ``rho_delta0``, ``rho_matched`` (ρ of the paper's Δ = 0 and of the gain-matched Δ = 0, which
     drops only Qχ̄, or Qζ on a plane path) and, where Δ = 0 is worse by more than the tie tolerance,
     ``share_gain`` = 1 − (ρ_matched − 1)/(ρ_Δ=0 − 1): the part of Δ's effect that the extra gain
@@ -259,7 +261,9 @@ def delta_attribution(m) -> list[dict]:
     if finite.any():
         eff = np.where(finite, np.where(np.isfinite(d), d, 0.0).min(axis=-1), -np.inf)
         i, j = np.unravel_index(np.argmax(eff), eff.shape)
-        if j != si[1]:
+        if eff[i, j] <= 1.0 + TIE_RTOL:
+            pass  # Δ = 0 is not worse in both channels in any cell where both runs finish
+        elif j != si[1]:
             rows.append(row(int(i), int(j), "most"))
         else:
             next(r for r in rows if r["p1_scale"] == float(m.y[i]))["where"] = "shipped π; most"
