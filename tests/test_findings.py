@@ -41,7 +41,7 @@ def test_generated_blocks_agree_with_the_snapshot(data):
 
 def test_every_file_carries_its_blocks():
     want = {"README.md": {"table1", "findings", "regimes", "physics", "pose", "tournament"},
-            "docs/regimes.md": {"regimes-findings", "regimes-cost"}, "docs/reproduction.md": {"tuning-price"}}
+            "docs/regimes.md": {"regimes-findings", "regimes-cost", "regimes-circle"}, "docs/reproduction.md": {"tuning-price"}}
     for name, blocks in want.items():
         assert set(findings.blocks_in((ROOT / name).read_text(encoding="utf-8"))) == blocks, name
 

@@ -15,6 +15,7 @@ JSON files give, so a sentence cannot drift from its table.
     python tools/findings.py                    # refill every block of README.md and docs/*.md
     python tools/findings.py --check            # exit 1, naming the blocks that differ
     python tools/findings.py snapshot RESULTS   # copy a `fosmc reproduce` folder into docs/report/, refill
+    python tools/findings.py circle RESULTS     # copy `fosmc regimes -s circle --grid 3`'s regimes.json, refill
 
 The snapshot holds ``report.md``, ``table1.md``, ``report.json``, ``regimes.json``, the PNG
 figures and ``animation.gif`` of the results folder (no PDFs, no runs).
@@ -35,6 +36,8 @@ from fosmc.experiments.reproduction.sections import short_name
 
 ROOT = Path(__file__).resolve().parents[1]
 SNAPSHOT = ROOT / "docs" / "report"
+#: The plane-path regime maps' snapshot (not part of `fosmc reproduce`: ``python tools/findings.py circle``).
+CIRCLE = "regimes_circle.json"
 #: The files that hold generated blocks.
 FILES = ("README.md", "docs/regimes.md", "docs/reproduction.md")
 _BLOCK = re.compile(r"(<!-- fosmc:generated (\S+) -->\n)(.*?)(<!-- /fosmc:generated \2 -->)", re.S)
@@ -106,6 +109,8 @@ class Data:
         self.physics = self.section["physics"]
         self.pose = self.section["pose"]
         self.findings = self.regimes["findings"]
+        # the plane-path maps: `fosmc regimes -s circle --grid 3`, its regimes.json copied here
+        self.regimes_circle = json.loads((folder / CIRCLE).read_text(encoding="utf-8"))
         # the full tournament's snapshot (tools/snapshot_tournament.py), beside the reproduction's
         self.tournament = json.loads((folder / "tournament" / "tournament.json").read_text(encoding="utf-8"))
         with (folder / "tournament" / "matched.csv").open(encoding="utf-8") as f:
@@ -405,7 +410,8 @@ def pose(d: Data) -> str:
     parts = []
     for name, sc in d.pose["scenarios"].items():
         rows = sc["rows"]
-        each = "; ".join(f"{NAMES.get(k, k)} {g(1000 * r['rms_position'])} mm" for k, r in rows.items())
+        each = "; ".join(f"{NAMES.get(k, k)} {g(1000 * r['rms_position'])} mm at ∫‖τ‖² dt "
+                         f"{g(r['control_energy'])} N²·m²·s" for k, r in rows.items())
         grip = max(max(r["peak_grip"], r["mujoco"]["peak_traction"]) for r in rows.values())
         kept = all(r["mujoco"]["ok"] and not r["mujoco"]["lost_traction"] for r in rows.values())
         parts.append(f"on `{name}` the RMS position error after the first {g(sc['settle_s'])} s is {each} "
@@ -456,10 +462,46 @@ def tournament(d: Data) -> str:
 
 
 #: Block name → function of the snapshot's data.
+def regimes_circle(d: Data) -> str:
+    """docs/regimes.md: what the maps of pose_fosmc's pieces find on `circle` (docs/report/regimes_circle.json)."""
+    r = d.regimes_circle
+    summary, notes, grid = r["map_summary"]["circle"], r["findings"]["notes"]["circle"], r["sizes"]["grid"]
+    cells = grid * grid
+
+    def span(entry: dict, c: int) -> str:
+        b = entry["best"][c]
+        return f"{g(b['min'], 4)}–{g(b['max'], 4)}"
+
+    d0, dm = summary["delta"]
+    net = [e for key in ("network_rate", "network_model") for e in summary[key]]
+    dev = max(abs(b[k] - 1.0) for e in net for b in e["best"] for k in ("min", "max"))
+    share = notes["network_rate"]["share"]["shipped"]
+    frac = summary["fractional"][0]
+    stops = (f"only the Δ = 0 run stops (∞) in {d0['only_ablation_failed']} of {cells} cells, where Δ's r/(2π²) is "
+             "the gain that holds the loop" if d0["only_ablation_failed"] else "neither run stops where the other finishes")
+    lines = [
+        f"From `docs/report/regimes_circle.json` (`fosmc regimes -s circle --grid {grid}`, "
+        + ("the scenario's whole horizon" if r["final"] is None else f"{g(r['final'])} s")
+        + "; ρ_p on L²[‖p_d − p‖], ρ_θ on L²[e_θ]):",
+        "",
+        f"* **Δ.** Where both runs finish ρ_p {span(d0, 0)} and ρ_θ {span(d0, 1)}; {stops}. The gain-matched Δ = 0, "
+        f"which keeps r/(2π²), stops only where `pose_fosmc` does ({dm['failed_ablation']} and "
+        f"{dm['failed_proposed']} runs; ρ_p {span(dm, 0)}, ρ_θ {span(dm, 1)}). At the shipped gains ρ = "
+        f"{g(d0['shipped'][0], 4)} / {g(d0['shipped'][1], 4)}.",
+        f"* **The network.** |ρ − 1| ≤ {dev:.1e} in every cell of both maps: after the transient its output is "
+        f"{share[0]:.1e} / {share[1]:.1e} of u (F / M) at the shipped gains — along the run ζ grows far beyond the "
+        "network's `zeta_range`, so no Gaussian node fires. A finding about this network's normalisation on this "
+        "path, not about the network in this loop.",
+        f"* **The fractional term.** The integer-order surface stops in {frac['failed_ablation']} of {cells} cells "
+        f"(`pose_fosmc` in {frac['failed_proposed']}): without D^α e_ν the tuned P₁ is far too little gain.",
+    ]
+    return "\n".join(lines)
+
+
 BLOCKS: dict[str, Callable[[Data], str]] = {
     "table1": table1, "findings": findings, "regimes": regimes, "physics": physics,
     "regimes-findings": regimes_doc, "regimes-cost": regimes_cost, "tuning-price": tuning_price,
-    "pose": pose, "tournament": tournament,
+    "pose": pose, "tournament": tournament, "regimes-circle": regimes_circle,
 }
 
 
@@ -502,7 +544,7 @@ def snapshot(results: Path) -> list[Path]:
     if not (results / "report.json").is_file() or not (results / "regimes.json").is_file():
         raise SystemExit(f"{results} is not a full `fosmc reproduce` folder (report.json and regimes.json needed)")
     for old in SNAPSHOT.iterdir():
-        if old.suffix in (".png", ".gif", ".md", ".json"):
+        if old.suffix in (".png", ".gif", ".md", ".json") and old.name != CIRCLE:
             old.unlink()
     copied = []
     for path in sorted(results.iterdir()):
@@ -512,7 +554,23 @@ def snapshot(results: Path) -> list[Path]:
     return copied
 
 
+def snapshot_circle(results: Path) -> Path:
+    """Copy the ``regimes.json`` of ``fosmc regimes -s circle`` into ``docs/report/regimes_circle.json``."""
+    source = Path(results) / "regimes.json"
+    data = json.loads(source.read_text(encoding="utf-8")) if source.is_file() else {}
+    if data.get("scenarios") != ["circle"]:
+        raise SystemExit(f"{results} is not a `fosmc regimes -s circle` folder (its regimes.json names {data.get('scenarios')})")
+    shutil.copyfile(source, SNAPSHOT / CIRCLE)
+    return SNAPSHOT / CIRCLE
+
+
 def main(argv: list[str]) -> int:
+    if argv[:1] == ["circle"]:
+        if len(argv) != 2:
+            print("usage: python tools/findings.py circle RESULTS", file=sys.stderr)
+            return 2
+        print(f"copied {snapshot_circle(Path(argv[1])).relative_to(ROOT)}")
+        argv = []
     if argv[:1] == ["snapshot"]:
         if len(argv) != 2:
             print("usage: python tools/findings.py snapshot RESULTS", file=sys.stderr)
