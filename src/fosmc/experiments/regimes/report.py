@@ -303,17 +303,6 @@ def map_notes(base, maps: dict, final: float | None) -> dict[str, dict]:
 
 
 # ============================================================================ figures
-def _save(fig, path: Path) -> Path:
-    import io
-
-    from fosmc.result import atomic_write_bytes
-
-    buf = io.BytesIO()
-    fig.savefig(buf, format="png", dpi=110)
-    atomic_write_bytes(path, buf.getvalue())
-    return path
-
-
 _ABL_LABEL = {"proposed_delta0": "Δ = 0 (paper)", "proposed_delta0_matched": "Δ = 0, gain-matched",
               "proposed_no_nn": "no network", "proposed_integer": "integer-order surface",
               "proposed_no_nn_matched": "integral action of equal gain",
@@ -377,9 +366,11 @@ def map_figure(m, path: Path) -> Path:
 
     matplotlib.use("Agg", force=False)
     import matplotlib.pyplot as plt
+
     from matplotlib.colors import TwoSlopeNorm
 
     from fosmc.experiments.regimes.maps import AXES, FAMILIES
+    from fosmc.plots import save_figure
 
     fam = FAMILIES[m.spec.task]
     # the channels' L² labels: χ̄'s components on the chart, the position and heading errors on a plane path
@@ -433,8 +424,7 @@ def map_figure(m, path: Path) -> Path:
         what += "; magenta dashes: Table 1's ordering proposed < existing < Δ = 0 holds in this channel"
     fig.suptitle(tex(f"{m.spec.title} — {m.scenario}, T = {m.final_s:g} s; red: the piece helps (ρ > 1); "
                      f"★ shipped gains; grey: run stopped") + f"\n{what}", fontsize=10)
-    _save(fig, path)
-    plt.close(fig)
+    save_figure(fig, path, formats=("png",), dpi=110)  # closes fig
     return path
 
 
@@ -444,6 +434,8 @@ def claims_figure(claims, path: Path) -> Path:
 
     matplotlib.use("Agg", force=False)
     import matplotlib.pyplot as plt
+
+    from fosmc.plots import save_figure
 
     rows = [c for c in claims.comparisons if c["claim"] != "g"] + \
         [{**p, "claim": "piece", "label": f"L²[{p['channel']}]: {_ABL_LABEL.get(p['key'], p['key'])} / proposed",
@@ -482,8 +474,7 @@ def claims_figure(claims, path: Path) -> Path:
                   "black, claims (a)–(f): the paper says < 1; grey, pieces: > 1 means the piece helps")
     ax.set_title(f"Claims over the [uncertainty] draws of {claims.scenario} (T = {claims.final_s:g} s)\nright: "
                  "fraction of draws going the paper's way (pieces: helping by > 1 %)", fontsize=9)
-    _save(fig, path)
-    plt.close(fig)
+    save_figure(fig, path, formats=("png",), dpi=110)  # closes fig
     return path
 
 
@@ -500,6 +491,7 @@ def sensitivity_figure(sens: dict, path: Path) -> Path:
     import matplotlib.pyplot as plt
 
     from fosmc.palette import color
+    from fosmc.plots import save_figure
 
     keys = [k for k in ("ntsmc", "proposed_delta0", "proposed") if k in sens]
     labels = {"ntsmc": "existing (NTSMC)", "proposed_delta0": "Δ = 0", "proposed": "proposed"}
@@ -527,8 +519,7 @@ def sensitivity_figure(sens: dict, path: Path) -> Path:
     note = (f"; {clipped} negative estimates (noise around 0) drawn as 0" if clipped else "")
     fig.suptitle("Which uncertain parameter moves each controller's L²: given-data first-order indices from the "
                  f"claims' draws\nρ: Spearman rank correlation for the proposed controller{note}", fontsize=9)
-    _save(fig, path)
-    plt.close(fig)
+    save_figure(fig, path, formats=("png",), dpi=110)  # closes fig
     return path
 
 
