@@ -253,6 +253,34 @@ def _interrupt_lines(err):
     return [line for line in err.splitlines() if "interrupt" in line.lower()]
 
 
+def test_an_interrupt_wakes_every_thread_waiting_on_the_shared_pool():
+    """Two studies share one pool from two threads (the report's regime maps and claims do); Ctrl-C
+    closes it: both threads end. CPython's shutdown(cancel_futures=True) cancels pending futures
+    without waking their waiters, which left one thread waiting forever and the process hung at exit."""
+    import threading
+
+    ex = LocalExecutor(2)
+    ex.__enter__()
+    outcome = {}
+
+    def consume(name):
+        try:
+            for _ in ex.map_unordered(time.sleep, [30.0] * 6):
+                pass
+        except BaseException as exc:  # noqa: BLE001 - what ended it is the test's subject
+            outcome[name] = type(exc).__name__
+
+    threads = [threading.Thread(target=consume, args=(name,), daemon=True) for name in ("a", "b")]
+    for t in threads:
+        t.start()
+    time.sleep(2.0)  # both have submitted; two tasks run on the workers, ten wait
+    ex.__exit__(KeyboardInterrupt, KeyboardInterrupt(), None)
+    for t in threads:
+        t.join(10.0)
+    assert not any(t.is_alive() for t in threads), f"a thread still waits on the closed pool ({outcome})"
+    assert set(outcome) == {"a", "b"}
+
+
 @pytest.mark.skipif(not sys.platform.startswith("linux"), reason="reads /proc")
 @pytest.mark.parametrize("when", ["while importing", "while the workers start", "while chunks run"])
 def test_ctrl_c_ends_every_process_and_prints_one_line(tmp_path, when):

@@ -309,12 +309,29 @@ def _map_on_pool(pool, fn, items):
     yield from _yield_completed({pool.submit(fn, item): index for index, item in enumerate(items)})
 
 
-def _yield_completed(futures):
-    from concurrent.futures import as_completed
+#: How often a consumer waiting on a pool looks for futures cancelled behind its back, s.
+_CANCEL_POLL_S = 0.25
 
+
+def _yield_completed(futures):
+    """(index, result) of each future as it finishes; the rest cancelled when the consumer stops.
+
+    Not ``as_completed`` alone: ``ProcessPoolExecutor.shutdown(cancel_futures=True)`` (what
+    :meth:`LocalExecutor.close` does after Ctrl-C) cancels the pending futures without waking
+    the threads waiting on them, so a thread of another study sharing the pool waited forever
+    and the interpreter hung at exit. Waiting in short rounds, a cancelled future ends the
+    consumer with :class:`concurrent.futures.CancelledError`.
+    """
+    from concurrent.futures import FIRST_COMPLETED, CancelledError, wait
+
+    pending = set(futures)
     try:
-        for future in as_completed(futures):
-            yield futures[future], future.result()
+        while pending:
+            done, pending = wait(pending, timeout=_CANCEL_POLL_S, return_when=FIRST_COMPLETED)
+            for future in done:
+                yield futures[future], future.result()
+            if not done and any(future.cancelled() for future in pending):
+                raise CancelledError("the pool was shut down (interrupted) while these tasks waited")
     finally:
         for future in futures:
             future.cancel()
