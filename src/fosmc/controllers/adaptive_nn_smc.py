@@ -42,7 +42,7 @@ import numpy as np
 
 from fosmc.config import per_run
 from fosmc.controllers import network_for, same_in_batch
-from fosmc.controllers.base import CompiledController, Measurement, stack_pairs
+from fosmc.controllers.base import CompiledController, Measurement, gain_rows, require_positive, stack_pairs
 from fosmc.kernels._jit import njit
 from fosmc.kernels.rbf import features_run, output_run, update_run
 from fosmc.trajectories import ReferenceSample
@@ -135,9 +135,7 @@ class AdaptiveNNSMC(CompiledController):
         self.network = network
         self.lam, self.kv = stack_pairs(lam, "lam"), stack_pairs(kv, "kv")
         self.ks, self.boundary = stack_pairs(ks, "ks"), stack_pairs(boundary, "boundary")
-        for label, value in (("lam", self.lam), ("kv", self.kv), ("boundary", self.boundary)):
-            if np.any(value <= 0):
-                raise ValueError(f"`{label}` must be > 0, got {value.tolist()}")
+        require_positive(lam=self.lam, kv=self.kv, boundary=self.boundary)
         if np.any(self.ks < 0):
             raise ValueError(f"`ks` must be >= 0, got {self.ks.tolist()}")
         self.learning_rate = np.asarray(learning_rate, dtype=float).reshape(-1)
@@ -149,14 +147,8 @@ class AdaptiveNNSMC(CompiledController):
 
     def kernel_gains(self, batch: int) -> np.ndarray:
         """The per-run gain rows (B, N_G) of :func:`adaptive_nn_smc_step`."""
-        g = np.zeros((batch, N_G))
-        g[:, G_LAM:G_LAM + 2] = np.broadcast_to(self.lam, (batch, 2))
-        g[:, G_KV:G_KV + 2] = np.broadcast_to(self.kv, (batch, 2))
-        g[:, G_KS:G_KS + 2] = np.broadcast_to(self.ks, (batch, 2))
-        g[:, G_INV_PHI:G_INV_PHI + 2] = np.broadcast_to(1.0 / self.boundary, (batch, 2))
-        g[:, G_RATE] = np.broadcast_to(self.learning_rate, (batch,))
-        g[:, G_LEAK] = np.broadcast_to(self.leakage, (batch,))
-        return g
+        return gain_rows(batch, N_G, {G_LAM: self.lam, G_KV: self.kv, G_KS: self.ks, G_INV_PHI: 1.0 / self.boundary},
+                         {G_RATE: self.learning_rate, G_LEAK: self.leakage})
 
     def kernel_state(self, batch: int, measurement: Measurement, reference: ReferenceSample) -> AdaptiveNNSMCKernel:
         net = self.network

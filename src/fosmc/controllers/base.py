@@ -34,7 +34,7 @@ import numpy as np
 from fosmc.trajectories import ReferenceSample
 
 __all__ = ["Controller", "ControllerState", "CompiledController", "CompiledState", "Measurement",
-           "switching_function", "stack_pairs"]
+           "gain_rows", "require_positive", "switching_function", "stack_pairs"]
 
 
 class Measurement(NamedTuple):
@@ -141,6 +141,27 @@ def stack_pairs(values, name: str = "gain") -> np.ndarray:
     if arr.shape[0] > 1 and np.all(arr == arr[0]):
         arr = arr[:1].copy()  # shared after all: keep the cheap broadcast form
     return arr
+
+
+def require_positive(**values: np.ndarray) -> None:
+    """Refuse any gain array with an entry ≤ 0, naming the argument (``require_positive(lam=…, k1=…)``)."""
+    for label, value in values.items():
+        if np.any(value <= 0):
+            raise ValueError(f"`{label}` must be > 0, got {value.tolist()}")
+
+
+def gain_rows(batch: int, width: int, pairs: dict, scalars: dict | None = None) -> np.ndarray:
+    """The (batch, width) gain rows of a compiled step, zero where nothing is written.
+
+    ``pairs`` maps a first column c to a pair or (B, 2) array (:func:`stack_pairs`), written into
+    columns c and c + 1 of every run; ``scalars`` maps a column to one value or one per run.
+    """
+    g = np.zeros((batch, width))
+    for column, pair in pairs.items():
+        g[:, column:column + 2] = np.broadcast_to(pair, (batch, 2))
+    for column, value in (scalars or {}).items():
+        g[:, column] = np.broadcast_to(value, (batch,))
+    return g
 
 
 class CompiledState(ControllerState):

@@ -31,7 +31,7 @@ from typing import Any, NamedTuple
 import numpy as np
 
 from fosmc.config import per_run
-from fosmc.controllers.base import CompiledController, Measurement, stack_pairs
+from fosmc.controllers.base import CompiledController, Measurement, gain_rows, stack_pairs
 from fosmc.controllers.nominal import describe_nominal, has_offset, nominal_columns
 from fosmc.kernels._jit import njit
 from fosmc.kernels.chart_model import inverse
@@ -112,10 +112,7 @@ class ComputedTorque(CompiledController):
 
     def kernel_gains(self, batch: int) -> np.ndarray:
         """The per-run gain rows (B, N_G) of :func:`ctc_step`."""
-        g = np.zeros((batch, N_G))
-        g[:, G_KP:G_KP + 2] = np.broadcast_to(self.kp, (batch, 2))
-        g[:, G_KD:G_KD + 2] = np.broadcast_to(self.kd, (batch, 2))
-        g[:, G_KI:G_KI + 2] = np.broadcast_to(self.ki, (batch, 2))
+        g = gain_rows(batch, N_G, {G_KP: self.kp, G_KD: self.kd, G_KI: self.ki})
         nominal_columns(g, self.nominal, G_MASS)
         return g
 

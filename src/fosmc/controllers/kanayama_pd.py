@@ -26,7 +26,7 @@ from typing import Any, NamedTuple
 
 import numpy as np
 
-from fosmc.controllers.base import stack_pairs
+from fosmc.controllers.base import gain_rows, stack_pairs
 from fosmc.controllers.pose import PoseController, per_run_column
 from fosmc.kernels._jit import njit
 from fosmc.kernels.kinematic import kanayama, pose_error
@@ -105,11 +105,8 @@ class KanayamaPD(PoseController):
 
     def kernel_gains(self, batch: int) -> np.ndarray:
         """The (B, 8) gain rows of :func:`kanayama_pd_step`."""
-        g = np.empty((batch, _N_GAINS))
+        g = gain_rows(batch, _N_GAINS, {_KP: self.kp, _KD: self.kd}, {_TF: self.derivative_filter})
         g[:, :3] = self.kinematic_row(batch)
-        g[:, _KP:_KP + 2] = np.broadcast_to(self.kp, (batch, 2))
-        g[:, _KD:_KD + 2] = np.broadcast_to(self.kd, (batch, 2))
-        g[:, _TF] = np.broadcast_to(self.derivative_filter, (batch,))
         return g
 
     def kernel_state(self, batch: int, measurement, reference) -> KanayamaPDState:

@@ -30,7 +30,7 @@ from typing import Any, NamedTuple
 import numpy as np
 
 from fosmc.config import per_run
-from fosmc.controllers.base import CompiledController, Measurement, stack_pairs
+from fosmc.controllers.base import CompiledController, Measurement, gain_rows, require_positive, stack_pairs
 from fosmc.controllers.nominal import describe_nominal, has_offset, nominal_columns
 from fosmc.kernels._jit import njit
 from fosmc.kernels.chart_model import inverse
@@ -97,16 +97,11 @@ class SMC(CompiledController):
         self.nominal = RobotParams() if nominal is None else nominal
         self.lam, self.gain, self.boundary = (stack_pairs(lam, "lam"), stack_pairs(gain, "gain"),
                                               stack_pairs(boundary, "boundary"))
-        for label, value in (("lam", self.lam), ("gain", self.gain), ("boundary", self.boundary)):
-            if np.any(value <= 0):
-                raise ValueError(f"`{label}` must be > 0, got {value.tolist()}")
+        require_positive(lam=self.lam, gain=self.gain, boundary=self.boundary)
 
     def kernel_gains(self, batch: int) -> np.ndarray:
         """The per-run gain rows (B, N_G) of :func:`smc_step`."""
-        g = np.zeros((batch, N_G))
-        g[:, G_LAM:G_LAM + 2] = np.broadcast_to(self.lam, (batch, 2))
-        g[:, G_K:G_K + 2] = np.broadcast_to(self.gain, (batch, 2))
-        g[:, G_INV_PHI:G_INV_PHI + 2] = np.broadcast_to(1.0 / self.boundary, (batch, 2))
+        g = gain_rows(batch, N_G, {G_LAM: self.lam, G_K: self.gain, G_INV_PHI: 1.0 / self.boundary})
         nominal_columns(g, self.nominal, G_MASS)
         return g
 

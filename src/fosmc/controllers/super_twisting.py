@@ -45,7 +45,7 @@ from typing import Any, NamedTuple
 import numpy as np
 
 from fosmc.config import per_run
-from fosmc.controllers.base import CompiledController, Measurement, stack_pairs
+from fosmc.controllers.base import CompiledController, Measurement, gain_rows, require_positive, stack_pairs
 from fosmc.controllers.nominal import describe_nominal, has_offset, nominal_columns
 from fosmc.kernels._jit import njit
 from fosmc.kernels.chart_model import inverse
@@ -146,16 +146,11 @@ class SuperTwisting(CompiledController):
         super().__init__(h)
         self.nominal = RobotParams() if nominal is None else nominal
         self.lam, self.k1, self.k2 = stack_pairs(lam, "lam"), stack_pairs(k1, "k1"), stack_pairs(k2, "k2")
-        for label, value in (("lam", self.lam), ("k1", self.k1), ("k2", self.k2)):
-            if np.any(value <= 0):
-                raise ValueError(f"`{label}` must be > 0, got {value.tolist()}")
+        require_positive(lam=self.lam, k1=self.k1, k2=self.k2)
 
     def kernel_gains(self, batch: int) -> np.ndarray:
         """The per-run gain rows (B, N_G) of :func:`super_twisting_step`."""
-        g = np.zeros((batch, N_G))
-        g[:, G_LAM:G_LAM + 2] = np.broadcast_to(self.lam, (batch, 2))
-        g[:, G_K1:G_K1 + 2] = np.broadcast_to(self.k1, (batch, 2))
-        g[:, G_K2:G_K2 + 2] = np.broadcast_to(self.k2, (batch, 2))
+        g = gain_rows(batch, N_G, {G_LAM: self.lam, G_K1: self.k1, G_K2: self.k2})
         nominal_columns(g, self.nominal, G_MASS)
         return g
 
