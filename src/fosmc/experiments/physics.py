@@ -26,6 +26,7 @@ from typing import Any
 import numpy as np
 
 from fosmc.config import load_scenario
+from fosmc.experiments.reproduction.sections import context_value, numbers_section
 from fosmc.metrics import chattering, control_energy, l2_norm, peak_torque
 from fosmc.simulation import simulate
 
@@ -39,12 +40,6 @@ AMPLE_GRIP = 20.0
 RUBBER_GRIP = 0.8
 _CONTROLLERS = ("ntsmc", "proposed_delta0", "proposed")
 _LABEL = {"ntsmc": "Existing controller (NTSMC)", "proposed_delta0": "Proposed with Δ = 0", "proposed": "Proposed"}
-
-
-def _get(context: Any, key: str, default=None):
-    if isinstance(context, dict):
-        return context.get(key, default)
-    return getattr(context, key, default)
 
 
 def _rel(a: np.ndarray, b: np.ndarray) -> np.ndarray:
@@ -78,7 +73,7 @@ def compute(context: Any = None) -> dict:
     context : dict or object, optional
         ``quick``: every run 0.5 s long (the model table included).
     """
-    quick = bool(_get(context, "quick", False))
+    quick = bool(context_value(context, "quick", False))
     final = 0.5 if quick else MUJOCO_FINAL
     data: dict[str, Any] = {"final_s": final, "quick": quick, "labels": dict(_LABEL)}
     series: dict[str, Any] = {}
@@ -328,12 +323,7 @@ def section(context: Any = None) -> tuple[str, list[Path], dict]:
         every number the markdown states (:func:`compute` without its series), which
         ``markdown(data)`` turns back into the same text.
     """
-    folder = Path(_get(context, "folder", None) or _get(context, "out", None) or ".")
-    folder.mkdir(parents=True, exist_ok=True)
-    data = compute(context)
-    figs = figures(data, folder)
-    numbers = {k: v for k, v in data.items() if k != "series"}
-    return markdown(numbers), figs, numbers
+    return numbers_section(context, compute, figures, markdown)
 
 
 #: Its MuJoCo runs are its own (serial, in the calling process): the reproduction runs the

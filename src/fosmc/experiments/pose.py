@@ -25,6 +25,7 @@ from typing import Any
 import numpy as np
 
 from fosmc.config import load_scenario
+from fosmc.experiments.reproduction.sections import context_value, numbers_section
 from fosmc.metrics import DEFAULT_POSE_SETTLE, pose_summary
 from fosmc.simulation import simulate
 
@@ -39,12 +40,6 @@ MUJOCO_FINAL = 3.0
 _LABEL = {"kanayama_pd": "Kanayama + PD", "backstepping": "Backstepping (Fierro & Lewis)",
           "pose_fosmc": "FO-SMC on the velocity layer (fosmc)"}
 _RECORD = ("x", "pose_d", "pose_error", "position_error", "cross_track", "tau", "grip_used")
-
-
-def _get(context: Any, key: str, default=None):
-    if isinstance(context, dict):
-        return context.get(key, default)
-    return getattr(context, key, default)
 
 
 def _row(result) -> dict:
@@ -64,7 +59,7 @@ def compute(context: Any = None) -> dict:
     context : dict or object, optional
         ``quick``: the model runs 6 s long, the MuJoCo runs 0.5 s.
     """
-    quick = bool(_get(context, "quick", False))
+    quick = bool(context_value(context, "quick", False))
     data: dict[str, Any] = {"quick": quick, "labels": dict(_LABEL), "scenarios": {}}
     series: dict[str, Any] = {}
     for name in SCENARIOS:
@@ -239,12 +234,7 @@ def section(context: Any = None) -> tuple[str, list[Path], dict]:
         The markdown, the written figures and every number the markdown states (:func:`compute`
         without its series), which ``markdown(data)`` turns back into the same text.
     """
-    folder = Path(_get(context, "folder", None) or _get(context, "out", None) or ".")
-    folder.mkdir(parents=True, exist_ok=True)
-    data = compute(context)
-    figs = figures(data, folder)
-    numbers = {k: v for k, v in data.items() if k != "series"}
-    return markdown(numbers), figs, numbers
+    return numbers_section(context, compute, figures, markdown)
 
 
 #: Its MuJoCo runs are its own (serial, in the calling process): the reproduction runs it on a worker.

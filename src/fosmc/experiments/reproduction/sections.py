@@ -50,7 +50,8 @@ from fosmc._json import jsonable
 from fosmc.config import Scenario
 from fosmc.result import Result
 
-__all__ = ["SECTIONS", "ReportContext", "SectionProvider", "resolve", "run_sections", "short_name"]
+__all__ = ["SECTIONS", "ReportContext", "SectionProvider", "context_value", "numbers_section", "resolve", "run_sections",
+           "short_name"]
 
 #: The section providers of the report, in order ("module:function" or a callable).
 SECTIONS: list[Union[str, Callable]] = [
@@ -104,6 +105,28 @@ class ReportContext:
         if not (self.runs / f"{key}.json").is_file():
             return None
         return Result.load(self.runs / key)
+
+
+def context_value(context: Any, key: str, default=None):
+    """``context[key]`` of a dict context, ``context.key`` of a :class:`ReportContext` (or any object)."""
+    if isinstance(context, dict):
+        return context.get(key, default)
+    return getattr(context, key, default)
+
+
+def numbers_section(context: Any, compute: Callable, figures: Callable, markdown: Callable) -> tuple[str, list[Path], dict]:
+    """A provider's triple from its three parts: ``compute(context)`` → data (its ``"series"`` for the
+    figures only), ``figures(data, folder)`` → paths, ``markdown(numbers)`` → text.
+
+    The folder is the context's ``folder`` (or ``out``, default the current folder). The returned
+    numbers are ``data`` without its series, so ``markdown(numbers)`` gives the same text again.
+    """
+    folder = Path(context_value(context, "folder") or context_value(context, "out") or ".")
+    folder.mkdir(parents=True, exist_ok=True)
+    data = compute(context)
+    figs = figures(data, folder)
+    numbers = {k: v for k, v in data.items() if k != "series"}
+    return markdown(numbers), figs, numbers
 
 
 def resolve(provider: Union[str, Callable]) -> tuple[str, Callable]:
