@@ -322,16 +322,22 @@ def _yield_completed(futures):
     and the interpreter hung at exit. Waiting in short rounds, a cancelled future ends the
     consumer with :class:`concurrent.futures.CancelledError`.
     """
-    from concurrent.futures import FIRST_COMPLETED, CancelledError, wait
+    from concurrent.futures import CancelledError, as_completed
+    from concurrent.futures import TimeoutError as NotYet
 
     pending = set(futures)
     try:
+        rounds = as_completed(pending, timeout=_CANCEL_POLL_S)
         while pending:
-            done, pending = wait(pending, timeout=_CANCEL_POLL_S, return_when=FIRST_COMPLETED)
-            for future in done:
-                yield futures[future], future.result()
-            if not done and any(future.cancelled() for future in pending):
-                raise CancelledError("the pool was shut down (interrupted) while these tasks waited")
+            try:
+                future = next(rounds)
+            except NotYet:  # nothing finished this round: cancelled behind our back, or just slow
+                if any(f.cancelled() for f in pending):
+                    raise CancelledError("the pool was shut down (interrupted) while these tasks waited") from None
+                rounds = as_completed(pending, timeout=_CANCEL_POLL_S)  # one waiter per future per round
+                continue
+            pending.discard(future)
+            yield futures[future], future.result()  # outside the try: a task's own TimeoutError propagates
     finally:
         for future in futures:
             future.cancel()
