@@ -258,12 +258,10 @@ def delta_attribution(m) -> list[dict]:
     si = m.shipped_index()
     rows = [row(i, si[1], "shipped π") for i in range(len(m.y))]
     finite = np.isfinite(d).all(axis=-1)
-    if finite.any():
-        eff = np.where(finite, np.where(np.isfinite(d), d, 0.0).min(axis=-1), -np.inf)
-        i, j = np.unravel_index(np.argmax(eff), eff.shape)
-        if eff[i, j] <= 1.0 + TIE_RTOL:
-            pass  # Δ = 0 is not worse in both channels in any cell where both runs finish
-        elif j != si[1]:
+    eff = np.where(finite, d.min(axis=-1), -np.inf)  # how much worse Δ = 0 is, in its better channel
+    i, j = np.unravel_index(np.argmax(eff), eff.shape)
+    if eff[i, j] > 1.0 + TIE_RTOL:  # else Δ = 0 is worse in both channels in no cell where both runs finish
+        if j != si[1]:
             rows.append(row(int(i), int(j), "most"))
         else:
             next(r for r in rows if r["p1_scale"] == float(m.y[i]))["where"] = "shipped π; most"
